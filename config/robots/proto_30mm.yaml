@@ -1,0 +1,40 @@
+# The paper's 30 mm prototype: double-beam legs joined at the foot, unimorph PZT on one beam.
+format: microwalk-robot/1
+name: proto_30mm
+description: 30 mm centimeter-scale prototype (Qu, Teeple & Oldham), 379 mg, six legs, 1400 Hz drive
+mass:
+  total:        {value: 379, unit: mg, source: "Table 2: mass 379 mg"}
+  leg_beam:     {value: 32, unit: mg, source: "derived: two PLA beams 9.4x2.2x0.59 mm (Table 2) at 80 % infill (24 mg) plus the 11x0.95x0.12 mm PZT strip (9.8 mg)"}
+  foot:         {value: 7, unit: mg, source: "derived: 1.4x1.4x3.4 mm PLA foot (Table 2) at 80 % infill"}
+chassis:
+  size:         {value: [11.2, 16.5, 0.59], unit: mm, source: "Table 2 body length 16.5 mm and thickness 0.59 mm; width derived from the 3.0 cm span minus two 9.4 mm legs"}
+legs:
+  pairs: 3
+  lateral:      {value: 15.0, unit: mm, source: "derived: half the 11.2 mm body width plus the 9.4 mm leg"}
+  forward:      {value: [6.6, 0.0, -6.6], unit: mm, source: "assumed: legs 1.6 mm inside the 16.5 mm body ends, middle pair centred"}
+  depth:        {value: 3.1, unit: mm, source: "derived: 3.4 mm foot (Table 2) below the body mid-plane"}
+  first_mode_stiffness:
+    value: [77.4e3, 77.4e3, 77.4e3, 77.4e3, 77.4e3, 77.4e3]
+    unit: kN/m/kg
+    source: "assumed: the paper drives the 30 mm robot at 1400 Hz 'near the legs' resonant frequencies' without stating them; first mode at 1400 Hz (k = (2 pi 1400)^2)"
+  first_mode_damping:
+    value: [2800, 2800, 2800, 2800, 2800, 2800]
+    unit: Ns/m/kg
+    source: "assumed: the 80 mm legs' mean damping ratio 0.16 (Table 3) at 1400 Hz"
+  higher_modes: {value: beam_theory, source: "assumed: Euler-Bernoulli frequency ratio, first mode's damping ratio"}
+  foot_clearance: {value: [0, 0, 0, 0, 0, 0], unit: um, source: "assumed: no fabrication offsets stated"}
+actuator:
+  scaled_from:
+    robot: {value: proto_80mm, source: "derived: piezo cantilever static tip deflection per volt scales as L^2/t^2 (Table 2: 27.9 -> 9.4 mm legs, 2.48 -> 0.71 mm total thickness), halved for a unimorph driving one of two beams"}
+    factor: {value: 0.69, unit: "1", source: "derived: (9.4/27.9)^2 (2.48/0.71)^2 / 2"}
+  vertical_over_forward: {value: 10, unit: "1", source: "assumed: the 80 mm robot's measured ratio (Fig. 12)"}
+  forward_sign:  {value: 1, unit: "1", source: "assumed, as for the 80 mm robot"}
+air_drag:        {value: 1.3e-4, unit: kg/m, source: "derived: 0.5 rho_air C_d A with C_d = 1.2 and the 11.2x16.5 mm body; the paper considers air damping for this robot"}
+variation:
+  stiffness_rel_std: {value: 0.05, unit: "1", source: "assumed, as for the 80 mm robot"}
+  damping_rel_std:   {value: 0.10, unit: "1", source: "assumed, as for the 80 mm robot"}
+  gain_rel_std:      {value: 0.10, unit: "1", source: "assumed, as for the 80 mm robot"}
+nominal_drive:
+  frequency:   {value: 1400, unit: Hz, source: "Table 2 text: 1400 Hz square wave"}
+  amplitude:   {value: 15, unit: V, source: "30 V peak-to-peak square wave"}
+time_step:     {value: 2, unit: us, source: "derived: converged within 2 % of a 1 us run (bench/convergence.py)"}

@@ -1,0 +1,46 @@
+# The paper's 80 mm prototype: PLA frame, six single-beam legs with misaligned bimorph PZT.
+# Every parameter: value, unit, source (paper table or sentence, "derived", or "assumed" + reason).
+format: microwalk-robot/1
+name: proto_80mm
+description: 80 mm centimeter-scale prototype (Qu, Teeple & Oldham), 4.4 g, six legs, tripod gait
+mass:
+  total:        {value: 4.4, unit: g, source: "Table 2: mass 4.4 g"}
+  leg_beam:     {value: 0.30, unit: g, source: "assumed: PLA leg 27.9x3.5x2.0 mm (Table 2) at ~50 % print infill (0.12 g) plus the share of the 31.8x3.2x0.48 mm PZT strip over the leg; chosen so the parts add up to the 4.4 g total"}
+  foot:         {value: 0.08, unit: g, source: "assumed: 4.7x4.7 mm foot (Table 2) printed as a thin-walled post; a solid 10.7 mm post (0.29 g each) would leave too little for the chassis"}
+chassis:
+  size:         {value: [16.0, 36.4, 2.0], unit: mm, source: "Table 2 body length 36.4 mm and thickness 2.0 mm; width 16 mm assumed from the 7 cm overall span minus two 27.9 mm legs"}
+legs:
+  pairs: 3
+  lateral:      {value: 35.9, unit: mm, source: "derived: half the assumed 16 mm body width plus the 27.9 mm leg length (Table 2)"}
+  forward:      {value: [15.5, 0.0, -15.5], unit: mm, source: "assumed: front and rear legs 2.7 mm inside the 36.4 mm body ends, middle pair at the centre (Fig. 3)"}
+  depth:        {value: 9.7, unit: mm, source: "derived: 10.7 mm foot (Table 2) below the 2 mm body's mid-plane, minus 1 mm"}
+  first_mode_stiffness:
+    value: [752.0, 752.0, 678.0, 740.0, 1195.0, 645.0]
+    spread: [0.4, 1.9, 0.2, 0.1, 0.2, 0.1]
+    unit: kN/m/kg
+    source: "Table 3 (legs 1-6, normalised by effective mass)"
+  first_mode_damping:
+    value: [276, 358, 151, 207, 465, 188]
+    spread: [4, 6, 7, 6, 7, 6]
+    unit: Ns/m/kg
+    source: "Table 3"
+  higher_modes: {value: beam_theory, source: "assumed: the paper uses two modes but does not state the second; its frequency follows Euler-Bernoulli ratios of the leg with its foot, its damping ratio equals the first mode's"}
+  foot_clearance:
+    value: [0, 60, 0, 0, 60, 0]
+    unit: um
+    source: "derived: the paper measured that only four feet carry the unloaded robot (Fig. 11 text); the middle feet (legs 2, 5) sit above the others by more than the static sag difference of the unloaded robot and less than that at mass ratio 2 (checked by test_uneven_loading)"
+actuator:
+  calibration:
+    free_vertical_amplitude: {value: 166, unit: um, source: "'the 80 mm prototype with 60 V input has a vertical deflection of about 166 um near resonance' (60 V peak-to-peak = 30 V amplitude square wave; read as the zero-to-peak amplitude of a held leg)"}
+    amplitude:    {value: 30, unit: V, source: "Detailed Prototype Design: 60 V peak-to-peak square wave"}
+  vertical_over_forward: {value: 10, unit: "1", source: "Fig. 12: 'average ratio is 10 from measurement'"}
+  forward_sign:  {value: 1, unit: "1", source: "assumed: forward and vertical actuation of the same sign, so the foot moves rearward as it moves down and the robot walks forward (+y) as observed"}
+air_drag:        {value: 0.0, unit: kg/m, source: "Robot Body Motion: 'air damping is negligible' for the 80 mm prototype"}
+variation:
+  stiffness_rel_std: {value: 0.05, unit: "1", source: "assumed: 'leg parameters distributed according to the variability in the motion of experimentally observed legs'; 5 % is a quarter of the Table 3 leg-to-leg spread (645-1195 kN/m/kg) about each leg"}
+  damping_rel_std:   {value: 0.10, unit: "1", source: "assumed: same reasoning, damping is less repeatable than stiffness"}
+  gain_rel_std:      {value: 0.10, unit: "1", source: "assumed: 'randomly generated ... motion amplitudes'; 10 % amplitude spread"}
+nominal_drive:
+  frequency:   {value: 130, unit: Hz, source: "Robot Velocity: 110-140 Hz studied; 130 Hz in Fig. 11"}
+  amplitude:   {value: 30, unit: V, source: "Detailed Prototype Design"}
+time_step:     {value: 10, unit: us, source: "derived: converged within 2 % of a 1 us run (bench/convergence.py)"}

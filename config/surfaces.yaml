@@ -1,0 +1,5 @@
+# Ground surfaces (Table 4). Add your own: name -> cof, cor with their source.
+format: microwalk-surfaces/1
+surfaces:
+  wood:  {cof: 0.27, cof_pm: 0.01, cor: 0.59, cor_pm: 0.04, source: "Table 4"}
+  metal: {cof: 0.21, cof_pm: 0.04, cor: 0.57, cor_pm: 0.02, source: "Table 4"}

@@ -1,0 +1,414 @@
+"""Compiled time stepping of the robot: leg modes, rigid body and foot contact.
+
+One step of length ``dt`` does, in order:
+
+1. **Leg modes** (Eqs. 4-6): every mode is propagated exactly over the step for the
+   actuation force held constant; a square-wave edge inside the step adds the exact
+   response to the force jump from the edge time on (so edges are not rounded to dt).
+2. **Body** (Eqs. 9-12): the body and the legs are one mechanical system whose mass
+   matrix couples the body coordinates to the modal coordinates through each mode's
+   participation mass. The body's generalized momentum changes by external forces only
+   (gravity, air damping ``c_d v_z |v_z|``, contact); internal forces (leg springs,
+   dampers, piezo) move momentum between legs and body and never create it. That is
+   what keeps a robot on frictionless ground from walking. The body acceleration over
+   the step is solved implicitly together with the modes (a constant 5x5 matrix).
+3. **Contact** (Eqs. 7-8): feet below ground, or touching and approaching it, get
+   impulses from a projected Gauss-Seidel solve over all contacts at once: Newton
+   restitution on the normal velocity (Eq. 7) and a Coulomb impulse bounded by
+   ``c_f`` times the normal impulse on the tangential velocity (Eq. 8, which this
+   reduces to for equal effective masses). Approaches slower than the resting threshold
+   are treated as plastic, so resting contact neither chatters nor loops (no Zeno), and
+   a position projection that moves no velocity removes penetration beyond the slop.
+
+Coordinates: body DOFs first (a subset of forward, vertical, pitch, roll, yaw; small
+angles, so the mass matrix is constant), then the modes of leg j, axis a (0 = forward y,
+1 = vertical z), mode i at ``n_body + (2 j + a) n_modes + i``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .oscillator import propagator
+
+# Columns of mode_par
+MP_K, MP_B, MP_GAIN, MP_GRAV, MP_P_OVER_M, MP_P = 0, 1, 2, 3, 4, 5
+MP_PHI11, MP_PHI12, MP_PHI21, MP_PHI22, MP_G1, MP_G2 = 6, 7, 8, 9, 10, 11
+N_MODE_PAR = 12
+
+# Entries of scalars
+S_DT, S_G, S_DRAG, S_CR, S_CF, S_VREST, S_SLOP, S_GROUND, S_VERT, S_YAW, S_FWD = range(11)
+N_SCALARS = 11
+
+# Waveform kinds and wave_par columns
+WAVE_SQUARE, WAVE_SINE, WAVE_TABLE = 0, 1, 2
+W_AMP, W_OFFSET, W_FREQ, W_DUTY, W_PHASE = 0, 1, 2, 3, 4
+N_WAVE_PAR = 5
+
+# Foot record columns
+F_Y_REL, F_Z_REL, F_VY_REL, F_VZ_REL, F_HEIGHT, F_VY_GROUND, F_VZ_GROUND = range(7)
+N_FOOT_REC = 7
+
+# Path state: world x, world y, heading, forward odometry
+P_X, P_Y, P_HEADING, P_ODOM = 0, 1, 2, 3
+
+PGS_ITERATIONS = 30
+PGS_TOLERANCE = 1e-9  # m/s
+
+
+@nb.njit(cache=True)
+def voltage(kind: int, par: np.ndarray, table_t: np.ndarray, table_v: np.ndarray, n_table: int, t: float) -> float:
+    """Voltage of one leg at time ``t`` (right-continuous at square-wave edges)."""
+    if kind == WAVE_SQUARE:
+        f = par[W_FREQ]
+        if f <= 0.0:
+            return par[W_OFFSET]
+        s = t * f - par[W_PHASE]
+        s = s - math.floor(s)
+        if s < par[W_DUTY]:
+            return par[W_OFFSET] + par[W_AMP]
+        return par[W_OFFSET] - par[W_AMP]
+    if kind == WAVE_SINE:
+        return par[W_OFFSET] + par[W_AMP] * math.sin(2.0 * math.pi * (par[W_FREQ] * t - par[W_PHASE]))
+    # piecewise-constant table: value of the last breakpoint at or before t
+    if n_table == 0 or t < table_t[0]:
+        return par[W_OFFSET]
+    lo = np.searchsorted(table_t[:n_table], t, side="right") - 1
+    return table_v[lo]
+
+
+@nb.njit(cache=True)
+def next_switch(kind: int, par: np.ndarray, table_t: np.ndarray, table_v: np.ndarray, n_table: int, t: float) -> tuple:
+    """First switching instant strictly after ``t`` and the voltage from then on.
+
+    Smooth (sine) waveforms have no switching instants: ``(inf, nan)``.
+    """
+    if kind == WAVE_SQUARE:
+        f = par[W_FREQ]
+        if f <= 0.0:
+            return math.inf, par[W_OFFSET]
+        base = math.floor(t * f - par[W_PHASE])
+        best = math.inf
+        value = 0.0
+        for c in range(3):
+            for e in range(2):
+                frac = 0.0 if e == 0 else par[W_DUTY]
+                te = (base + c + frac + par[W_PHASE]) / f
+                if te > t and te < best:
+                    best = te
+                    value = par[W_OFFSET] + (par[W_AMP] if e == 0 else -par[W_AMP])
+        return best, value
+    if kind == WAVE_TABLE and n_table > 0:
+        k = np.searchsorted(table_t[:n_table], t, side="right")
+        if k < n_table:
+            return table_t[k], table_v[k]
+    return math.inf, math.nan
+
+
+@nb.njit(cache=True)
+def _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance):
+    """Height above ground, relative and absolute velocities of foot j (Eqs. 13-16)."""
+    h = clearance[j]
+    vz_b = 0.0
+    vy_b = 0.0
+    for d in range(n_body):
+        h += foot_jz[j, d] * x[d]
+        vz_b += foot_jz[j, d] * v[d]
+        vy_b += foot_jy[j, d] * v[d]
+    base_y = n_body + (2 * j) * n_modes
+    base_z = n_body + (2 * j + 1) * n_modes
+    zr = 0.0
+    yr = 0.0
+    vzr = 0.0
+    vyr = 0.0
+    for i in range(n_modes):
+        yr += x[base_y + i]
+        zr += x[base_z + i]
+        vyr += v[base_y + i]
+        vzr += v[base_z + i]
+    return h + zr, yr, zr, vyr, vzr, vy_b + vyr, vz_b + vzr
+
+
+@nb.njit(cache=True, fastmath=True)
+def advance(
+    n_steps, record_every, t_state, x, v, path, mode_par, mode_leg, mode_jac,
+    a_eff_inv, qb_grav, foot_jz, foot_jy, clearance, minv_gt, delassus, scalars,
+    wave_kind, wave_par, table_t, table_v, table_n, wave_state,
+    rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage,
+    events, event_count, dof_map, contact_state,
+):
+    """Advance one robot ``n_steps`` steps; record every ``record_every`` steps.
+
+    Returns the number of samples written. ``t_state[0]`` is the simulation time;
+    ``x``, ``v``, ``path``, ``wave_state`` (per leg: voltage now, next switching time;
+    a next time of -inf forces a re-read) and ``contact_state`` are updated in place.
+    """
+    dt = scalars[S_DT]
+    n_body = a_eff_inv.shape[0]
+    n_cols = mode_par.shape[0]
+    n_legs = foot_jz.shape[0]
+    n_modes = n_cols // (2 * n_legs)
+    n_gen = x.shape[0]
+    vert = int(scalars[S_VERT])
+    yaw = int(scalars[S_YAW])
+    fwd = int(scalars[S_FWD])
+    ground = scalars[S_GROUND] > 0.5
+    cr = scalars[S_CR]
+    cf = scalars[S_CF]
+    v_rest = scalars[S_VREST]
+    slop = scalars[S_SLOP]
+    drag = scalars[S_DRAG]
+
+    u_old = np.zeros(n_legs)
+    max_edges = 8
+    n_edge = np.zeros(n_legs, dtype=np.int64)
+    edges = np.zeros((n_legs, max_edges))
+    edge_du = np.zeros((n_legs, max_edges))
+    xs = np.zeros(n_cols)
+    vs = np.zeros(n_cols)
+    rhs = np.zeros(n_body)
+    acc = np.zeros(n_body)
+    n_contact = 2 * n_legs
+    lam = np.zeros(n_contact)
+    vfeet = np.zeros(n_contact)
+    target = np.zeros(n_legs)
+    v_before = np.zeros(n_legs)
+    tau = np.zeros(n_legs)
+    active = np.zeros(n_legs, dtype=np.bool_)
+    active_list = np.zeros(n_legs, dtype=np.int64)
+    in_contact = np.zeros(n_legs, dtype=np.bool_)
+    imp_acc = np.zeros((n_legs, 2))
+    n_rec = 0
+
+    for step in range(n_steps):
+        t = t_state[0]
+        t1 = t + dt
+        # ---- actuation: held value over the step, plus the switching edges inside it
+        for j in range(n_legs):
+            n_edge[j] = 0
+            if wave_kind[j] == WAVE_SINE:  # smooth waveform: midpoint hold, O(dt^2)
+                u_old[j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t + 0.5 * dt)
+                continue
+            if not (wave_state[j, 1] > t):  # stale: re-read the waveform at t
+                wave_state[j, 0] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
+                te, _ = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
+                wave_state[j, 1] = te
+            u_old[j] = wave_state[j, 0]
+            while wave_state[j, 1] < t1:
+                te = wave_state[j, 1]
+                te_next, after = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], te)
+                e = n_edge[j]
+                if e < max_edges:
+                    edges[j, e] = te
+                    edge_du[j, e] = after - wave_state[j, 0]
+                    n_edge[j] = e + 1
+                wave_state[j, 0] = after
+                wave_state[j, 1] = te_next
+        # ---- leg modes, exact over the step for the held force (Eqs. 4-6)
+        for c in range(n_cols):
+            g = n_body + c
+            j = mode_leg[c]
+            gain = mode_par[c, MP_GAIN]
+            f = gain * u_old[j] + mode_par[c, MP_GRAV]
+            q = x[g]
+            qd = v[g]
+            xs[c] = mode_par[c, MP_PHI11] * q + mode_par[c, MP_PHI12] * qd + mode_par[c, MP_G1] * f
+            vs[c] = mode_par[c, MP_PHI21] * q + mode_par[c, MP_PHI22] * qd + mode_par[c, MP_G2] * f
+            for e in range(n_edge[j]):
+                _, _, _, _, g1, g2 = propagator(mode_par[c, MP_K], mode_par[c, MP_B], t1 - edges[j, e])
+                xs[c] += g1 * gain * edge_du[j, e]
+                vs[c] += g2 * gain * edge_du[j, e]
+        # ---- body: generalized momentum changes by external forces only (Eqs. 9-12)
+        if n_body > 0:
+            for d in range(n_body):
+                rhs[d] = dt * qb_grav[d]
+            if vert >= 0:
+                vz = v[vert]
+                rhs[vert] -= dt * drag * vz * abs(vz)
+            for c in range(n_cols):
+                dv = mode_par[c, MP_P] * (vs[c] - v[n_body + c])
+                for d in range(n_body):
+                    rhs[d] -= mode_jac[c, d] * dv
+            for d in range(n_body):
+                s = 0.0
+                for e in range(n_body):
+                    s += a_eff_inv[d, e] * rhs[e]
+                acc[d] = s
+            for d in range(n_body):
+                v[d] += dt * acc[d]
+                x[d] += dt * v[d]
+            for c in range(n_cols):
+                ja = 0.0
+                for d in range(n_body):
+                    ja += mode_jac[c, d] * acc[d]
+                ja *= mode_par[c, MP_P_OVER_M]
+                x[n_body + c] = xs[c] - mode_par[c, MP_G1] * ja
+                v[n_body + c] = vs[c] - mode_par[c, MP_G2] * ja
+        else:
+            for c in range(n_cols):
+                x[c] = xs[c]
+                v[c] = vs[c]
+        # ---- contact (Eqs. 7-8)
+        for j in range(n_legs):
+            in_contact[j] = False
+        if ground:
+            n_active = 0
+            for j in range(n_legs):
+                h, _, _, _, _, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                active[j] = h < 0.0 or (h < slop and vz < 0.0)
+                lam[2 * j] = 0.0
+                lam[2 * j + 1] = 0.0
+                if active[j]:
+                    active_list[n_active] = j
+                    n_active += 1
+                    vfeet[2 * j] = vz
+                    vfeet[2 * j + 1] = vy
+                    v_before[j] = vz
+                    target[j] = -cr * vz if vz < -v_rest else 0.0
+                    # time since the foot reached the ground inside this step
+                    tau[j] = min(dt, h / vz) if (h < 0.0 and vz < 0.0) else 0.0
+            if n_active > 0:
+                for it in range(PGS_ITERATIONS):
+                    change = 0.0
+                    for a in range(n_active):
+                        j = active_list[a]
+                        kn = 2 * j
+                        kt = kn + 1
+                        dl = (target[j] - vfeet[kn]) / delassus[kn, kn]
+                        new = max(0.0, lam[kn] + dl)
+                        dl = new - lam[kn]
+                        lam[kn] = new
+                        if dl != 0.0:
+                            for b in range(n_active):
+                                m = active_list[b]
+                                vfeet[2 * m] += delassus[2 * m, kn] * dl
+                                vfeet[2 * m + 1] += delassus[2 * m + 1, kn] * dl
+                            change = max(change, abs(dl * delassus[kn, kn]))
+                        dl = -vfeet[kt] / delassus[kt, kt]
+                        bound = cf * lam[kn]
+                        new = min(bound, max(-bound, lam[kt] + dl))
+                        dl = new - lam[kt]
+                        lam[kt] = new
+                        if dl != 0.0:
+                            for b in range(n_active):
+                                m = active_list[b]
+                                vfeet[2 * m] += delassus[2 * m, kt] * dl
+                                vfeet[2 * m + 1] += delassus[2 * m + 1, kt] * dl
+                            change = max(change, abs(dl * delassus[kt, kt]))
+                    if change < PGS_TOLERANCE:
+                        break
+                # apply the impulses; the foot has moved with its new velocity since impact
+                for a in range(n_active):
+                    j = active_list[a]
+                    for k in range(2 * j, 2 * j + 2):
+                        lk = lam[k]
+                        if lk != 0.0:
+                            lt = lk * tau[j]
+                            for g in range(n_gen):
+                                v[g] += minv_gt[g, k] * lk
+                                x[g] += minv_gt[g, k] * lt
+                # position projection (moves no velocity): remove penetration past slop
+                for it in range(4):
+                    worst = 0.0
+                    for a in range(n_active):
+                        j = active_list[a]
+                        h, _, _, _, _, _, _ = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                        if h < -slop:
+                            mu = (-slop - h) / delassus[2 * j, 2 * j]
+                            for g in range(n_gen):
+                                x[g] += minv_gt[g, 2 * j] * mu
+                            worst = max(worst, -slop - h)
+                    if worst < 0.01 * slop:
+                        break
+                for a in range(n_active):
+                    j = active_list[a]
+                    if lam[2 * j] > 0.0:
+                        in_contact[j] = True
+                        imp_acc[j, 0] += lam[2 * j]
+                        imp_acc[j, 1] += lam[2 * j + 1]
+                        if contact_state[j] == 0 and event_count[0] < events.shape[0]:
+                            ev = event_count[0]
+                            events[ev, 0] = t1 - tau[j]
+                            events[ev, 1] = j
+                            events[ev, 2] = v_before[j]
+                            events[ev, 3] = lam[2 * j]
+                            events[ev, 4] = lam[2 * j + 1]
+                            event_count[0] += 1
+        for j in range(n_legs):
+            contact_state[j] = 1 if in_contact[j] else 0
+        # ---- world path (x, y, heading) from forward speed and yaw rate
+        vf = v[fwd] if fwd >= 0 else 0.0
+        wz = v[yaw] if yaw >= 0 else 0.0
+        path[P_HEADING] += dt * wz
+        path[P_X] += dt * vf * math.cos(path[P_HEADING])
+        path[P_Y] += dt * vf * math.sin(path[P_HEADING])
+        path[P_ODOM] += dt * vf
+        t_state[0] = t1
+        # ---- record
+        if record_every > 0 and (step + 1) % record_every == 0:
+            r = n_rec
+            if r < rec_t.shape[0]:
+                rec_t[r] = t1
+                for d in range(5):
+                    rec_body_x[r, d] = 0.0
+                    rec_body_v[r, d] = 0.0
+                for d in range(n_body):
+                    rec_body_x[r, dof_map[d]] = x[d]
+                    rec_body_v[r, dof_map[d]] = v[d]
+                for k in range(4):
+                    rec_path[r, k] = path[k]
+                for j in range(n_legs):
+                    h, yr, zr, vyr, vzr, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                    rec_foot[r, j, F_Y_REL] = yr
+                    rec_foot[r, j, F_Z_REL] = zr
+                    rec_foot[r, j, F_VY_REL] = vyr
+                    rec_foot[r, j, F_VZ_REL] = vzr
+                    rec_foot[r, j, F_HEIGHT] = h
+                    rec_foot[r, j, F_VY_GROUND] = vy
+                    rec_foot[r, j, F_VZ_GROUND] = vz
+                    rec_contact[r, j] = contact_state[j]
+                    rec_impulse[r, j, 0] = imp_acc[j, 0]
+                    rec_impulse[r, j, 1] = imp_acc[j, 1]
+                    imp_acc[j, 0] = 0.0
+                    imp_acc[j, 1] = 0.0
+                    rec_voltage[r, j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t1)
+                n_rec += 1
+    return n_rec
+
+
+@nb.njit(cache=True, parallel=True)
+def advance_batch(
+    n_steps, t_state, x, v, path, mode_par, mode_leg, mode_jac, a_eff_inv, qb_grav, foot_jz, foot_jy,
+    clearance, minv_gt, delassus, scalars, wave_kind, wave_par, table_t, table_v, table_n, wave_state,
+    dof_map, contact_state, odometry_marks, mark_step,
+):
+    """Advance a batch of robots (leading axis) in parallel without time series.
+
+    ``odometry_marks[b]`` receives the forward odometry of robot ``b`` at step
+    ``mark_step`` (the end of the transient), so the mean speed after it follows.
+    """
+    n_batch = x.shape[0]
+    n_legs = foot_jz.shape[1]
+    for bi in nb.prange(n_batch):
+        rec_t = np.zeros(0)
+        rec5 = np.zeros((0, 5))
+        rec4 = np.zeros((0, 4))
+        recf = np.zeros((0, n_legs, N_FOOT_REC))
+        recc = np.zeros((0, n_legs), dtype=np.int8)
+        reci = np.zeros((0, n_legs, 2))
+        recv = np.zeros((0, n_legs))
+        ev = np.zeros((1, 5))
+        evc = np.zeros(1, dtype=np.int64)
+        for part in range(2):
+            steps = mark_step if part == 0 else n_steps - mark_step
+            advance(
+                steps, 0, t_state[bi], x[bi], v[bi], path[bi], mode_par[bi], mode_leg[bi], mode_jac[bi],
+                a_eff_inv[bi], qb_grav[bi], foot_jz[bi], foot_jy[bi], clearance[bi], minv_gt[bi], delassus[bi],
+                scalars[bi], wave_kind[bi], wave_par[bi], table_t[bi], table_v[bi], table_n[bi], wave_state[bi],
+                rec_t, rec5, rec5, rec4, recf, recc, reci, recv, ev, evc, dof_map[bi], contact_state[bi],
+            )
+            if part == 0:
+                odometry_marks[bi] = path[bi, P_ODOM]

@@ -1,0 +1,339 @@
+"""Robot and run parameters, and their assembly into the arrays the kernel steps.
+
+Axes follow the paper: x lateral (to the right), y forward, z up. Legs are numbered
+around the body from the front left: left side front to rear ``1..n``, right side rear
+to front ``n+1..2n``; for six legs 1 = front left, 3 = rear left, 5 = middle right, so
+the paper's tripod is legs 1, 3, 5 against 2, 4, 6.
+
+Body coordinates (small angles, Eqs. 13-16): forward ``y``, vertical ``z``, pitch
+(about x, nose up positive), roll (about y), yaw (about z, counter-clockwise positive).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from . import kernel
+from .modes import leg_modes
+from .oscillator import propagators
+
+GRAVITY_M_S2 = 9.80665
+BODY_COORDINATES = ("forward", "vertical", "pitch", "roll", "yaw")
+DOF_SETS = {"5dof": (0, 1, 2, 3, 4), "3dof": (0, 1, 2), "held": ()}
+DofSet = Literal["5dof", "3dof", "held"]
+
+
+@dataclass(frozen=True)
+class Surface:
+    """Ground contact coefficients (Table 4)."""
+
+    name: str
+    coefficient_of_restitution: float
+    coefficient_of_friction: float
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.coefficient_of_restitution <= 1.0:
+            raise ValueError(
+                f"surface {self.name!r}: coefficient_of_restitution must be in [0, 1], "
+                f"got {self.coefficient_of_restitution}"
+            )
+        if self.coefficient_of_friction < 0.0:
+            raise ValueError(
+                f"surface {self.name!r}: coefficient_of_friction must be >= 0, got {self.coefficient_of_friction}"
+            )
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Physical parameters of one robot, SI units throughout.
+
+    Per-leg arrays have one entry per leg in the numbering above.
+    """
+
+    name: str
+    chassis_mass_kg: float
+    chassis_size_m: tuple[float, float, float]  # lateral, forward, vertical extent
+    leg_beam_mass_kg: float
+    foot_mass_kg: float
+    foot_position_m: np.ndarray  # (legs, 3): lateral, forward, vertical from the body origin
+    first_mode_stiffness_per_mass: np.ndarray  # (legs,) k, 1/s^2 (Table 3 x 1e3)
+    first_mode_damping_per_mass: np.ndarray  # (legs,) b, 1/s
+    actuator_gain_m_s2_per_v: np.ndarray  # (legs,) first vertical mode, modal accel per volt
+    forward_per_vertical: np.ndarray  # (legs,) signed y/z actuation ratio (paper: |z/y| = 10)
+    foot_clearance_m: np.ndarray  # (legs,) fabrication offset of each foot above the others
+    drag_coefficient_kg_m: float = 0.0  # c_d of Eq. 12
+    higher_mode_stiffness_per_mass: np.ndarray | None = None  # (legs, modes-1); None: beam theory
+    higher_mode_damping_ratio: float | None = None  # None: the first mode's damping ratio
+
+    @property
+    def n_legs(self) -> int:
+        return int(self.foot_position_m.shape[0])
+
+    @property
+    def leg_mass_kg(self) -> float:
+        return self.leg_beam_mass_kg + self.foot_mass_kg
+
+    @property
+    def total_mass_kg(self) -> float:
+        return self.chassis_mass_kg + self.n_legs * self.leg_mass_kg
+
+    def with_legs(self, stiffness_scale=None, damping_scale=None, gain_scale=None) -> "RobotParams":
+        """A copy with per-leg first-mode parameters scaled (Monte Carlo leg variation)."""
+        k = self.first_mode_stiffness_per_mass * (1.0 if stiffness_scale is None else np.asarray(stiffness_scale))
+        b = self.first_mode_damping_per_mass * (1.0 if damping_scale is None else np.asarray(damping_scale))
+        g = self.actuator_gain_m_s2_per_v * (1.0 if gain_scale is None else np.asarray(gain_scale))
+        hk = self.higher_mode_stiffness_per_mass
+        if hk is not None and stiffness_scale is not None:
+            hk = hk * np.asarray(stiffness_scale)[:, None]
+        return replace(
+            self,
+            first_mode_stiffness_per_mass=k,
+            first_mode_damping_per_mass=b,
+            actuator_gain_m_s2_per_v=g,
+            higher_mode_stiffness_per_mass=hk,
+        )
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """Numerical contact settings; both are tolerances, not physics."""
+
+    resting_velocity_m_s: float = 2e-3  # approaches slower than this are plastic (no Zeno)
+    penetration_slop_m: float = 0.2e-6  # penetration left uncorrected
+
+
+@dataclass(frozen=True)
+class RunParams:
+    """What is simulated: the environment and the numerics."""
+
+    surface: Surface
+    payload_mass_kg: float = 0.0
+    payload_size_m: tuple[float, float, float] | None = None  # None: the chassis footprint
+    dofs: DofSet = "5dof"
+    ground: bool = True
+    n_modes: int = 2
+    time_step_s: float = 10e-6
+    contact: ContactSettings = field(default_factory=ContactSettings)
+
+    def __post_init__(self) -> None:
+        if self.dofs not in DOF_SETS:
+            raise ValueError(f"dofs must be one of {sorted(DOF_SETS)}, got {self.dofs!r}")
+        if self.n_modes < 1:
+            raise ValueError(f"n_modes must be >= 1, got {self.n_modes}")
+        if not self.time_step_s > 0:
+            raise ValueError(f"time_step_s must be > 0, got {self.time_step_s}")
+        if self.payload_mass_kg < 0:
+            raise ValueError(f"payload_mass_kg must be >= 0, got {self.payload_mass_kg}")
+
+
+def box_inertia(mass_kg: float, size_m: tuple[float, float, float]) -> np.ndarray:
+    """Principal inertia (pitch about x, roll about y, yaw about z) of a uniform box."""
+    a, b, c = size_m  # lateral, forward, vertical
+    return mass_kg / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+
+
+def body_jacobians(foot_position_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Foot velocity per body velocity in all five body coordinates (Eqs. 14, 16).
+
+    Rows are legs; columns forward, vertical, pitch, roll, yaw. Small angles: ``omega x r``.
+    """
+    x, y, z = foot_position_m[:, 0], foot_position_m[:, 1], foot_position_m[:, 2]
+    zeros, ones = np.zeros_like(x), np.ones_like(x)
+    forward = np.stack([ones, zeros, -z, zeros, x], axis=1)
+    vertical = np.stack([zeros, ones, y, -x, zeros], axis=1)
+    return forward, vertical
+
+
+@dataclass
+class Model:
+    """Assembled arrays of one robot for the kernel, plus what is needed to read them."""
+
+    robot: RobotParams
+    run: RunParams
+    dof_map: np.ndarray
+    mass_matrix: np.ndarray
+    mode_par: np.ndarray
+    mode_leg: np.ndarray
+    mode_jac: np.ndarray
+    a_eff_inv: np.ndarray
+    qb_grav: np.ndarray
+    foot_jz: np.ndarray
+    foot_jy: np.ndarray
+    clearance: np.ndarray
+    minv_gt: np.ndarray
+    delassus: np.ndarray
+    scalars: np.ndarray
+    stiffness_per_mass: np.ndarray  # (legs, modes)
+    damping_per_mass: np.ndarray  # (legs, modes)
+    modal_mass_kg: np.ndarray  # (modes,)
+    participation_mass_kg: np.ndarray  # (modes,)
+
+    @property
+    def n_body(self) -> int:
+        return len(self.dof_map)
+
+    @property
+    def n_legs(self) -> int:
+        return self.robot.n_legs
+
+    @property
+    def n_modes(self) -> int:
+        return self.run.n_modes
+
+    @property
+    def n_coordinates(self) -> int:
+        return self.mass_matrix.shape[0]
+
+    def mode_index(self, leg: int, axis: int, mode: int) -> int:
+        """Generalized coordinate of mode ``mode`` of leg ``leg``, axis 0 = y, 1 = z."""
+        return self.n_body + (2 * leg + axis) * self.n_modes + mode
+
+    def energy_j(self, x: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic + elastic + gravitational energy (gravity linear: small angles)."""
+        kinetic = 0.5 * v @ self.mass_matrix @ v
+        q = x[self.n_body:]
+        m = self.mode_par[:, kernel.MP_P] / self.mode_par[:, kernel.MP_P_OVER_M]
+        elastic = 0.5 * np.sum(m * self.mode_par[:, kernel.MP_K] * q * q)
+        grav_force = np.concatenate([self.qb_grav, m * self.mode_par[:, kernel.MP_GRAV]])
+        return float(kinetic + elastic - grav_force @ x)
+
+
+def mode_parameters(robot: RobotParams, n_modes: int) -> tuple[np.ndarray, np.ndarray, object]:
+    """Per-leg stiffness and damping per mass of every mode, and the mode shapes' masses.
+
+    Higher modes not given in the robot follow Euler-Bernoulli frequency ratios of the
+    leg with its foot, with the first mode's damping ratio (both stated as assumptions).
+    """
+    shapes = leg_modes(n_modes, robot.leg_beam_mass_kg, robot.foot_mass_kg)
+    k1 = np.asarray(robot.first_mode_stiffness_per_mass, dtype=float)
+    b1 = np.asarray(robot.first_mode_damping_per_mass, dtype=float)
+    omega1 = np.sqrt(k1)
+    zeta1 = b1 / (2 * omega1)
+    k = np.empty((robot.n_legs, n_modes))
+    b = np.empty((robot.n_legs, n_modes))
+    k[:, 0], b[:, 0] = k1, b1
+    for i in range(1, n_modes):
+        if robot.higher_mode_stiffness_per_mass is not None and robot.higher_mode_stiffness_per_mass.shape[1] >= i:
+            k[:, i] = robot.higher_mode_stiffness_per_mass[:, i - 1]
+        else:
+            k[:, i] = k1 * shapes.frequency_ratio[i] ** 2
+        zeta = zeta1 if robot.higher_mode_damping_ratio is None else robot.higher_mode_damping_ratio
+        b[:, i] = 2 * zeta * np.sqrt(k[:, i])
+    return k, b, shapes
+
+
+def assemble(robot: RobotParams, run: RunParams) -> Model:
+    """Build the constant matrices of the small-angle model (Eqs. 4-6, 9-12)."""
+    n_legs, n_modes, dt = robot.n_legs, run.n_modes, run.time_step_s
+    dofs = np.array(DOF_SETS[run.dofs], dtype=np.int64)
+    n_body = len(dofs)
+    k, b, shapes = mode_parameters(robot, n_modes)
+    m_mode = shapes.modal_mass_kg
+    p_mode = shapes.participation_mass_kg
+    pulse_ratio = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg  # Eq. 3, relative to mode 1
+
+    # Rigid-body mass matrix in all five coordinates: chassis + payload boxes, legs as
+    # point masses at their feet (the same points their modal momentum acts at).
+    jf_all, jv_all = body_jacobians(robot.foot_position_m)
+    mb = np.zeros((5, 5))
+    chassis_inertia = box_inertia(robot.chassis_mass_kg, robot.chassis_size_m)
+    payload_size = run.payload_size_m or robot.chassis_size_m
+    payload_inertia = box_inertia(run.payload_mass_kg, payload_size)
+    m_rigid = robot.chassis_mass_kg + run.payload_mass_kg
+    mb[0, 0] = mb[1, 1] = m_rigid
+    mb[2:, 2:] = np.diag(chassis_inertia + payload_inertia)
+    for j in range(n_legs):
+        mb += robot.leg_mass_kg * (np.outer(jf_all[j], jf_all[j]) + np.outer(jv_all[j], jv_all[j]))
+    qb_grav_all = -GRAVITY_M_S2 * mb[1]  # generalized weight: -g dz/dq summed over masses
+    mb_sel = mb[np.ix_(dofs, dofs)]
+    jf, jv = jf_all[:, dofs], jv_all[:, dofs]
+
+    n_cols = 2 * n_legs * n_modes
+    mode_par = np.zeros((n_cols, kernel.N_MODE_PAR))
+    mode_leg = np.zeros(n_cols, dtype=np.int64)
+    mode_jac = np.zeros((n_cols, n_body))
+    props = propagators(k, b, dt)  # (legs, modes, 6)
+    for j in range(n_legs):
+        for axis in (0, 1):
+            for i in range(n_modes):
+                c = (2 * j + axis) * n_modes + i
+                gain = robot.actuator_gain_m_s2_per_v[j] * pulse_ratio[i]
+                if axis == 0:
+                    gain *= robot.forward_per_vertical[j]
+                mode_par[c, kernel.MP_K] = k[j, i]
+                mode_par[c, kernel.MP_B] = b[j, i]
+                mode_par[c, kernel.MP_GAIN] = gain
+                mode_par[c, kernel.MP_GRAV] = -GRAVITY_M_S2 * p_mode[i] / m_mode[i] if axis == 1 else 0.0
+                mode_par[c, kernel.MP_P_OVER_M] = p_mode[i] / m_mode[i]
+                mode_par[c, kernel.MP_P] = p_mode[i]
+                mode_par[c, kernel.MP_PHI11:kernel.MP_G2 + 1] = props[j, i]
+                mode_leg[c] = j
+                mode_jac[c] = jf[j] if axis == 0 else jv[j]
+
+    n = n_body + n_cols
+    mass = np.zeros((n, n))
+    mass[:n_body, :n_body] = mb_sel
+    for c in range(n_cols):
+        g = n_body + c
+        mass[g, g] = m_mode[c % n_modes]
+        mass[:n_body, g] = mass[g, :n_body] = mode_par[c, kernel.MP_P] * mode_jac[c]
+
+    a_eff = mb_sel * dt
+    for c in range(n_cols):
+        pc = mode_par[c, kernel.MP_P]
+        a_eff -= pc * mode_par[c, kernel.MP_P_OVER_M] * mode_par[c, kernel.MP_G2] * np.outer(mode_jac[c], mode_jac[c])
+    a_eff_inv = np.linalg.inv(a_eff) if n_body else np.zeros((0, 0))
+
+    # Contact rows: 2j normal (z), 2j+1 tangential (y); Delassus operator G M^-1 G^T.
+    contact_rows = np.zeros((2 * n_legs, n))
+    for j in range(n_legs):
+        contact_rows[2 * j, :n_body] = jv[j]
+        contact_rows[2 * j + 1, :n_body] = jf[j]
+        for i in range(n_modes):
+            contact_rows[2 * j, n_body + (2 * j + 1) * n_modes + i] = 1.0
+            contact_rows[2 * j + 1, n_body + (2 * j) * n_modes + i] = 1.0
+    minv = np.linalg.inv(mass)
+    minv_gt = minv @ contact_rows.T
+    delassus = contact_rows @ minv_gt
+
+    def index_of(coordinate: int) -> int:
+        hits = np.flatnonzero(dofs == coordinate)
+        return int(hits[0]) if len(hits) else -1
+
+    scalars = np.zeros(kernel.N_SCALARS)
+    scalars[kernel.S_DT] = dt
+    scalars[kernel.S_G] = GRAVITY_M_S2
+    scalars[kernel.S_DRAG] = robot.drag_coefficient_kg_m
+    scalars[kernel.S_CR] = run.surface.coefficient_of_restitution
+    scalars[kernel.S_CF] = run.surface.coefficient_of_friction
+    scalars[kernel.S_VREST] = run.contact.resting_velocity_m_s
+    scalars[kernel.S_SLOP] = run.contact.penetration_slop_m
+    scalars[kernel.S_GROUND] = 1.0 if run.ground else 0.0
+    scalars[kernel.S_VERT] = index_of(1)
+    scalars[kernel.S_YAW] = index_of(4)
+    scalars[kernel.S_FWD] = index_of(0)
+
+    return Model(
+        robot=robot,
+        run=run,
+        dof_map=dofs,
+        mass_matrix=mass,
+        mode_par=mode_par,
+        mode_leg=mode_leg,
+        mode_jac=np.ascontiguousarray(mode_jac),
+        a_eff_inv=np.ascontiguousarray(a_eff_inv),
+        qb_grav=np.ascontiguousarray(qb_grav_all[dofs]),
+        foot_jz=np.ascontiguousarray(jv),
+        foot_jy=np.ascontiguousarray(jf),
+        clearance=np.asarray(robot.foot_clearance_m, dtype=float).copy(),
+        minv_gt=np.ascontiguousarray(minv_gt),
+        delassus=np.ascontiguousarray(delassus),
+        scalars=scalars,
+        stiffness_per_mass=k,
+        damping_per_mass=b,
+        modal_mass_kg=m_mode,
+        participation_mass_kg=p_mode,
+    )

@@ -1,0 +1,136 @@
+"""A stepping simulation of one robot, and the time series a run gives."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernel
+from .actuation import SquareWave, Waveform, highest_frequency_hz, pack
+from .robot import Model, RobotParams, RunParams, assemble
+
+MIN_STEPS_PER_PERIOD = 20
+EVENT_CAPACITY = 200_000
+
+
+@dataclass
+class Trajectory:
+    """Time series of a run, sampled every ``record_every`` steps.
+
+    ``body_pose`` and ``body_twist`` hold all five body coordinates (forward, vertical,
+    pitch, roll, yaw) relative to the standing pose; coordinates outside the DOF set stay
+    zero. ``feet`` columns are :data:`kernel.F_Y_REL` ... (relative to the body, and the
+    height and velocity relative to ground). ``impulse`` is the normal and tangential
+    contact impulse each foot received since the previous sample.
+    """
+
+    t: np.ndarray
+    body_pose: np.ndarray
+    body_twist: np.ndarray
+    path: np.ndarray
+    feet: np.ndarray
+    contact: np.ndarray
+    impulse: np.ndarray
+    voltage: np.ndarray
+    events: np.ndarray  # (n, 5): time, leg, normal velocity before, normal, tangential impulse
+
+    @classmethod
+    def empty(cls, n_samples: int, n_legs: int) -> "Trajectory":
+        return cls(
+            t=np.zeros(n_samples),
+            body_pose=np.zeros((n_samples, 5)),
+            body_twist=np.zeros((n_samples, 5)),
+            path=np.zeros((n_samples, 4)),
+            feet=np.zeros((n_samples, n_legs, kernel.N_FOOT_REC)),
+            contact=np.zeros((n_samples, n_legs), dtype=np.int8),
+            impulse=np.zeros((n_samples, n_legs, 2)),
+            voltage=np.zeros((n_samples, n_legs)),
+            events=np.zeros((0, 5)),
+        )
+
+    def trimmed(self, n: int, events: np.ndarray) -> "Trajectory":
+        return Trajectory(
+            self.t[:n], self.body_pose[:n], self.body_twist[:n], self.path[:n], self.feet[:n],
+            self.contact[:n], self.impulse[:n], self.voltage[:n], events,
+        )
+
+
+class Simulation:
+    """One robot, its state and its drive; ``step`` advances it in compiled code.
+
+    The robot starts at rest on its feet (or held, with ``dofs='held'``); the first
+    drive periods are a transient that summaries discard.
+    """
+
+    def __init__(self, robot: RobotParams, run: RunParams, waves: list[Waveform] | None = None) -> None:
+        self.model: Model = assemble(robot, run)
+        n = self.model.n_coordinates
+        self.x = np.zeros(n)
+        self.v = np.zeros(n)
+        self.path = np.zeros(4)
+        self.time = np.zeros(1)
+        self.contact_state = np.zeros(robot.n_legs, dtype=np.int8)
+        self._waves = pack([SquareWave(0.0, 1.0)] * robot.n_legs, robot.n_legs)
+        self.waveforms: list[Waveform] = []
+        self.set_waveforms(waves if waves is not None else [SquareWave(0.0, 1.0)] * robot.n_legs)
+
+    @property
+    def t(self) -> float:
+        return float(self.time[0])
+
+    @property
+    def dt(self) -> float:
+        return self.model.run.time_step_s
+
+    def set_waveforms(self, waves: list[Waveform]) -> None:
+        """Replace the drive; raises ``ValueError`` if the time step cannot resolve it."""
+        f = highest_frequency_hz(waves)
+        if f > 0 and f * self.dt * MIN_STEPS_PER_PERIOD > 1.0 + 1e-9:
+            raise ValueError(
+                f"frequency {f:g} Hz is too high for time step {self.dt:g} s: "
+                f"need at most {1.0 / (MIN_STEPS_PER_PERIOD * self.dt):g} Hz ({MIN_STEPS_PER_PERIOD} steps per period)"
+            )
+        self._waves = pack(list(waves), self.model.n_legs)
+        self.waveforms = list(waves)
+        self.wave_state = np.full((self.model.n_legs, 2), -np.inf)
+
+    def reset(self) -> None:
+        """Back to rest at the origin, time zero; the drive is kept."""
+        self.x[:] = 0.0
+        self.v[:] = 0.0
+        self.path[:] = 0.0
+        self.time[0] = 0.0
+        self.contact_state[:] = 0
+        self.wave_state[:, 1] = -np.inf
+
+    def energy_j(self) -> float:
+        return self.model.energy_j(self.x, self.v)
+
+    def step(self, n_steps: int, record_every: int = 0) -> Trajectory:
+        """Advance ``n_steps`` time steps, recording every ``record_every`` (0: none)."""
+        if n_steps < 0:
+            raise ValueError(f"n_steps must be >= 0, got {n_steps}")
+        m, w = self.model, self._waves
+        n_samples = n_steps // record_every if record_every > 0 else 0
+        rec = Trajectory.empty(n_samples, m.n_legs)
+        events = np.zeros((EVENT_CAPACITY if record_every > 0 else 1, 5))
+        event_count = np.zeros(1, dtype=np.int64)
+        n = kernel.advance(
+            n_steps, record_every, self.time, self.x, self.v, self.path, m.mode_par, m.mode_leg, m.mode_jac,
+            m.a_eff_inv, m.qb_grav, m.foot_jz, m.foot_jy, m.clearance, m.minv_gt, m.delassus, m.scalars,
+            w.kind, w.par, w.table_t, w.table_v, w.table_n, self.wave_state,
+            rec.t, rec.body_pose, rec.body_twist, rec.path, rec.feet, rec.contact, rec.impulse, rec.voltage,
+            events, event_count, m.dof_map, self.contact_state,
+        )
+        return rec.trimmed(n, events[: event_count[0]].copy())
+
+    def run(self, duration_s: float, sample_rate_hz: float | None = None) -> Trajectory:
+        """Advance ``duration_s`` seconds and return the samples (default: 20 per drive period)."""
+        if not duration_s > 0:
+            raise ValueError(f"duration must be > 0 s, got {duration_s}")
+        if sample_rate_hz is None:
+            f = highest_frequency_hz(self.waveforms)
+            sample_rate_hz = max(1000.0, 20.0 * f)
+        record_every = max(1, int(round(1.0 / (sample_rate_hz * self.dt))))
+        return self.step(int(round(duration_s / self.dt)), record_every)

@@ -1,0 +1,36 @@
+"""ament_python package: `colcon build` installs the executables under lib/microwalk_ros."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "microwalk_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/robots", glob("config/robots/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools", "numpy", "numba", "scipy", "pyyaml"],
+    zip_safe=True,
+    maintainer="microwalk_ros developers",
+    maintainer_email="dev@microwalk.invalid",
+    description="Real-time simulation of piezoelectric legged microrobots",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "microwalk = microwalk_ros.cli.main:main",
+            "simulator = microwalk_ros.ros.simulator_node:main",
+            "driver = microwalk_ros.ros.driver_node:main",
+            "recorder = microwalk_ros.ros.recorder_node:main",
+            "player = microwalk_ros.ros.player_node:main",
+            "bringup = microwalk_ros.ros.bringup:main",
+        ],
+    },
+)
