@@ -55,7 +55,7 @@ N_FOOT_REC = 7
 # Path state: world x, world y, heading, forward odometry
 P_X, P_Y, P_HEADING, P_ODOM = 0, 1, 2, 3
 
-PGS_ITERATIONS = 30
+PGS_ITERATIONS = 4
 PGS_TOLERANCE = 1e-9  # m/s
 
 

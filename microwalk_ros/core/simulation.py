@@ -56,6 +56,17 @@ class Trajectory:
         )
 
 
+    def decimated(self, k: int) -> "Trajectory":
+        """Every k-th sample; impulses are summed over the samples dropped."""
+        if k <= 1:
+            return self
+        n = (len(self.t) // k) * k
+        pick = slice(k - 1, n, k)
+        imp = self.impulse[:n].reshape(-1, k, *self.impulse.shape[1:]).sum(axis=1)
+        return Trajectory(self.t[pick], self.body_pose[pick], self.body_twist[pick], self.path[pick],
+                          self.feet[pick], self.contact[pick], imp, self.voltage[pick], self.events)
+
+
 class Simulation:
     """One robot, its state and its drive; ``step`` advances it in compiled code.
 

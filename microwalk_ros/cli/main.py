@@ -1,0 +1,223 @@
+"""``microwalk``: simulate, sweep and manage bags from the command line.
+
+Every error a user can cause ends in one line on stderr naming what was wrong and what
+is allowed, and exit code 2; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+SURFACE_HELP = "ground surface from config/surfaces.yaml (wood, metal, ...)"
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's own convention)
+        raise CliError(message)
+
+
+def _positive(name: str):
+    def conv(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not value > 0 or value != value or value == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text}")
+        return value
+    return conv
+
+
+def _nonnegative(name: str):
+    def conv(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not value >= 0 or value == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text}")
+        return value
+    return conv
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
+    p.add_argument("--surface", default="wood", help=SURFACE_HELP)
+    p.add_argument("--payload-ratio", type=_positive("--payload-ratio"), default=1.0,
+                   help="total mass over robot mass (>= 1)")
+    p.add_argument("--offset", type=float, default=0.0, help="square-wave offset (V)")
+    p.add_argument("--duty", type=_positive("--duty"), default=0.5, help="square-wave duty in (0, 1)")
+    p.add_argument("--duration", type=_positive("--duration"), default=5.0, help="simulated seconds (> 0)")
+    p.add_argument("--transient", type=_nonnegative("--transient"), default=0.5, help="seconds discarded by the summary")
+    p.add_argument("--dt", type=_positive("--dt"), default=None, help="time step (s); default: the robot config's")
+    p.add_argument("--modes", type=int, default=2, help="vibration modes per leg (>= 1)")
+    p.add_argument("--dofs", choices=("5dof", "3dof", "held"), default="5dof", help="body degrees of freedom")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="microwalk", description="Legged piezoelectric microrobot simulator (Qu, Teeple & Oldham model).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="run one condition and print its summary")
+    _add_run_options(sim)
+    sim.add_argument("--frequency", type=_positive("--frequency"), default=None, help="drive frequency (Hz); default: the robot's nominal")
+    sim.add_argument("--amplitude", type=_nonnegative("--amplitude"), default=None, help="square-wave amplitude (V); default: nominal")
+    sim.add_argument("--seed", type=int, default=None, help="draw one Monte Carlo leg variant with this seed")
+    sim.add_argument("--out", type=Path, default=None, help="write the run as a rosbag2 MCAP bag directory")
+    sim.add_argument("--sample-rate", type=_positive("--sample-rate"), default=1000.0, help="bag sample rate (Hz)")
+    sim.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    sw = sub.add_parser("sweep", help="grid of conditions with Monte Carlo leg variation")
+    _add_run_options(sw)
+    sw.add_argument("--frequency", type=_positive("--frequency"), default=None)
+    sw.add_argument("--amplitude", type=_nonnegative("--amplitude"), default=None)
+    sw.add_argument("--vary", action="append", default=[], required=True,
+                    help="NAME=START:STOP:STEP or NAME=V1,V2 (frequency, amplitude, payload_ratio, offset, duty, cof, cor)")
+    sw.add_argument("--mc", type=int, default=10, help="Monte Carlo leg variants per condition (0: nominal only)")
+    sw.add_argument("--seed", type=int, default=0)
+    sw.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    sw.add_argument("--out", type=Path, required=True, help="directory for sweep.csv and sweep.png")
+
+    bag = sub.add_parser("bag", help="inspect or repair rosbag2 MCAP bags")
+    bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=_Parser)
+    info = bag_sub.add_parser("info", help="topics and message counts")
+    info.add_argument("bag", type=Path)
+    rep = bag_sub.add_parser("repair", help="rewrite a bag whose recorder was killed into a readable bag")
+    rep.add_argument("bag", type=Path)
+    rep.add_argument("--out", type=Path, default=None, help="write here instead of replacing the bag")
+    return parser
+
+
+def _load(args):
+    from ..io.config import load_robot, surface
+
+    cfg = load_robot(args.robot)
+    surface(args.surface)  # validate early, with the list of known surfaces
+    if args.modes < 1:
+        raise CliError(f"--modes must be >= 1, got {args.modes}")
+    if not 0 < args.duty < 1:
+        raise CliError(f"--duty must be in (0, 1), got {args.duty}")
+    if args.payload_ratio < 1:
+        raise CliError(f"--payload-ratio must be >= 1 (total mass over robot mass), got {args.payload_ratio}")
+    if args.transient >= args.duration:
+        raise CliError(f"--transient ({args.transient} s) must be shorter than --duration ({args.duration} s)")
+    return cfg
+
+
+def _condition(args, cfg):
+    from ..studies.conditions import Condition, Numerics
+
+    freq = args.frequency if args.frequency is not None else cfg.nominal_frequency_hz
+    amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
+    dt = args.dt or cfg.time_step_s
+    if freq * dt * 20 > 1.0 + 1e-9:
+        raise CliError(f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
+                       f"allowed up to {1 / (20 * dt):g} Hz (20 steps per period); lower --dt")
+    cond = Condition(freq, amp, args.surface, args.payload_ratio, args.offset, args.duty)
+    num = Numerics(args.duration, args.transient, dt, args.modes, args.dofs, True)
+    return cond, num
+
+
+def cmd_simulate(args) -> int:
+    from ..studies.conditions import simulate, variants
+
+    cfg = _load(args)
+    cond, num = _condition(args, cfg)
+    robot = variants(cfg, 1, args.seed)[0] if args.seed is not None else None
+    # sample at the bag rate times k, k chosen so the summary sees >= 20 samples per period
+    decimate = max(1, math.ceil(20 * cond.frequency_hz / args.sample_rate))
+    t0 = time.perf_counter()
+    summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=decimate * args.sample_rate)
+    wall = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(summary.as_dict() | {"wall_s": wall}, indent=2))
+    else:
+        s = summary
+        print(f"robot {cfg.params.name}  {cond.frequency_hz:g} Hz  {cond.amplitude_v:g} V  {cond.surface}  "
+              f"payload x{cond.payload_ratio:g}  {num.duration_s:g} s ({num.dofs}, {num.n_modes} modes, dt {num.time_step_s:g} s)")
+        print(f"forward velocity    {s.forward_velocity_mm_s:8.3f} mm/s")
+        print(f"heading change      {s.heading_change_rad:8.4f} rad")
+        print(f"foot z amplitude    {' '.join(f'{a:6.1f}' for a in s.foot_z_amplitude_um)} um")
+        print(f"contact duty        {' '.join(f'{a:6.2f}' for a in s.contact_duty)}")
+        print(f"impacts per cycle   {' '.join(f'{a:6.2f}' for a in s.impacts_per_cycle)}")
+        print(f"airborne fraction   {s.airborne_fraction:8.3f}")
+        print(f"body z first peak   {s.body_z_first_peak_hz:8.1f} Hz (dominant {s.body_z_dominant_hz:.1f} Hz)")
+        print(f"max penetration     {s.max_penetration_um:8.3f} um")
+        print(f"wall time           {wall:8.2f} s (real-time factor {num.duration_s / wall:.1f})")
+    if args.out is not None:
+        from ..io.bag import BagWriter
+        from ..ros.messages import SampleConverter, write_trajectory_bag
+
+            sub = traj.decimated(decimate)
+        conv = SampleConverter(cfg.params.n_legs, float(-cfg.params.foot_position_m[0, 2]), cfg.params.foot_position_m)
+        with BagWriter(args.out) as bag:
+            counts = write_trajectory_bag(bag, sub, conv)
+        print(f"bag written to {args.out} ({sum(counts.values())} messages on {len(counts)} topics)")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from ..studies.sweep import grid, parse_range, plot, run_sweep, write_csv
+
+    cfg = _load(args)
+    ranges = [parse_range(v) for v in args.vary]
+    if args.mc < 0:
+        raise CliError(f"--mc must be >= 0, got {args.mc}")
+    if args.frequency is None and any(n == "frequency" for n, _ in ranges):
+        args.frequency = float(max(v.max() for n, v in ranges if n == "frequency"))
+    base, num = _condition(args, cfg)
+    conds = grid(base, ranges)
+    for c in conds:
+        if c.frequency_hz * num.time_step_s * 20 > 1.0 + 1e-9:
+            raise CliError(f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
+                           f"{num.time_step_s:g} s: allowed up to {1 / (20 * num.time_step_s):g} Hz")
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True)
+    write_csv(rows, args.out / "sweep.csv")
+    plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {args.surface}, MC {args.mc}")
+    print(f"{len(rows)} conditions x {max(args.mc, 1)} variants -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
+    return 0
+
+
+def cmd_bag(args) -> int:
+    from ..io.bag import read_messages, repair
+
+    if args.bag_command == "repair":
+        counts = repair(args.bag, args.out)
+        print(f"repaired {args.out or args.bag}: {sum(counts.values())} messages kept on {len(counts)} topics")
+        return 0
+    counts: dict[tuple[str, str], int] = {}
+    for topic, type_name, _, _ in read_messages(args.bag):
+        counts[(topic, type_name)] = counts.get((topic, type_name), 0) + 1
+    for (topic, type_name), n in sorted(counts.items()):
+        print(f"{n:8d}  {topic}  [{type_name}]")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ..io.bag import BagError
+    from ..io.config import ConfigError
+
+    try:
+        args = build_parser().parse_args(argv)
+        handler = {"simulate": cmd_simulate, "sweep": cmd_sweep, "bag": cmd_bag}[args.command]
+        return handler(args)
+    except (CliError, ConfigError, BagError, ValueError) as exc:
+        print(f"microwalk: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("microwalk: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""One simulated experiment: a robot, a surface and a drive, run and summarised."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from ..core.actuation import tripod
+from ..core.robot import DofSet, RobotParams, RunParams
+from ..core.simulation import Simulation, Trajectory
+from ..core.summary import Summary, summarize
+from ..core.variation import leg_variants
+from ..io.config import RobotConfig, surface
+
+
+@dataclass(frozen=True)
+class Condition:
+    """Actuation and environment of one run; what a row of a sweep or a measurement is."""
+
+    frequency_hz: float
+    amplitude_v: float
+    surface: str = "wood"
+    payload_ratio: float = 1.0
+    offset_v: float = 0.0
+    duty: float = 0.5
+    cof: float | None = None  # override the surface's coefficient of friction
+    cor: float | None = None  # override its coefficient of restitution
+
+    def __post_init__(self) -> None:
+        if not self.frequency_hz > 0:
+            raise ValueError(f"frequency must be > 0 Hz, got {self.frequency_hz}")
+        if self.amplitude_v < 0:
+            raise ValueError(f"amplitude must be >= 0 V, got {self.amplitude_v}")
+        if self.payload_ratio < 1.0:
+            raise ValueError(f"payload_ratio must be >= 1 (total over robot mass), got {self.payload_ratio}")
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """How a condition is simulated."""
+
+    duration_s: float = 3.0
+    transient_s: float = 0.5
+    time_step_s: float | None = None  # None: the robot config's
+    n_modes: int = 2
+    dofs: DofSet = "5dof"
+    ground: bool = True
+
+
+def run_params(cfg: RobotConfig, cond: Condition, num: Numerics) -> RunParams:
+    s = surface(cond.surface)
+    if cond.cof is not None or cond.cor is not None:
+        s = replace(
+            s,
+            coefficient_of_friction=s.coefficient_of_friction if cond.cof is None else cond.cof,
+            coefficient_of_restitution=s.coefficient_of_restitution if cond.cor is None else cond.cor,
+        )
+    return RunParams(
+        surface=s,
+        payload_mass_kg=(cond.payload_ratio - 1.0) * cfg.params.total_mass_kg,
+        dofs=num.dofs,
+        ground=num.ground,
+        n_modes=num.n_modes,
+        time_step_s=num.time_step_s or cfg.time_step_s,
+    )
+
+
+def simulate(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotParams | None = None,
+             sample_rate_hz: float | None = None) -> tuple[Summary, Trajectory]:
+    """Run one condition (on ``robot``, a variant of the config's, if given)."""
+    params = robot or cfg.params
+    sim = Simulation(params, run_params(cfg, cond, num),
+                     tripod(cond.amplitude_v, cond.frequency_hz, params.n_legs, cond.offset_v, cond.duty))
+    traj = sim.run(num.duration_s, sample_rate_hz)
+    return summarize(traj, cond.frequency_hz, num.transient_s), traj
+
+
+def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
+    """Monte Carlo leg variants of a config (``n = 0``: the nominal robot alone)."""
+    if n <= 0:
+        return [cfg.params]
+    v = cfg.variation
+    return leg_variants(cfg.params, n, seed, v.stiffness_rel_std, v.damping_rel_std, v.gain_rel_std)

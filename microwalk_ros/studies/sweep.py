@@ -1,0 +1,149 @@
+"""Parameter sweeps with Monte Carlo leg variation, on all cores (the paper's Figs. 9-13)."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import multiprocessing as mp
+import os
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..io.config import RobotConfig
+from .conditions import Condition, Numerics, simulate, variants
+
+SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor")
+_FIELD = {"frequency": "frequency_hz", "amplitude": "amplitude_v", "offset": "offset_v",
+          "payload_ratio": "payload_ratio", "duty": "duty", "cof": "cof", "cor": "cor"}
+SCALAR_SUMMARIES = ("forward_velocity_mm_s", "vertical_velocity_mm_s", "heading_change_rad",
+                    "airborne_fraction", "body_z_first_peak_hz", "max_penetration_um")
+LEG_SUMMARIES = ("foot_z_amplitude_um", "contact_duty", "impacts_per_cycle")
+
+
+def parse_range(spec: str) -> tuple[str, np.ndarray]:
+    """``name=start:stop:step`` (stop included) or ``name=v1,v2,...`` -> (name, values)."""
+    if "=" not in spec:
+        raise ValueError(f"--vary {spec!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,...; NAME one of {', '.join(SWEEPABLE)}")
+    name, rng = spec.split("=", 1)
+    name = name.strip()
+    if name not in SWEEPABLE:
+        raise ValueError(f"--vary {spec!r}: unknown variable {name!r}; allowed: {', '.join(SWEEPABLE)}")
+    try:
+        if ":" in rng:
+            start, stop, step = (float(p) for p in rng.split(":"))
+            if step <= 0 or stop < start:
+                raise ValueError
+            values = np.arange(start, stop + 0.5 * step, step)
+        else:
+            values = np.array([float(p) for p in rng.split(",")])
+    except ValueError:
+        raise ValueError(f"--vary {spec!r}: range must be START:STOP:STEP with STEP > 0 and STOP >= START, or a comma list") from None
+    return name, values
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    condition: Condition
+    stats: dict[str, tuple[float, float]]  # summary -> (mean, std) over the variants
+
+
+def grid(base: Condition, ranges: list[tuple[str, np.ndarray]]) -> list[Condition]:
+    names = [n for n, _ in ranges]
+    if len(set(names)) != len(names):
+        raise ValueError(f"--vary names a variable twice: {names}")
+    out = []
+    for combo in itertools.product(*[vals for _, vals in ranges]):
+        out.append(replace(base, **{_FIELD[n]: float(v) for n, v in zip(names, combo)}))
+    return out
+
+
+def _one(job):
+    cfg, cond, num, robot = job
+    summary, _ = simulate(cfg, cond, num, robot)
+    return summary.as_dict()
+
+
+def run_sweep(cfg: RobotConfig, conditions: list[Condition], num: Numerics, n_mc: int, seed: int,
+              workers: int | None = None, progress: bool = True) -> list[SweepRow]:
+    """Simulate every condition on every Monte Carlo variant; mean and std per condition.
+
+    The same variants (same seed) are used for every condition, as one set of fabricated
+    robots would be measured under every condition.
+    """
+    robots = variants(cfg, n_mc, seed)
+    jobs = [(cfg, c, num, r) for c in conditions for r in robots]
+    workers = workers or os.cpu_count() or 1
+    results: list[dict] = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc="sweep", unit="run")
+    if workers > 1 and len(jobs) > 1:
+        with mp.get_context("fork").Pool(workers) as pool:
+            for r in pool.imap(_one, jobs, chunksize=1):
+                results.append(r)
+                if bar:
+                    bar.update()
+    else:
+        for job in jobs:
+            results.append(_one(job))
+            if bar:
+                bar.update()
+    if bar:
+        bar.close()
+    rows = []
+    per = len(robots)
+    for i, cond in enumerate(conditions):
+        chunk = results[i * per:(i + 1) * per]
+        stats = {}
+        for key in SCALAR_SUMMARIES:
+            vals = np.array([c[key] for c in chunk], dtype=float)
+            stats[key] = (float(np.nanmean(vals)), float(np.nanstd(vals)))
+        for key in LEG_SUMMARIES:
+            vals = np.array([np.mean(c[key]) for c in chunk], dtype=float)
+            stats[f"mean_{key}"] = (float(np.mean(vals)), float(np.std(vals)))
+        rows.append(SweepRow(cond, stats))
+    return rows
+
+
+def write_csv(rows: list[SweepRow], path: Path) -> None:
+    cond_fields = [f.name for f in fields(Condition)]
+    stat_keys = list(rows[0].stats) if rows else []
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cond_fields + [f"{k}_{s}" for k in stat_keys for s in ("mean", "std")])
+        for row in rows:
+            vals = [getattr(row.condition, f) for f in cond_fields]
+            w.writerow(["" if v is None else v for v in vals] + [x for k in stat_keys for x in row.stats[k]])
+
+
+def plot(rows: list[SweepRow], varied: list[str], path: Path, title: str) -> None:
+    """Forward speed against the first varied variable, one line per value of the second."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x_name = _FIELD[varied[0]]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    groups: dict = {}
+    for row in rows:
+        key = tuple((v, getattr(row.condition, _FIELD[v])) for v in varied[1:])
+        groups.setdefault(key, []).append(row)
+    for key, rs in groups.items():
+        xs = [getattr(r.condition, x_name) for r in rs]
+        m = [r.stats["forward_velocity_mm_s"][0] for r in rs]
+        s = [r.stats["forward_velocity_mm_s"][1] for r in rs]
+        label = ", ".join(f"{k}={v:g}" for k, v in key) or "simulation"
+        ax.errorbar(xs, m, yerr=s, marker="o", ms=3, capsize=3, label=label)
+    ax.axhline(0.0, color="0.7", lw=0.8)
+    ax.set_xlabel(x_name)
+    ax.set_ylabel("average forward velocity (mm/s)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
