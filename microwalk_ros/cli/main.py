@@ -157,7 +157,7 @@ def cmd_simulate(args) -> int:
         from ..io.bag import BagWriter
         from ..ros.messages import SampleConverter, write_trajectory_bag
 
-            sub = traj.decimated(decimate)
+        sub = traj.decimated(decimate)
         conv = SampleConverter(cfg.params.n_legs, float(-cfg.params.foot_position_m[0, 2]), cfg.params.foot_position_m)
         with BagWriter(args.out) as bag:
             counts = write_trajectory_bag(bag, sub, conv)

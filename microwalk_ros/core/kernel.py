@@ -143,8 +143,8 @@ def advance(
     """Advance one robot ``n_steps`` steps; record every ``record_every`` steps.
 
     Returns the number of samples written. ``t_state[0]`` is the simulation time;
-    ``x``, ``v``, ``path``, ``wave_state`` (per leg: voltage now, next switching time;
-    a next time of -inf forces a re-read) and ``contact_state`` are updated in place.
+    ``x``, ``v``, ``path``, ``wave_state`` (per leg: voltage now, next switching time,
+    voltage after it; a next time of -inf forces a re-read) and ``contact_state`` are updated in place.
     """
     dt = scalars[S_DT]
     n_body = a_eff_inv.shape[0]
@@ -194,19 +194,22 @@ def advance(
                 continue
             if not (wave_state[j, 1] > t):  # stale: re-read the waveform at t
                 wave_state[j, 0] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
-                te, _ = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
+                te, after = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
                 wave_state[j, 1] = te
+                wave_state[j, 2] = after
             u_old[j] = wave_state[j, 0]
             while wave_state[j, 1] < t1:
                 te = wave_state[j, 1]
-                te_next, after = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], te)
+                after = wave_state[j, 2]
                 e = n_edge[j]
                 if e < max_edges:
                     edges[j, e] = te
                     edge_du[j, e] = after - wave_state[j, 0]
                     n_edge[j] = e + 1
                 wave_state[j, 0] = after
+                te_next, after_next = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], te)
                 wave_state[j, 1] = te_next
+                wave_state[j, 2] = after_next
         # ---- leg modes, exact over the step for the held force (Eqs. 4-6)
         for c in range(n_cols):
             g = n_body + c

@@ -104,7 +104,7 @@ class Simulation:
             )
         self._waves = pack(list(waves), self.model.n_legs)
         self.waveforms = list(waves)
-        self.wave_state = np.full((self.model.n_legs, 2), -np.inf)
+        self.wave_state = np.full((self.model.n_legs, 3), -np.inf)
 
     def reset(self) -> None:
         """Back to rest at the origin, time zero; the drive is kept."""

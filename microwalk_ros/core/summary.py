@@ -24,7 +24,7 @@ class Summary:
     foot_y_amplitude_um: list[float]
     step_height_um: list[float]
     contact_duty: list[float]
-    impacts_per_cycle: list[float]
+    impacts_per_cycle: list[float]  # footfalls (first impact of a bounce sequence) per drive cycle
     airborne_fraction: float
     body_z_first_peak_hz: float
     body_z_dominant_hz: float
@@ -64,6 +64,20 @@ def spectrum_peaks(t: np.ndarray, signal: np.ndarray, min_hz: float = 5.0, rel_h
     return first, dominant
 
 
+def _stance_onsets(events: np.ndarray, leg: int, min_gap_s: float) -> int:
+    """Impacts of one foot that start a stance: the first of each bounce sequence.
+
+    A foot landing with restitution bounces in a geometric sequence of ever smaller hops;
+    only an impact after at least ``min_gap_s`` without one counts as a new footfall.
+    """
+    if len(events) == 0:
+        return 0
+    t = events[events[:, 1] == leg, 0]
+    if len(t) == 0:
+        return 0
+    return int(1 + np.sum(np.diff(t) > min_gap_s))
+
+
 def summarize(traj: Trajectory, drive_frequency_hz: float, transient_s: float = 0.5) -> Summary:
     """Summarise a trajectory, discarding the first ``transient_s`` seconds."""
     keep = traj.t >= traj.t[0] + min(transient_s, 0.5 * (traj.t[-1] - traj.t[0]))
@@ -75,7 +89,7 @@ def summarize(traj: Trajectory, drive_frequency_hz: float, transient_s: float = 
     events = traj.events[traj.events[:, 0] >= t[0]] if len(traj.events) else traj.events
     cycles = max(duration * drive_frequency_hz, 1e-9)
     n_legs = traj.feet.shape[1]
-    impacts = [float(np.sum(events[:, 1] == j) / cycles) if len(events) else 0.0 for j in range(n_legs)]
+    impacts = [_stance_onsets(events, j, 0.25 / drive_frequency_hz) / cycles for j in range(n_legs)]
     first, dominant = spectrum_peaks(t, traj.body_pose[keep, 1])
     return Summary(
         forward_velocity_mm_s=1e3 * forward_velocity(t, traj.path[keep, kernel.P_ODOM]),

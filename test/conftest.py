@@ -1,0 +1,36 @@
+"""Test environment: DDS stays on this host, every test process has its own domain and log dir."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", str(20 + os.getpid() % 80))
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="microwalk-roslog-"))
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+from microwalk_ros.io.config import load_robot  # noqa: E402
+from microwalk_ros.studies.conditions import Condition, Numerics, simulate  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def proto_80mm():
+    return load_robot("proto_80mm")
+
+
+@pytest.fixture(scope="session")
+def proto_30mm():
+    return load_robot("proto_30mm")
+
+
+def speed(cfg, cond: Condition, num: Numerics | None = None) -> float:
+    """Forward speed (mm/s) of one condition."""
+    summary, _ = simulate(cfg, cond, num or Numerics(duration_s=3.0))
+    return summary.forward_velocity_mm_s

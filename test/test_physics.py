@@ -1,0 +1,156 @@
+"""Physical properties the model must keep beyond the paper's figures."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from microwalk_ros.core import kernel
+from microwalk_ros.core.actuation import SquareWave, tripod
+from microwalk_ros.core.robot import RunParams, Surface
+from microwalk_ros.core.simulation import Simulation
+from microwalk_ros.io.config import load_robot, robot_names, surface
+from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+
+from conftest import speed
+
+WOOD = Surface("wood", 0.59, 0.27)
+
+
+def test_free_leg_resonates_at_sqrt_k_with_configured_damping(proto_80mm):
+    """A held leg rung by an impulse oscillates at the damped natural frequency of Table 3."""
+    sim = Simulation(proto_80mm.params, RunParams(WOOD, dofs="held", ground=False, n_modes=1, time_step_s=5e-6))
+    j = 0
+    sim.v[sim.model.mode_index(j, 1, 0)] = 0.1
+    sim.x[sim.model.mode_index(j, 1, 0)] = 0.0
+    tr = sim.run(0.05, sample_rate_hz=100_000)
+    z = tr.feet[:, j, kernel.F_Z_REL]
+    z = z - z[-1000:].mean()
+    k = proto_80mm.params.first_mode_stiffness_per_mass[j]
+    b = proto_80mm.params.first_mode_damping_per_mass[j]
+    zeta = b / (2 * np.sqrt(k))
+    peaks = [i for i in range(1, len(z) - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1] and z[i] > 1e-7]
+    period = np.mean(np.diff(tr.t[peaks[:4]]))
+    omega_d = 2 * np.pi / period
+    assert np.sqrt(k) * np.sqrt(1 - zeta**2) == pytest.approx(omega_d, rel=0.01)
+    decrement = np.log(z[peaks[0]] / z[peaks[1]])
+    zeta_measured = decrement / np.sqrt(4 * np.pi**2 + decrement**2)
+    assert zeta_measured == pytest.approx(zeta, rel=0.03)
+
+
+def _drop(cfg, height_m, cor=0.59, cof=0.27, duration=0.3, dofs="5dof"):
+    sim = Simulation(cfg.params, RunParams(Surface("s", cor, cof), dofs=dofs, time_step_s=2e-6))
+    vert = int(sim.model.scalars[kernel.S_VERT])
+    sim.x[vert] = height_m
+    return sim, vert
+
+
+def test_dropped_foot_rebounds_with_the_configured_restitution(proto_80mm):
+    for cor in (0.3, 0.59, 0.9):
+        sim, _ = _drop(proto_80mm, 0.2e-3, cor=cor)
+        before, after = None, None
+        while after is None:
+            tr = sim.step(1, 1)
+            if tr.contact[0].any():
+                j = int(np.argmax(tr.contact[0]))
+                before = tr.events[0, 2]
+                after = tr.feet[0, j, kernel.F_VZ_GROUND]
+        assert after / -before == pytest.approx(cor, abs=0.02)
+
+
+def test_friction_impulse_follows_eq8(proto_80mm):
+    """One foot of a held leg (equal effective masses in y and z) hits the ground sliding."""
+    for cof, vy in ((0.27, 0.05), (0.27, 0.002), (0.1, -0.05)):
+        sim = Simulation(proto_80mm.params, RunParams(Surface("s", 0.5, cof), dofs="held", time_step_s=1e-6))
+        m = sim.model
+        j = 0
+        vz = -0.1
+        for i in range(m.n_modes):  # all velocity in the first mode, foot at the ground
+            sim.v[m.mode_index(j, 1, i)] = vz if i == 0 else 0.0
+            sim.v[m.mode_index(j, 0, i)] = vy if i == 0 else 0.0
+        sim.x[m.mode_index(j, 1, 0)] = 1e-9 - m.clearance[j]
+        tr = sim.step(1, 1)
+        e = tr.events[tr.events[:, 1] == j][0]
+        vz_after = tr.feet[0, j, kernel.F_VZ_GROUND]
+        vy_after = tr.feet[0, j, kernel.F_VY_GROUND]
+        vz0, vy0 = e[2], vy  # velocities at impact (gravity over one step is negligible)
+        expected = max(0.0, vy0 - cof * (vz_after - vz0)) if vy0 > 0 else min(0.0, vy0 + cof * (vz_after - vz0))
+        assert vy_after == pytest.approx(expected, abs=2e-4)
+
+
+def test_zero_friction_conserves_forward_momentum_and_cannot_walk(proto_80mm):
+    sim = Simulation(proto_80mm.params, RunParams(Surface("ice", 0.59, 0.0)), tripod(30, 120))
+    fwd = int(sim.model.scalars[kernel.S_FWD])
+    p0 = sim.model.mass_matrix[fwd] @ sim.v
+    tr = sim.run(2.0)
+    p1 = sim.model.mass_matrix[fwd] @ sim.v
+    assert abs(p1 - p0) < 1e-12
+    walking = speed(proto_80mm, Condition(120, 30))
+    frictionless = speed(proto_80mm, Condition(120, 30, cof=0.0))
+    assert abs(frictionless) < 0.01 * abs(walking)
+    assert np.all(np.isfinite(tr.body_pose))
+
+
+def test_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm):
+    sim, _ = _drop(proto_80mm, 0.3e-3, duration=1.0)
+    energies = [sim.energy_j()]
+    for _ in range(500):
+        sim.step(500)
+        energies.append(sim.energy_j())
+    e = np.array(energies)
+    scale = e[0] - e[-1]
+    assert np.all(np.diff(e) <= 1e-6 * scale)
+    kinetic = 0.5 * sim.v @ sim.model.mass_matrix @ sim.v
+    assert kinetic < 1e-6 * scale
+
+
+@pytest.mark.parametrize("name", robot_names())
+def test_ten_seconds_without_nan_or_penetration(name):
+    cfg = load_robot(name)
+    cond = Condition(cfg.nominal_frequency_hz, cfg.nominal_amplitude_v)
+    duration = 10.0 if name != "mm_scale" else 2.0
+    summary, tr = simulate(cfg, cond, Numerics(duration_s=duration))
+    slop = 0.2
+    assert np.all(np.isfinite(tr.body_pose)) and np.all(np.isfinite(tr.feet))
+    assert summary.max_penetration_um <= slop + 0.05
+
+
+@pytest.mark.parametrize("robot,cond,dt", [
+    ("proto_80mm", Condition(130, 30), 10e-6),
+    ("proto_30mm", Condition(1400, 15), 2e-6),
+])
+def test_speed_converges_in_the_time_step(robot, cond, dt):
+    cfg = load_robot(robot)
+    v1 = speed(cfg, cond, Numerics(duration_s=3.0, time_step_s=dt))
+    v2 = speed(cfg, cond, Numerics(duration_s=3.0, time_step_s=dt / 2))
+    assert v1 == pytest.approx(v2, rel=0.02)
+
+
+def test_same_seed_same_result(proto_80mm):
+    from microwalk_ros.studies.conditions import variants
+
+    a = variants(proto_80mm, 3, seed=7)
+    b = variants(proto_80mm, 3, seed=7)
+    c = variants(proto_80mm, 3, seed=8)
+    assert all(np.array_equal(x.first_mode_stiffness_per_mass, y.first_mode_stiffness_per_mass) for x, y in zip(a, b))
+    assert not np.array_equal(a[0].first_mode_stiffness_per_mass, c[0].first_mode_stiffness_per_mass)
+    num = Numerics(duration_s=1.0)
+    s1, _ = simulate(proto_80mm, Condition(130, 30), num, a[0])
+    s2, _ = simulate(proto_80mm, Condition(130, 30), num, b[0])
+    assert s1.forward_velocity_mm_s == s2.forward_velocity_mm_s
+
+
+def test_square_wave_edges_take_effect_at_their_exact_time(proto_80mm):
+    """Edges a fraction of a step apart give the response a 50x finer step gives (not rounded)."""
+    shift = 0.25 * 20e-6 * 130  # a quarter of a 20 us step, as a fraction of the period
+
+    def foot_z(dt, phase):
+        run = RunParams(WOOD, dofs="held", ground=False, time_step_s=dt)
+        sim = Simulation(proto_80mm.params, run, [SquareWave(30, 130, phase=phase)] * 6)
+        tr = sim.run(0.02, sample_rate_hz=50_000)
+        return tr.feet[:, 0, kernel.F_Z_REL]
+
+    coarse, fine = foot_z(20e-6, shift), foot_z(0.4e-6, shift)
+    effect = np.max(np.abs(fine - foot_z(0.4e-6, 0.0)))
+    assert effect > 1e-7
+    assert np.max(np.abs(coarse - fine)) < 0.01 * effect
