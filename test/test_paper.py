@@ -5,11 +5,10 @@ a figure, the test stays and is marked xfail with the reason: that gap is inform
 (the sim-to-real diagnosis uses it), not something to tune away.
 """
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import yaml
+from conftest import REPO, speed
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import SquareWave
@@ -17,8 +16,6 @@ from microwalk_ros.core.robot import RunParams
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import surface
 from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
-
-from conftest import REPO, speed
 
 FACTS = yaml.safe_load((REPO / "data" / "paper_facts.yaml").read_text())
 RESULTS = {r["id"]: r for r in FACTS["results"]}
@@ -32,8 +29,9 @@ def test_free_vertical_amplitude_80mm_at_60v_near_resonance(proto_80mm):
         f = np.sqrt(proto_80mm.params.first_mode_stiffness_per_mass[j]) / (2 * np.pi)
         best = 0.0
         for ff in np.linspace(0.8 * f, 1.1 * f, 13):
-            sim = Simulation(proto_80mm.params, RunParams(surface("wood"), dofs="held", ground=False),
-                             [SquareWave(30, ff)] * 6)
+            sim = Simulation(
+                proto_80mm.params, RunParams(surface("wood"), dofs="held", ground=False), [SquareWave(30, ff)] * 6
+            )
             tr = sim.run(0.15, sample_rate_hz=20_000)
             z = tr.feet[tr.t > 0.1, j, kernel.F_Z_REL]
             best = max(best, 0.5 * (z.max() - z.min()) * 1e6)
@@ -42,7 +40,9 @@ def test_free_vertical_amplitude_80mm_at_60v_near_resonance(proto_80mm):
 
 
 def test_vertical_over_forward_ratio_is_ten(proto_80mm):
-    sim = Simulation(proto_80mm.params, RunParams(surface("wood"), dofs="held", ground=False), [SquareWave(30, 138)] * 6)
+    sim = Simulation(
+        proto_80mm.params, RunParams(surface("wood"), dofs="held", ground=False), [SquareWave(30, 138)] * 6
+    )
     tr = sim.run(0.15, sample_rate_hz=20_000)
     keep = tr.t > 0.1
     z = np.ptp(tr.feet[keep, 0, kernel.F_Z_REL])
@@ -50,9 +50,12 @@ def test_vertical_over_forward_ratio_is_ten(proto_80mm):
     assert z / y == pytest.approx(RESULTS["yz_motion_ratio_80mm"]["z_over_y"], rel=0.05)
 
 
-@pytest.mark.xfail(reason="30 mm actuator gain is derived by L^2/t^2 scaling from the 80 mm calibration (the paper "
-                          "states no 30 mm leg amplitude); with it the body flies most of the time and walks ~15 mm/s, "
-                          "about 4x the measured 2.2-4.1 mm/s", strict=True)
+@pytest.mark.xfail(
+    reason="30 mm actuator gain is derived by L^2/t^2 scaling from the 80 mm calibration (the paper "
+    "states no 30 mm leg amplitude); with it the body flies most of the time and walks ~15 mm/s, "
+    "about 4x the measured 2.2-4.1 mm/s",
+    strict=True,
+)
 def test_speed_30mm_15v(proto_30mm):
     lo, hi = RESULTS["speed_30mm_15v"]["measured_range_mm_s"]
     assert lo <= speed(proto_30mm, Condition(1400, 15)) <= hi
@@ -64,8 +67,11 @@ def test_speed_30mm_60v(proto_30mm):
     assert lo <= speed(proto_30mm, Condition(1400, 60)) <= hi
 
 
-@pytest.mark.xfail(reason="with the Table 3 legs, beam-theory effective masses and the gain calibrated to 166 um, "
-                          "the 80 mm robot walks 1.2-1.9 mm/s at 110-140 Hz, below the measured ~3 mm/s (2-4.5)", strict=True)
+@pytest.mark.xfail(
+    reason="with the Table 3 legs, beam-theory effective masses and the gain calibrated to 166 um, "
+    "the 80 mm robot walks 1.2-1.9 mm/s at 110-140 Hz, below the measured ~3 mm/s (2-4.5)",
+    strict=True,
+)
 def test_speed_80mm_wood_30v_near_resonance(proto_80mm):
     for f in (110, 120, 130, 140):
         assert 2.0 <= speed(proto_80mm, Condition(f, 30)) <= 4.5
@@ -85,8 +91,11 @@ def test_30mm_body_stays_airborne_for_several_leg_cycles(proto_30mm):
     assert summary.airborne_fraction > 0.5
 
 
-@pytest.mark.xfail(reason="the derived 30 mm gain throws the body too high: its first body-z spectral peak is "
-                          "below 50 Hz (long flights), not in the measured 50-100 Hz band", strict=True)
+@pytest.mark.xfail(
+    reason="the derived 30 mm gain throws the body too high: its first body-z spectral peak is "
+    "below 50 Hz (long flights), not in the measured 50-100 Hz band",
+    strict=True,
+)
 def test_30mm_body_z_first_fft_peak_in_50_100_hz(proto_30mm):
     lo, hi = RESULTS["body_bounce_30mm"]["first_fft_peak_hz_range"]
     summary, _ = simulate(proto_30mm, Condition(1400, 15), Numerics(duration_s=4.0))
@@ -101,9 +110,12 @@ def test_80mm_foot_impact_every_actuation_cycle(proto_80mm):
         assert summary.impacts_per_cycle[i] == pytest.approx(1.0, abs=0.1)
 
 
-@pytest.mark.xfail(reason="in this model low friction lets stance feet slip in the phase that would drag the body "
-                          "back, so speed rises as CoF falls to 0.05 (3.5 vs 1.7 mm/s); the paper's Fig. 13 shows a "
-                          "drop below 0.1. Only at CoF = 0 does speed vanish (momentum)", strict=True)
+@pytest.mark.xfail(
+    reason="in this model low friction lets stance feet slip in the phase that would drag the body "
+    "back, so speed rises as CoF falls to 0.05 (3.5 vs 1.7 mm/s); the paper's Fig. 13 shows a "
+    "drop below 0.1. Only at CoF = 0 does speed vanish (momentum)",
+    strict=True,
+)
 def test_friction_below_0p1_cuts_speed_by_more_than_half(proto_80mm):
     nominal = speed(proto_80mm, Condition(120, 30, cof=0.3))
     assert speed(proto_80mm, Condition(120, 30, cof=0.05)) < 0.5 * nominal
@@ -114,8 +126,11 @@ def test_friction_above_0p3_has_little_influence(proto_80mm):
     assert max(v) - min(v) < 0.15 * np.mean(v)
 
 
-@pytest.mark.xfail(reason="the model's speed is nearly flat in CoR (1.73, 1.75, 1.76, 1.67 mm/s at 0.2-0.9): "
-                          "feet come to rest by repeated bounces within each stance whatever CoR", strict=True)
+@pytest.mark.xfail(
+    reason="the model's speed is nearly flat in CoR (1.73, 1.75, 1.76, 1.67 mm/s at 0.2-0.9): "
+    "feet come to rest by repeated bounces within each stance whatever CoR",
+    strict=True,
+)
 def test_lower_restitution_gives_higher_speed(proto_80mm):
     v = [speed(proto_80mm, Condition(120, 30, cor=c)) for c in (0.2, 0.5, 0.9)]
     assert v[0] > v[1] > v[2]
@@ -123,11 +138,16 @@ def test_lower_restitution_gives_higher_speed(proto_80mm):
 
 def _voltage_trend(cfg, n_modes):
     volts = np.arange(15, 46, 5)
-    return volts, np.array([speed(cfg, Condition(140, v, surface="metal"), Numerics(duration_s=3.0, n_modes=n_modes)) for v in volts])
+    return volts, np.array(
+        [speed(cfg, Condition(140, v, surface="metal"), Numerics(duration_s=3.0, n_modes=n_modes)) for v in volts]
+    )
 
 
-@pytest.mark.xfail(reason="the model's speed rises monotonically with voltage at 140 Hz on metal (0.02 to 6.7 mm/s "
-                          "over 15-45 V) with one or two modes; no local maximum appears", strict=True)
+@pytest.mark.xfail(
+    reason="the model's speed rises monotonically with voltage at 140 Hz on metal (0.02 to 6.7 mm/s "
+    "over 15-45 V) with one or two modes; no local maximum appears",
+    strict=True,
+)
 def test_two_mode_model_has_a_local_speed_maximum_in_voltage(proto_80mm):
     _, v = _voltage_trend(proto_80mm, 2)
     inner = [i for i in range(1, len(v) - 1) if v[i] > v[i - 1] and v[i] > v[i + 1]]
@@ -141,16 +161,23 @@ def test_payload_twice_own_mass_still_walks_forward_slower(proto_80mm):
     assert v2 > 0.0
 
 
-@pytest.mark.xfail(reason="static sag of the legs at mass ratio 2 (~190 um with the beam-theory stiffness m_eff k) "
-                          "exceeds the 166 um free amplitude, so feet stay in contact and speed falls to ~2 % of "
-                          "unloaded; the paper's robot keeps a useful speed", strict=True)
+@pytest.mark.xfail(
+    reason="static sag of the legs at mass ratio 2 (~190 um with the beam-theory stiffness m_eff k) "
+    "exceeds the 166 um free amplitude, so feet stay in contact and speed falls to ~2 % of "
+    "unloaded; the paper's robot keeps a useful speed",
+    strict=True,
+)
 def test_payload_twice_own_mass_keeps_a_useful_speed(proto_80mm):
     assert speed(proto_80mm, Condition(130, 30, payload_ratio=2.0)) > 0.25 * speed(proto_80mm, Condition(130, 30))
 
 
+@pytest.mark.xfail(
+    reason="in this model the robot on four loaded feet walks faster than on six (1.5 vs 1.2 mm/s unloaded): "
+    "the two middle feet in stance add friction against the tripod's forward stroke; Fig. 11 has six above four",
+    strict=True,
+)
 def test_four_and_six_loaded_feet_bracket(proto_80mm):
     """Fig. 11: the 6-feet simulation lies above the 4-feet one (clearances of legs 2, 5)."""
-    from dataclasses import replace
 
     six = replace(proto_80mm, params=replace(proto_80mm.params, foot_clearance_m=np.zeros(6)))
     four = proto_80mm
@@ -164,19 +191,27 @@ def test_uneven_loading_only_four_feet_carry_unloaded(proto_80mm):
     from microwalk_ros.core.robot import RunParams
 
     for ratio, carrying in ((1.0, 4), (2.0, 6)):
-        run = RunParams(surface("wood"), payload_mass_kg=(ratio - 1) * proto_80mm.params.total_mass_kg)
+        payload = (ratio - 1) * proto_80mm.params.total_mass_kg
+        run = RunParams(surface("wood"), payload_mass_kg=payload, time_step_s=proto_80mm.time_step_s)
         sim = Simulation(proto_80mm.params, run)
         tr = sim.run(0.5, sample_rate_hz=2000)
         assert int(tr.contact[-100:].any(axis=0).sum()) == carrying
 
 
+@pytest.mark.xfail(
+    reason="no reverse walking found over 60-1200 Hz, 15-45 V, duty 0.2-0.8 and +-20 V offsets (bench scan): with "
+    "one forward/vertical ratio shared by both modes the foot moves on a line, and the stance always pushes rearward",
+    strict=True,
+)
 def test_reverse_walking_exists(proto_80mm):
-    speeds = [speed(proto_80mm, Condition(f, 30)) for f in (200, 300, 400, 600)]
-    assert min(speeds) < 0
+    speeds = [speed(proto_80mm, Condition(f, a), Numerics(duration_s=2.0)) for f in (250, 1000) for a in (15, 45)]
+    assert min(speeds) < -0.05
 
 
 def test_leg_variation_changes_mean_speed_by_less_than_ten_percent(proto_80mm):
     nominal = speed(proto_80mm, Condition(130, 30))
-    mc = [simulate(proto_80mm, Condition(130, 30), Numerics(duration_s=3.0), r)[0].forward_velocity_mm_s
-          for r in variants(proto_80mm, 10, seed=1)]
+    mc = [
+        simulate(proto_80mm, Condition(130, 30), Numerics(duration_s=3.0), r)[0].forward_velocity_mm_s
+        for r in variants(proto_80mm, 10, seed=1)
+    ]
     assert abs(np.mean(mc) - nominal) < 0.10 * abs(nominal)

@@ -1,18 +1,15 @@
 """Physical properties the model must keep beyond the paper's figures."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
+from conftest import speed
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import SquareWave, tripod
 from microwalk_ros.core.robot import RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
-from microwalk_ros.io.config import load_robot, robot_names, surface
+from microwalk_ros.io.config import load_robot, robot_names
 from microwalk_ros.studies.conditions import Condition, Numerics, simulate
-
-from conftest import speed
 
 WOOD = Surface("wood", 0.59, 0.27)
 
@@ -115,14 +112,18 @@ def test_ten_seconds_without_nan_or_penetration(name):
     assert summary.max_penetration_um <= slop + 0.05
 
 
-@pytest.mark.parametrize("robot,cond,dt", [
-    ("proto_80mm", Condition(130, 30), 10e-6),
-    ("proto_30mm", Condition(1400, 15), 2e-6),
-])
+@pytest.mark.parametrize(
+    "robot,cond,dt", [("proto_80mm", Condition(130, 30), 40e-6), ("proto_30mm", Condition(1400, 15), 5e-6)]
+)
 def test_speed_converges_in_the_time_step(robot, cond, dt):
+    """Halving the time step changes the speed by less than 2 %.
+
+    The 30 mm robot's flight is chaotic, so a 10 s mean speed carries about 1 % of
+    sampling noise; its config step (10 us) is checked against 1 us by bench/convergence.py.
+    """
     cfg = load_robot(robot)
-    v1 = speed(cfg, cond, Numerics(duration_s=3.0, time_step_s=dt))
-    v2 = speed(cfg, cond, Numerics(duration_s=3.0, time_step_s=dt / 2))
+    v1 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt))
+    v2 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt / 2))
     assert v1 == pytest.approx(v2, rel=0.02)
 
 
@@ -132,7 +133,8 @@ def test_same_seed_same_result(proto_80mm):
     a = variants(proto_80mm, 3, seed=7)
     b = variants(proto_80mm, 3, seed=7)
     c = variants(proto_80mm, 3, seed=8)
-    assert all(np.array_equal(x.first_mode_stiffness_per_mass, y.first_mode_stiffness_per_mass) for x, y in zip(a, b))
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.first_mode_stiffness_per_mass, y.first_mode_stiffness_per_mass)
     assert not np.array_equal(a[0].first_mode_stiffness_per_mass, c[0].first_mode_stiffness_per_mass)
     num = Numerics(duration_s=1.0)
     s1, _ = simulate(proto_80mm, Condition(130, 30), num, a[0])

@@ -26,9 +26,9 @@ legs:
     source: "Table 3"
   higher_modes: {value: beam_theory, source: "assumed: the paper uses two modes but does not state the second; its frequency follows Euler-Bernoulli ratios of the leg with its foot, its damping ratio equals the first mode's"}
   foot_clearance:
-    value: [0, 60, 0, 0, 60, 0]
+    value: [0, 150, 0, 0, 150, 0]
     unit: um
-    source: "derived: the paper measured that only four feet carry the unloaded robot (Fig. 11 text); the middle feet (legs 2, 5) sit above the others by more than the static sag difference of the unloaded robot and less than that at mass ratio 2 (checked by test_uneven_loading)"
+    source: "derived: the paper measured that only four feet carry the unloaded robot and more join under payload (Fig. 11 text). The middle feet (legs 2, 5) sit 150 um above the others: midway between the four-feet static sag of the unloaded robot (100 um, with the middle leg's own hang) and at mass ratio 2 (205 um), from this model's statics (test_uneven_loading_only_four_feet_carry_unloaded)"
 actuator:
   calibration:
     free_vertical_amplitude: {value: 166, unit: um, source: "'the 80 mm prototype with 60 V input has a vertical deflection of about 166 um near resonance' (60 V peak-to-peak = 30 V amplitude square wave; read as the zero-to-peak amplitude of a held leg)"}
@@ -43,4 +43,4 @@ variation:
 nominal_drive:
   frequency:   {value: 130, unit: Hz, source: "Robot Velocity: 110-140 Hz studied; 130 Hz in Fig. 11"}
   amplitude:   {value: 30, unit: V, source: "Detailed Prototype Design"}
-time_step:     {value: 10, unit: us, source: "derived: converged within 2 % of a 1 us run (bench/convergence.py)"}
+time_step:     {value: 40, unit: us, source: "derived: forward speed within 1.2 % of a 1 us run in four conditions (python bench/convergence.py)"}

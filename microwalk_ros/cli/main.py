@@ -34,6 +34,7 @@ def _positive(name: str):
         if not value > 0 or value != value or value == float("inf"):
             raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text}")
         return value
+
     return conv
 
 
@@ -46,31 +47,47 @@ def _nonnegative(name: str):
         if not value >= 0 or value == float("inf"):
             raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text}")
         return value
+
     return conv
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
     p.add_argument("--surface", default="wood", help=SURFACE_HELP)
-    p.add_argument("--payload-ratio", type=_positive("--payload-ratio"), default=1.0,
-                   help="total mass over robot mass (>= 1)")
+    p.add_argument(
+        "--payload-ratio", type=_positive("--payload-ratio"), default=1.0, help="total mass over robot mass (>= 1)"
+    )
     p.add_argument("--offset", type=float, default=0.0, help="square-wave offset (V)")
     p.add_argument("--duty", type=_positive("--duty"), default=0.5, help="square-wave duty in (0, 1)")
     p.add_argument("--duration", type=_positive("--duration"), default=5.0, help="simulated seconds (> 0)")
-    p.add_argument("--transient", type=_nonnegative("--transient"), default=0.5, help="seconds discarded by the summary")
+    p.add_argument(
+        "--transient", type=_nonnegative("--transient"), default=0.5, help="seconds discarded by the summary"
+    )
     p.add_argument("--dt", type=_positive("--dt"), default=None, help="time step (s); default: the robot config's")
     p.add_argument("--modes", type=int, default=2, help="vibration modes per leg (>= 1)")
     p.add_argument("--dofs", choices=("5dof", "3dof", "held"), default="5dof", help="body degrees of freedom")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="microwalk", description="Legged piezoelectric microrobot simulator (Qu, Teeple & Oldham model).")
+    parser = _Parser(
+        prog="microwalk", description="Legged piezoelectric microrobot simulator (Qu, Teeple & Oldham model)."
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     sim = sub.add_parser("simulate", help="run one condition and print its summary")
     _add_run_options(sim)
-    sim.add_argument("--frequency", type=_positive("--frequency"), default=None, help="drive frequency (Hz); default: the robot's nominal")
-    sim.add_argument("--amplitude", type=_nonnegative("--amplitude"), default=None, help="square-wave amplitude (V); default: nominal")
+    sim.add_argument(
+        "--frequency",
+        type=_positive("--frequency"),
+        default=None,
+        help="drive frequency (Hz); default: the robot's nominal",
+    )
+    sim.add_argument(
+        "--amplitude",
+        type=_nonnegative("--amplitude"),
+        default=None,
+        help="square-wave amplitude (V); default: nominal",
+    )
     sim.add_argument("--seed", type=int, default=None, help="draw one Monte Carlo leg variant with this seed")
     sim.add_argument("--out", type=Path, default=None, help="write the run as a rosbag2 MCAP bag directory")
     sim.add_argument("--sample-rate", type=_positive("--sample-rate"), default=1000.0, help="bag sample rate (Hz)")
@@ -80,8 +97,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(sw)
     sw.add_argument("--frequency", type=_positive("--frequency"), default=None)
     sw.add_argument("--amplitude", type=_nonnegative("--amplitude"), default=None)
-    sw.add_argument("--vary", action="append", default=[], required=True,
-                    help="NAME=START:STOP:STEP or NAME=V1,V2 (frequency, amplitude, payload_ratio, offset, duty, cof, cor)")
+    sw.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        required=True,
+        help="NAME=START:STOP:STEP or NAME=V1,V2 (frequency, amplitude, payload_ratio, offset, duty, cof, cor)",
+    )
     sw.add_argument("--mc", type=int, default=10, help="Monte Carlo leg variants per condition (0: nominal only)")
     sw.add_argument("--seed", type=int, default=0)
     sw.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
@@ -120,8 +142,10 @@ def _condition(args, cfg):
     amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
     dt = args.dt or cfg.time_step_s
     if freq * dt * 20 > 1.0 + 1e-9:
-        raise CliError(f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
-                       f"allowed up to {1 / (20 * dt):g} Hz (20 steps per period); lower --dt")
+        raise CliError(
+            f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
+            f"allowed up to {1 / (20 * dt):g} Hz (20 steps per period); lower --dt"
+        )
     cond = Condition(freq, amp, args.surface, args.payload_ratio, args.offset, args.duty)
     num = Numerics(args.duration, args.transient, dt, args.modes, args.dofs, True)
     return cond, num
@@ -133,17 +157,24 @@ def cmd_simulate(args) -> int:
     cfg = _load(args)
     cond, num = _condition(args, cfg)
     robot = variants(cfg, 1, args.seed)[0] if args.seed is not None else None
-    # sample at the bag rate times k, k chosen so the summary sees >= 20 samples per period
-    decimate = max(1, math.ceil(20 * cond.frequency_hz / args.sample_rate))
+    # Record every `every` steps; the bag takes every `decimate`-th sample, so that the bag
+    # rate sits exactly on the time-step grid and the summary sees >= 20 samples a period.
+    bag_every = max(1, round(1.0 / (args.sample_rate * num.time_step_s)))
+    need = math.ceil(20 * cond.frequency_hz * bag_every * num.time_step_s)
+    decimate = next((d for d in range(max(1, need), bag_every + 1) if bag_every % d == 0), bag_every)
+    every = bag_every // decimate
     t0 = time.perf_counter()
-    summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=decimate * args.sample_rate)
+    summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=1.0 / (every * num.time_step_s))
     wall = time.perf_counter() - t0
     if args.json:
         print(json.dumps(summary.as_dict() | {"wall_s": wall}, indent=2))
     else:
         s = summary
-        print(f"robot {cfg.params.name}  {cond.frequency_hz:g} Hz  {cond.amplitude_v:g} V  {cond.surface}  "
-              f"payload x{cond.payload_ratio:g}  {num.duration_s:g} s ({num.dofs}, {num.n_modes} modes, dt {num.time_step_s:g} s)")
+        print(
+            f"robot {cfg.params.name}  {cond.frequency_hz:g} Hz  {cond.amplitude_v:g} V  {cond.surface}  "
+            f"payload x{cond.payload_ratio:g}  {num.duration_s:g} s "
+            f"({num.dofs}, {num.n_modes} modes, dt {num.time_step_s:g} s)"
+        )
         print(f"forward velocity    {s.forward_velocity_mm_s:8.3f} mm/s")
         print(f"heading change      {s.heading_change_rad:8.4f} rad")
         print(f"foot z amplitude    {' '.join(f'{a:6.1f}' for a in s.foot_z_amplitude_um)} um")
@@ -178,8 +209,10 @@ def cmd_sweep(args) -> int:
     conds = grid(base, ranges)
     for c in conds:
         if c.frequency_hz * num.time_step_s * 20 > 1.0 + 1e-9:
-            raise CliError(f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
-                           f"{num.time_step_s:g} s: allowed up to {1 / (20 * num.time_step_s):g} Hz")
+            raise CliError(
+                f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
+                f"{num.time_step_s:g} s: allowed up to {1 / (20 * num.time_step_s):g} Hz"
+            )
     args.out.mkdir(parents=True, exist_ok=True)
     rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True)
     write_csv(rows, args.out / "sweep.csv")

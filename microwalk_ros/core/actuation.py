@@ -96,7 +96,9 @@ def tripod_phases(n_legs: int) -> np.ndarray:
     return np.array([0.0 if j % 2 == 0 else 0.5 for j in range(n_legs)])
 
 
-def tripod(amplitude_v: float, frequency_hz: float, n_legs: int = 6, offset_v: float = 0.0, duty: float = 0.5) -> list[Waveform]:
+def tripod(
+    amplitude_v: float, frequency_hz: float, n_legs: int = 6, offset_v: float = 0.0, duty: float = 0.5
+) -> list[Waveform]:
     """The paper's tripod square-wave drive: legs 1, 3, 5 against 2, 4, 6."""
     return [SquareWave(amplitude_v, frequency_hz, offset_v, duty, float(p)) for p in tripod_phases(n_legs)]
 

@@ -33,7 +33,9 @@ def free_foot_amplitude(
     b = np.asarray(damping_per_mass)[:, None]
     g = np.asarray(modal_gain)[:, None]
     h = (g / (k - (n * omega) ** 2 + 1j * b * n * omega)).sum(axis=0)  # foot per volt, per harmonic
-    z = np.real((cn * h)[:, None] * np.exp(1j * (n * omega)[:, None] * (t[None, :] - duty / frequency_hz / 2))).sum(axis=0)
+    z = np.real((cn * h)[:, None] * np.exp(1j * (n * omega)[:, None] * (t[None, :] - duty / frequency_hz / 2))).sum(
+        axis=0
+    )
     return 0.5 * float(z.max() - z.min())
 
 
@@ -43,7 +45,9 @@ def resonant_amplitude(
     """Largest free amplitude over drive frequency near the first mode, and that frequency."""
     f1 = np.sqrt(stiffness_per_mass[0]) / (2 * np.pi)
     freqs = np.linspace(0.6 * f1, 1.4 * f1, 161)
-    amps = np.array([free_foot_amplitude(stiffness_per_mass, damping_per_mass, modal_gain, f, amplitude_v) for f in freqs])
+    amps = np.array(
+        [free_foot_amplitude(stiffness_per_mass, damping_per_mass, modal_gain, f, amplitude_v) for f in freqs]
+    )
     i = int(np.argmax(amps))
     return float(amps[i]), float(freqs[i])
 
@@ -62,6 +66,6 @@ def gain_for_free_amplitude(
     """
     unit = [
         resonant_amplitude(k, b, relative_modal_gain, amplitude_v)[0]
-        for k, b in zip(np.atleast_2d(stiffness_per_mass), np.atleast_2d(damping_per_mass))
+        for k, b in zip(np.atleast_2d(stiffness_per_mass), np.atleast_2d(damping_per_mass), strict=True)
     ]
     return target_amplitude_m / float(np.mean(unit))

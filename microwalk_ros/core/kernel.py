@@ -55,8 +55,8 @@ N_FOOT_REC = 7
 # Path state: world x, world y, heading, forward odometry
 P_X, P_Y, P_HEADING, P_ODOM = 0, 1, 2, 3
 
-PGS_ITERATIONS = 4
-PGS_TOLERANCE = 1e-9  # m/s
+PGS_ITERATIONS = 30
+PGS_TOLERANCE = 1e-7  # m/s
 
 
 @nb.njit(cache=True)
@@ -108,7 +108,7 @@ def next_switch(kind: int, par: np.ndarray, table_t: np.ndarray, table_v: np.nda
     return math.inf, math.nan
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance):
     """Height above ground, relative and absolute velocities of foot j (Eqs. 13-16)."""
     h = clearance[j]
@@ -132,19 +132,376 @@ def _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance):
     return h + zr, yr, zr, vyr, vzr, vy_b + vyr, vz_b + vzr
 
 
+@nb.njit(cache=True, inline="always")
+def n_modes_of(mode_leg, n_legs):
+    """Modes per leg and axis: columns are grouped (leg, axis) with the modes innermost."""
+    return mode_leg.shape[0] // (2 * n_legs)
+
+
+@nb.njit(cache=True, fastmath=True)
+def _solve_small(a, b, out):
+    """Solve ``a out = b`` in place for a small symmetric positive definite ``a`` (Cholesky)."""
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = math.sqrt(s) if i == j else s / a[j, j]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= a[i, k] * out[k]
+        out[i] = s / a[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= a[k, i] * out[k]
+        out[i] = s / a[i, i]
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _free_motion(
+    tau,
+    full_step,
+    t,
+    x,
+    v,
+    mode_par,
+    mode_leg,
+    mode_jac,
+    a_eff_inv,
+    body_mass,
+    qb_grav,
+    scalars,
+    wave_kind,
+    wave_par,
+    table_t,
+    table_v,
+    table_n,
+    wave_state,
+    u_old,
+    n_edge,
+    edges,
+    edge_du,
+    xs,
+    vs,
+    rhs,
+    acc,
+):
+    """Motion without contact over ``tau`` seconds from ``t`` (Eqs. 4-6 and 9-12).
+
+    ``full_step``: ``tau`` is the configured time step, whose propagators and body matrix
+    are cached in ``mode_par`` and ``a_eff_inv``; otherwise they are computed for ``tau``.
+    """
+    n_body = a_eff_inv.shape[0]
+    n_cols = mode_par.shape[0]
+    n_legs = wave_kind.shape[0]
+    max_edges = edges.shape[1]
+    vert = int(scalars[S_VERT])
+    drag = scalars[S_DRAG]
+    t1 = t + tau
+    # actuation: held value over the interval, plus the switching edges inside it
+    for j in range(n_legs):
+        n_edge[j] = 0
+        if wave_kind[j] == WAVE_SINE:  # smooth waveform: midpoint hold, O(tau^2)
+            u_old[j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t + 0.5 * tau)
+            continue
+        if not (wave_state[j, 1] > t):  # stale: re-read the waveform at t
+            wave_state[j, 0] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
+            te, after = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
+            wave_state[j, 1] = te
+            wave_state[j, 2] = after
+        u_old[j] = wave_state[j, 0]
+        while wave_state[j, 1] < t1:
+            te = wave_state[j, 1]
+            after = wave_state[j, 2]
+            e = n_edge[j]
+            if e < max_edges:
+                edges[j, e] = te
+                edge_du[j, e] = after - wave_state[j, 0]
+                n_edge[j] = e + 1
+            wave_state[j, 0] = after
+            te_next, after_next = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], te)
+            wave_state[j, 1] = te_next
+            wave_state[j, 2] = after_next
+    # leg modes, exact over the interval for the held force (Eqs. 4-6)
+    for c in range(n_cols):
+        g = n_body + c
+        j = mode_leg[c]
+        gain = mode_par[c, MP_GAIN]
+        f = gain * u_old[j] + mode_par[c, MP_GRAV]
+        if full_step:
+            p11 = mode_par[c, MP_PHI11]
+            p12 = mode_par[c, MP_PHI12]
+            p21 = mode_par[c, MP_PHI21]
+            p22 = mode_par[c, MP_PHI22]
+            g1 = mode_par[c, MP_G1]
+            g2 = mode_par[c, MP_G2]
+        else:
+            p11, p12, p21, p22, g1, g2 = propagator(mode_par[c, MP_K], mode_par[c, MP_B], tau)
+        q = x[g]
+        qd = v[g]
+        xs[c] = p11 * q + p12 * qd + g1 * f
+        vs[c] = p21 * q + p22 * qd + g2 * f
+        for e in range(n_edge[j]):
+            _, _, _, _, e1, e2 = propagator(mode_par[c, MP_K], mode_par[c, MP_B], t1 - edges[j, e])
+            xs[c] += e1 * gain * edge_du[j, e]
+            vs[c] += e2 * gain * edge_du[j, e]
+        if not full_step:
+            xs[c + n_cols] = g1  # keep this interval's unit responses for the coupling below
+            vs[c + n_cols] = g2
+    # body: generalized momentum changes by external forces only (Eqs. 9-12)
+    if n_body == 0:
+        for c in range(n_cols):
+            x[c] = xs[c]
+            v[c] = vs[c]
+        return
+    for d in range(n_body):
+        rhs[d] = tau * qb_grav[d]
+    if vert >= 0:
+        vz = v[vert]
+        rhs[vert] -= tau * drag * vz * abs(vz)
+    per = n_modes_of(mode_leg, n_legs)
+    n_groups = n_cols // per
+    for grp in range(n_groups):  # one (leg, axis): its modes share the body Jacobian
+        c0 = grp * per
+        dv = 0.0
+        for c in range(c0, c0 + per):
+            dv += mode_par[c, MP_P] * (vs[c] - v[n_body + c])
+        for d in range(n_body):
+            rhs[d] -= mode_jac[c0, d] * dv
+    if full_step:
+        for d in range(n_body):
+            s = 0.0
+            for e in range(n_body):
+                s += a_eff_inv[d, e] * rhs[e]
+            acc[d] = s
+    else:
+        a_eff = body_mass * tau
+        for c in range(n_cols):
+            w = mode_par[c, MP_P] * mode_par[c, MP_P_OVER_M] * vs[c + n_cols]
+            for d in range(n_body):
+                for e in range(n_body):
+                    a_eff[d, e] -= w * mode_jac[c, d] * mode_jac[c, e]
+        _solve_small(a_eff, rhs, acc)
+    for d in range(n_body):  # exact for the acceleration held over the interval
+        x[d] += tau * (v[d] + 0.5 * tau * acc[d])
+        v[d] += tau * acc[d]
+    for grp in range(n_groups):
+        c0 = grp * per
+        ja0 = 0.0
+        for d in range(n_body):
+            ja0 += mode_jac[c0, d] * acc[d]
+        for c in range(c0, c0 + per):
+            ja = ja0 * mode_par[c, MP_P_OVER_M]
+            if full_step:
+                g1 = mode_par[c, MP_G1]
+                g2 = mode_par[c, MP_G2]
+            else:
+                g1 = xs[c + n_cols]
+                g2 = vs[c + n_cols]
+            x[n_body + c] = xs[c] - g1 * ja
+            v[n_body + c] = vs[c] - g2 * ja
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _resolve_contacts(
+    t_now,
+    dt,
+    late,
+    touch_leg,
+    x,
+    v,
+    foot_jz,
+    foot_jy,
+    clearance,
+    minv_gt,
+    delassus,
+    scalars,
+    n_modes,
+    contact_state,
+    in_contact,
+    imp_acc,
+    events,
+    event_count,
+    lam,
+    vfeet,
+    target,
+    v_before,
+    tau,
+    active,
+    active_list,
+    lam_warm,
+    foot_h,
+    foot_vy,
+    foot_vz,
+):
+    """Contact impulses at ``t_now`` (Eqs. 7-8); ``late``: penetrations happened inside the step.
+
+    ``touch_leg`` (or -1) is a foot known to be touching down now, whatever the small
+    error of its interpolated touchdown time leaves of its height.
+
+    With ``late``, a foot found below ground is taken to have touched down ``h / v_z``
+    ago, and moves on with its new velocity for that time (first-order impact timing).
+    """
+    n_legs = foot_jz.shape[0]
+    n_body = foot_jz.shape[1]
+    n_gen = x.shape[0]
+    cr = scalars[S_CR]
+    cf = scalars[S_CF]
+    v_rest = scalars[S_VREST]
+    slop = scalars[S_SLOP]
+    n_active = 0
+    for j in range(n_legs):
+        h = foot_h[j]
+        vy = foot_vy[j]
+        vz = foot_vz[j]
+        active[j] = h < 0.0 or (h < slop and vz < 0.0) or (j == touch_leg and vz < 0.0)
+        lam[2 * j] = 0.0
+        lam[2 * j + 1] = 0.0
+        if not active[j]:
+            lam_warm[2 * j] = 0.0
+            lam_warm[2 * j + 1] = 0.0
+        if active[j]:
+            active_list[n_active] = j
+            n_active += 1
+            vfeet[2 * j] = vz
+            vfeet[2 * j + 1] = vy
+            v_before[j] = vz
+            target[j] = -cr * vz if vz < -v_rest else 0.0
+            tau[j] = min(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
+    if n_active == 0:
+        return
+    # warm start: a foot resting since the last solve needs about the impulse it had then
+    for a in range(n_active):
+        j = active_list[a]
+        if contact_state[j] == 1 and target[j] == 0.0:
+            for k in range(2 * j, 2 * j + 2):
+                lk = lam_warm[k]
+                if lk != 0.0:
+                    lam[k] = lk
+                    for b in range(n_active):
+                        m = active_list[b]
+                        vfeet[2 * m] += delassus[2 * m, k] * lk
+                        vfeet[2 * m + 1] += delassus[2 * m + 1, k] * lk
+    for _ in range(PGS_ITERATIONS):
+        change = 0.0
+        for a in range(n_active):
+            j = active_list[a]
+            kn = 2 * j
+            kt = kn + 1
+            dl = (target[j] - vfeet[kn]) / delassus[kn, kn]
+            new = max(0.0, lam[kn] + dl)
+            dl = new - lam[kn]
+            lam[kn] = new
+            if dl != 0.0:
+                for b in range(n_active):
+                    m = active_list[b]
+                    vfeet[2 * m] += delassus[2 * m, kn] * dl
+                    vfeet[2 * m + 1] += delassus[2 * m + 1, kn] * dl
+                change = max(change, abs(dl * delassus[kn, kn]))
+            dl = -vfeet[kt] / delassus[kt, kt]
+            bound = cf * lam[kn]
+            new = min(bound, max(-bound, lam[kt] + dl))
+            dl = new - lam[kt]
+            lam[kt] = new
+            if dl != 0.0:
+                for b in range(n_active):
+                    m = active_list[b]
+                    vfeet[2 * m] += delassus[2 * m, kt] * dl
+                    vfeet[2 * m + 1] += delassus[2 * m + 1, kt] * dl
+                change = max(change, abs(dl * delassus[kt, kt]))
+        if change < PGS_TOLERANCE:
+            break
+    for a in range(n_active):
+        j = active_list[a]
+        for k in range(2 * j, 2 * j + 2):
+            lk = lam[k]
+            lam_warm[k] = lk
+            if lk != 0.0:
+                lt = lk * tau[j]
+                for g in range(n_gen):
+                    v[g] += minv_gt[g, k] * lk
+                    x[g] += minv_gt[g, k] * lt
+    # position projection (moves no velocity): remove penetration past the slop
+    for _ in range(4):
+        worst = 0.0
+        for a in range(n_active):
+            j = active_list[a]
+            h, _, _, _, _, _, _ = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+            if h < -slop:
+                mu = (-slop - h) / delassus[2 * j, 2 * j]
+                for g in range(n_gen):
+                    x[g] += minv_gt[g, 2 * j] * mu
+                worst = max(worst, -slop - h)
+        if worst < 0.01 * slop:
+            break
+    for a in range(n_active):
+        j = active_list[a]
+        if lam[2 * j] > 0.0:
+            in_contact[j] = True
+            imp_acc[j, 0] += lam[2 * j]
+            imp_acc[j, 1] += lam[2 * j + 1]
+            if contact_state[j] == 0 and event_count[0] < events.shape[0]:
+                ev = event_count[0]
+                events[ev, 0] = t_now - tau[j]
+                events[ev, 1] = j
+                events[ev, 2] = v_before[j]
+                events[ev, 3] = lam[2 * j]
+                events[ev, 4] = lam[2 * j + 1]
+                event_count[0] += 1
+            contact_state[j] = 1
+
+
 @nb.njit(cache=True, fastmath=True)
 def advance(
-    n_steps, record_every, t_state, x, v, path, mode_par, mode_leg, mode_jac,
-    a_eff_inv, qb_grav, foot_jz, foot_jy, clearance, minv_gt, delassus, scalars,
-    wave_kind, wave_par, table_t, table_v, table_n, wave_state,
-    rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage,
-    events, event_count, dof_map, contact_state,
+    n_steps,
+    record_every,
+    t_state,
+    x,
+    v,
+    path,
+    mode_par,
+    mode_leg,
+    mode_jac,
+    a_eff_inv,
+    body_mass,
+    qb_grav,
+    foot_jz,
+    foot_jy,
+    clearance,
+    minv_gt,
+    delassus,
+    scalars,
+    wave_kind,
+    wave_par,
+    table_t,
+    table_v,
+    table_n,
+    wave_state,
+    rec_t,
+    rec_body_x,
+    rec_body_v,
+    rec_path,
+    rec_foot,
+    rec_contact,
+    rec_impulse,
+    rec_voltage,
+    events,
+    event_count,
+    dof_map,
+    contact_state,
+    lam_warm,
 ):
     """Advance one robot ``n_steps`` steps; record every ``record_every`` steps.
 
-    Returns the number of samples written. ``t_state[0]`` is the simulation time;
-    ``x``, ``v``, ``path``, ``wave_state`` (per leg: voltage now, next switching time,
-    voltage after it; a next time of -inf forces a re-read) and ``contact_state`` are updated in place.
+    A foot that lands inside a step (approaching faster than the resting threshold)
+    splits the step at its touchdown instant, so impacts are resolved when they happen,
+    not at the end of the step. Returns the number of samples written. ``t_state[0]``
+    (time), ``x``, ``v``, ``path``, ``wave_state`` (per leg: voltage now, next switching
+    time, voltage after it; a next time of -inf forces a re-read) and ``contact_state``
+    are updated in place.
     """
     dt = scalars[S_DT]
     n_body = a_eff_inv.shape[0]
@@ -152,28 +509,21 @@ def advance(
     n_legs = foot_jz.shape[0]
     n_modes = n_cols // (2 * n_legs)
     n_gen = x.shape[0]
-    vert = int(scalars[S_VERT])
     yaw = int(scalars[S_YAW])
     fwd = int(scalars[S_FWD])
     ground = scalars[S_GROUND] > 0.5
-    cr = scalars[S_CR]
-    cf = scalars[S_CF]
     v_rest = scalars[S_VREST]
-    slop = scalars[S_SLOP]
-    drag = scalars[S_DRAG]
 
     u_old = np.zeros(n_legs)
-    max_edges = 8
     n_edge = np.zeros(n_legs, dtype=np.int64)
-    edges = np.zeros((n_legs, max_edges))
-    edge_du = np.zeros((n_legs, max_edges))
-    xs = np.zeros(n_cols)
-    vs = np.zeros(n_cols)
+    edges = np.zeros((n_legs, 8))
+    edge_du = np.zeros((n_legs, 8))
+    xs = np.zeros(2 * n_cols)
+    vs = np.zeros(2 * n_cols)
     rhs = np.zeros(n_body)
     acc = np.zeros(n_body)
-    n_contact = 2 * n_legs
-    lam = np.zeros(n_contact)
-    vfeet = np.zeros(n_contact)
+    lam = np.zeros(2 * n_legs)
+    vfeet = np.zeros(2 * n_legs)
     target = np.zeros(n_legs)
     v_before = np.zeros(n_legs)
     tau = np.zeros(n_legs)
@@ -181,165 +531,174 @@ def advance(
     active_list = np.zeros(n_legs, dtype=np.int64)
     in_contact = np.zeros(n_legs, dtype=np.bool_)
     imp_acc = np.zeros((n_legs, 2))
+    foot_h = np.zeros(n_legs)
+    foot_vy = np.zeros(n_legs)
+    foot_vz = np.zeros(n_legs)
+    x0 = np.zeros(n_gen)
+    v0 = np.zeros(n_gen)
+    ws0 = np.zeros(wave_state.shape)
     n_rec = 0
 
     for step in range(n_steps):
         t = t_state[0]
-        t1 = t + dt
-        # ---- actuation: held value over the step, plus the switching edges inside it
-        for j in range(n_legs):
-            n_edge[j] = 0
-            if wave_kind[j] == WAVE_SINE:  # smooth waveform: midpoint hold, O(dt^2)
-                u_old[j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t + 0.5 * dt)
-                continue
-            if not (wave_state[j, 1] > t):  # stale: re-read the waveform at t
-                wave_state[j, 0] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
-                te, after = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t)
-                wave_state[j, 1] = te
-                wave_state[j, 2] = after
-            u_old[j] = wave_state[j, 0]
-            while wave_state[j, 1] < t1:
-                te = wave_state[j, 1]
-                after = wave_state[j, 2]
-                e = n_edge[j]
-                if e < max_edges:
-                    edges[j, e] = te
-                    edge_du[j, e] = after - wave_state[j, 0]
-                    n_edge[j] = e + 1
-                wave_state[j, 0] = after
-                te_next, after_next = next_switch(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], te)
-                wave_state[j, 1] = te_next
-                wave_state[j, 2] = after_next
-        # ---- leg modes, exact over the step for the held force (Eqs. 4-6)
-        for c in range(n_cols):
-            g = n_body + c
-            j = mode_leg[c]
-            gain = mode_par[c, MP_GAIN]
-            f = gain * u_old[j] + mode_par[c, MP_GRAV]
-            q = x[g]
-            qd = v[g]
-            xs[c] = mode_par[c, MP_PHI11] * q + mode_par[c, MP_PHI12] * qd + mode_par[c, MP_G1] * f
-            vs[c] = mode_par[c, MP_PHI21] * q + mode_par[c, MP_PHI22] * qd + mode_par[c, MP_G2] * f
-            for e in range(n_edge[j]):
-                _, _, _, _, g1, g2 = propagator(mode_par[c, MP_K], mode_par[c, MP_B], t1 - edges[j, e])
-                xs[c] += g1 * gain * edge_du[j, e]
-                vs[c] += g2 * gain * edge_du[j, e]
-        # ---- body: generalized momentum changes by external forces only (Eqs. 9-12)
-        if n_body > 0:
-            for d in range(n_body):
-                rhs[d] = dt * qb_grav[d]
-            if vert >= 0:
-                vz = v[vert]
-                rhs[vert] -= dt * drag * vz * abs(vz)
-            for c in range(n_cols):
-                dv = mode_par[c, MP_P] * (vs[c] - v[n_body + c])
-                for d in range(n_body):
-                    rhs[d] -= mode_jac[c, d] * dv
-            for d in range(n_body):
-                s = 0.0
-                for e in range(n_body):
-                    s += a_eff_inv[d, e] * rhs[e]
-                acc[d] = s
-            for d in range(n_body):
-                v[d] += dt * acc[d]
-                x[d] += dt * v[d]
-            for c in range(n_cols):
-                ja = 0.0
-                for d in range(n_body):
-                    ja += mode_jac[c, d] * acc[d]
-                ja *= mode_par[c, MP_P_OVER_M]
-                x[n_body + c] = xs[c] - mode_par[c, MP_G1] * ja
-                v[n_body + c] = vs[c] - mode_par[c, MP_G2] * ja
-        else:
-            for c in range(n_cols):
-                x[c] = xs[c]
-                v[c] = vs[c]
-        # ---- contact (Eqs. 7-8)
+        t_end = t + dt
         for j in range(n_legs):
             in_contact[j] = False
-        if ground:
-            n_active = 0
+        remaining = dt
+        splits = 0
+        while True:
+            full = remaining == dt
+            if ground and splits < n_legs:
+                x0[:] = x
+                v0[:] = v
+                ws0[:, :] = wave_state
+            _free_motion(
+                remaining,
+                full,
+                t,
+                x,
+                v,
+                mode_par,
+                mode_leg,
+                mode_jac,
+                a_eff_inv,
+                body_mass,
+                qb_grav,
+                scalars,
+                wave_kind,
+                wave_par,
+                table_t,
+                table_v,
+                table_n,
+                wave_state,
+                u_old,
+                n_edge,
+                edges,
+                edge_du,
+                xs,
+                vs,
+                rhs,
+                acc,
+            )
+            if not ground:
+                break
+            # earliest touchdown of a foot that was in the air
+            first = remaining
+            touch = -1
             for j in range(n_legs):
                 h, _, _, _, _, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
-                active[j] = h < 0.0 or (h < slop and vz < 0.0)
-                lam[2 * j] = 0.0
-                lam[2 * j + 1] = 0.0
-                if active[j]:
-                    active_list[n_active] = j
-                    n_active += 1
-                    vfeet[2 * j] = vz
-                    vfeet[2 * j + 1] = vy
-                    v_before[j] = vz
-                    target[j] = -cr * vz if vz < -v_rest else 0.0
-                    # time since the foot reached the ground inside this step
-                    tau[j] = min(dt, h / vz) if (h < 0.0 and vz < 0.0) else 0.0
-            if n_active > 0:
-                for it in range(PGS_ITERATIONS):
-                    change = 0.0
-                    for a in range(n_active):
-                        j = active_list[a]
-                        kn = 2 * j
-                        kt = kn + 1
-                        dl = (target[j] - vfeet[kn]) / delassus[kn, kn]
-                        new = max(0.0, lam[kn] + dl)
-                        dl = new - lam[kn]
-                        lam[kn] = new
-                        if dl != 0.0:
-                            for b in range(n_active):
-                                m = active_list[b]
-                                vfeet[2 * m] += delassus[2 * m, kn] * dl
-                                vfeet[2 * m + 1] += delassus[2 * m + 1, kn] * dl
-                            change = max(change, abs(dl * delassus[kn, kn]))
-                        dl = -vfeet[kt] / delassus[kt, kt]
-                        bound = cf * lam[kn]
-                        new = min(bound, max(-bound, lam[kt] + dl))
-                        dl = new - lam[kt]
-                        lam[kt] = new
-                        if dl != 0.0:
-                            for b in range(n_active):
-                                m = active_list[b]
-                                vfeet[2 * m] += delassus[2 * m, kt] * dl
-                                vfeet[2 * m + 1] += delassus[2 * m + 1, kt] * dl
-                            change = max(change, abs(dl * delassus[kt, kt]))
-                    if change < PGS_TOLERANCE:
-                        break
-                # apply the impulses; the foot has moved with its new velocity since impact
-                for a in range(n_active):
-                    j = active_list[a]
-                    for k in range(2 * j, 2 * j + 2):
-                        lk = lam[k]
-                        if lk != 0.0:
-                            lt = lk * tau[j]
-                            for g in range(n_gen):
-                                v[g] += minv_gt[g, k] * lk
-                                x[g] += minv_gt[g, k] * lt
-                # position projection (moves no velocity): remove penetration past slop
-                for it in range(4):
-                    worst = 0.0
-                    for a in range(n_active):
-                        j = active_list[a]
-                        h, _, _, _, _, _, _ = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
-                        if h < -slop:
-                            mu = (-slop - h) / delassus[2 * j, 2 * j]
-                            for g in range(n_gen):
-                                x[g] += minv_gt[g, 2 * j] * mu
-                            worst = max(worst, -slop - h)
-                    if worst < 0.01 * slop:
-                        break
-                for a in range(n_active):
-                    j = active_list[a]
-                    if lam[2 * j] > 0.0:
-                        in_contact[j] = True
-                        imp_acc[j, 0] += lam[2 * j]
-                        imp_acc[j, 1] += lam[2 * j + 1]
-                        if contact_state[j] == 0 and event_count[0] < events.shape[0]:
-                            ev = event_count[0]
-                            events[ev, 0] = t1 - tau[j]
-                            events[ev, 1] = j
-                            events[ev, 2] = v_before[j]
-                            events[ev, 3] = lam[2 * j]
-                            events[ev, 4] = lam[2 * j + 1]
-                            event_count[0] += 1
+                foot_h[j] = h
+                foot_vy[j] = vy
+                foot_vz[j] = vz
+                if splits < n_legs and contact_state[j] == 0 and h < 0.0 and vz < -v_rest:
+                    tc = remaining - h / vz
+                    if tc < first:
+                        first = tc
+                        touch = j
+            if first < remaining - 1e-3 * dt and first > 1e-3 * dt:
+                x[:] = x0
+                v[:] = v0
+                wave_state[:, :] = ws0
+                _free_motion(
+                    first,
+                    False,
+                    t,
+                    x,
+                    v,
+                    mode_par,
+                    mode_leg,
+                    mode_jac,
+                    a_eff_inv,
+                    body_mass,
+                    qb_grav,
+                    scalars,
+                    wave_kind,
+                    wave_par,
+                    table_t,
+                    table_v,
+                    table_n,
+                    wave_state,
+                    u_old,
+                    n_edge,
+                    edges,
+                    edge_du,
+                    xs,
+                    vs,
+                    rhs,
+                    acc,
+                )
+                t += first
+                remaining -= first
+                splits += 1
+                for j in range(n_legs):
+                    h, _, _, _, _, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                    foot_h[j] = h
+                    foot_vy[j] = vy
+                    foot_vz[j] = vz
+                _resolve_contacts(
+                    t,
+                    dt,
+                    False,
+                    touch,
+                    x,
+                    v,
+                    foot_jz,
+                    foot_jy,
+                    clearance,
+                    minv_gt,
+                    delassus,
+                    scalars,
+                    n_modes,
+                    contact_state,
+                    in_contact,
+                    imp_acc,
+                    events,
+                    event_count,
+                    lam,
+                    vfeet,
+                    target,
+                    v_before,
+                    tau,
+                    active,
+                    active_list,
+                    lam_warm,
+                    foot_h,
+                    foot_vy,
+                    foot_vz,
+                )
+                continue
+            _resolve_contacts(
+                t_end,
+                remaining,
+                True,
+                -1,
+                x,
+                v,
+                foot_jz,
+                foot_jy,
+                clearance,
+                minv_gt,
+                delassus,
+                scalars,
+                n_modes,
+                contact_state,
+                in_contact,
+                imp_acc,
+                events,
+                event_count,
+                lam,
+                vfeet,
+                target,
+                v_before,
+                tau,
+                active,
+                active_list,
+                lam_warm,
+                foot_h,
+                foot_vy,
+                foot_vz,
+            )
+            break
         for j in range(n_legs):
             contact_state[j] = 1 if in_contact[j] else 0
         # ---- world path (x, y, heading) from forward speed and yaw rate
@@ -349,12 +708,12 @@ def advance(
         path[P_X] += dt * vf * math.cos(path[P_HEADING])
         path[P_Y] += dt * vf * math.sin(path[P_HEADING])
         path[P_ODOM] += dt * vf
-        t_state[0] = t1
+        t_state[0] = t_end
         # ---- record
         if record_every > 0 and (step + 1) % record_every == 0:
             r = n_rec
             if r < rec_t.shape[0]:
-                rec_t[r] = t1
+                rec_t[r] = t_end
                 for d in range(5):
                     rec_body_x[r, d] = 0.0
                     rec_body_v[r, d] = 0.0
@@ -377,16 +736,41 @@ def advance(
                     rec_impulse[r, j, 1] = imp_acc[j, 1]
                     imp_acc[j, 0] = 0.0
                     imp_acc[j, 1] = 0.0
-                    rec_voltage[r, j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t1)
+                    rec_voltage[r, j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t_end)
                 n_rec += 1
     return n_rec
 
 
 @nb.njit(cache=True, parallel=True)
 def advance_batch(
-    n_steps, t_state, x, v, path, mode_par, mode_leg, mode_jac, a_eff_inv, qb_grav, foot_jz, foot_jy,
-    clearance, minv_gt, delassus, scalars, wave_kind, wave_par, table_t, table_v, table_n, wave_state,
-    dof_map, contact_state, odometry_marks, mark_step,
+    n_steps,
+    t_state,
+    x,
+    v,
+    path,
+    mode_par,
+    mode_leg,
+    mode_jac,
+    a_eff_inv,
+    body_mass,
+    qb_grav,
+    foot_jz,
+    foot_jy,
+    clearance,
+    minv_gt,
+    delassus,
+    scalars,
+    wave_kind,
+    wave_par,
+    table_t,
+    table_v,
+    table_n,
+    wave_state,
+    dof_map,
+    contact_state,
+    lam_warm,
+    odometry_marks,
+    mark_step,
 ):
     """Advance a batch of robots (leading axis) in parallel without time series.
 
@@ -408,10 +792,43 @@ def advance_batch(
         for part in range(2):
             steps = mark_step if part == 0 else n_steps - mark_step
             advance(
-                steps, 0, t_state[bi], x[bi], v[bi], path[bi], mode_par[bi], mode_leg[bi], mode_jac[bi],
-                a_eff_inv[bi], qb_grav[bi], foot_jz[bi], foot_jy[bi], clearance[bi], minv_gt[bi], delassus[bi],
-                scalars[bi], wave_kind[bi], wave_par[bi], table_t[bi], table_v[bi], table_n[bi], wave_state[bi],
-                rec_t, rec5, rec5, rec4, recf, recc, reci, recv, ev, evc, dof_map[bi], contact_state[bi],
+                steps,
+                0,
+                t_state[bi],
+                x[bi],
+                v[bi],
+                path[bi],
+                mode_par[bi],
+                mode_leg[bi],
+                mode_jac[bi],
+                a_eff_inv[bi],
+                body_mass[bi],
+                qb_grav[bi],
+                foot_jz[bi],
+                foot_jy[bi],
+                clearance[bi],
+                minv_gt[bi],
+                delassus[bi],
+                scalars[bi],
+                wave_kind[bi],
+                wave_par[bi],
+                table_t[bi],
+                table_v[bi],
+                table_n[bi],
+                wave_state[bi],
+                rec_t,
+                rec5,
+                rec5,
+                rec4,
+                recf,
+                recc,
+                reci,
+                recv,
+                ev,
+                evc,
+                dof_map[bi],
+                contact_state[bi],
+                lam_warm[bi],
             )
             if part == 0:
                 odometry_marks[bi] = path[bi, P_ODOM]

@@ -44,6 +44,7 @@ def eigenvalues(n_modes: int, tip_mass_ratio: float = 0.0) -> np.ndarray:
         raise ValueError(f"n_modes must be >= 1, got {n_modes}")
     if tip_mass_ratio < 0:
         raise ValueError(f"tip_mass_ratio must be >= 0, got {tip_mass_ratio}")
+
     # Scale by cosh so the function stays O(1) at large beta; roots are unchanged.
     def scaled(b: float) -> float:
         return _characteristic(b, tip_mass_ratio) / np.cosh(b)

@@ -80,7 +80,7 @@ class RobotParams:
     def total_mass_kg(self) -> float:
         return self.chassis_mass_kg + self.n_legs * self.leg_mass_kg
 
-    def with_legs(self, stiffness_scale=None, damping_scale=None, gain_scale=None) -> "RobotParams":
+    def with_legs(self, stiffness_scale=None, damping_scale=None, gain_scale=None) -> RobotParams:
         """A copy with per-leg first-mode parameters scaled (Monte Carlo leg variation)."""
         k = self.first_mode_stiffness_per_mass * (1.0 if stiffness_scale is None else np.asarray(stiffness_scale))
         b = self.first_mode_damping_per_mass * (1.0 if damping_scale is None else np.asarray(damping_scale))
@@ -159,6 +159,7 @@ class Model:
     mode_leg: np.ndarray
     mode_jac: np.ndarray
     a_eff_inv: np.ndarray
+    body_mass: np.ndarray  # rigid-body block of the mass matrix
     qb_grav: np.ndarray
     foot_jz: np.ndarray
     foot_jy: np.ndarray
@@ -194,7 +195,7 @@ class Model:
     def energy_j(self, x: np.ndarray, v: np.ndarray) -> float:
         """Kinetic + elastic + gravitational energy (gravity linear: small angles)."""
         kinetic = 0.5 * v @ self.mass_matrix @ v
-        q = x[self.n_body:]
+        q = x[self.n_body :]
         m = self.mode_par[:, kernel.MP_P] / self.mode_par[:, kernel.MP_P_OVER_M]
         elastic = 0.5 * np.sum(m * self.mode_par[:, kernel.MP_K] * q * q)
         grav_force = np.concatenate([self.qb_grav, m * self.mode_par[:, kernel.MP_GRAV]])
@@ -269,7 +270,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
                 mode_par[c, kernel.MP_GRAV] = -GRAVITY_M_S2 * p_mode[i] / m_mode[i] if axis == 1 else 0.0
                 mode_par[c, kernel.MP_P_OVER_M] = p_mode[i] / m_mode[i]
                 mode_par[c, kernel.MP_P] = p_mode[i]
-                mode_par[c, kernel.MP_PHI11:kernel.MP_G2 + 1] = props[j, i]
+                mode_par[c, kernel.MP_PHI11 : kernel.MP_G2 + 1] = props[j, i]
                 mode_leg[c] = j
                 mode_jac[c] = jf[j] if axis == 0 else jv[j]
 
@@ -325,6 +326,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
         mode_leg=mode_leg,
         mode_jac=np.ascontiguousarray(mode_jac),
         a_eff_inv=np.ascontiguousarray(a_eff_inv),
+        body_mass=np.ascontiguousarray(mb_sel),
         qb_grav=np.ascontiguousarray(qb_grav_all[dofs]),
         foot_jz=np.ascontiguousarray(jv),
         foot_jy=np.ascontiguousarray(jf),

@@ -36,7 +36,7 @@ class Trajectory:
     events: np.ndarray  # (n, 5): time, leg, normal velocity before, normal, tangential impulse
 
     @classmethod
-    def empty(cls, n_samples: int, n_legs: int) -> "Trajectory":
+    def empty(cls, n_samples: int, n_legs: int) -> Trajectory:
         return cls(
             t=np.zeros(n_samples),
             body_pose=np.zeros((n_samples, 5)),
@@ -49,22 +49,37 @@ class Trajectory:
             events=np.zeros((0, 5)),
         )
 
-    def trimmed(self, n: int, events: np.ndarray) -> "Trajectory":
+    def trimmed(self, n: int, events: np.ndarray) -> Trajectory:
         return Trajectory(
-            self.t[:n], self.body_pose[:n], self.body_twist[:n], self.path[:n], self.feet[:n],
-            self.contact[:n], self.impulse[:n], self.voltage[:n], events,
+            self.t[:n],
+            self.body_pose[:n],
+            self.body_twist[:n],
+            self.path[:n],
+            self.feet[:n],
+            self.contact[:n],
+            self.impulse[:n],
+            self.voltage[:n],
+            events,
         )
 
-
-    def decimated(self, k: int) -> "Trajectory":
+    def decimated(self, k: int) -> Trajectory:
         """Every k-th sample; impulses are summed over the samples dropped."""
         if k <= 1:
             return self
         n = (len(self.t) // k) * k
         pick = slice(k - 1, n, k)
         imp = self.impulse[:n].reshape(-1, k, *self.impulse.shape[1:]).sum(axis=1)
-        return Trajectory(self.t[pick], self.body_pose[pick], self.body_twist[pick], self.path[pick],
-                          self.feet[pick], self.contact[pick], imp, self.voltage[pick], self.events)
+        return Trajectory(
+            self.t[pick],
+            self.body_pose[pick],
+            self.body_twist[pick],
+            self.path[pick],
+            self.feet[pick],
+            self.contact[pick],
+            imp,
+            self.voltage[pick],
+            self.events,
+        )
 
 
 class Simulation:
@@ -82,6 +97,7 @@ class Simulation:
         self.path = np.zeros(4)
         self.time = np.zeros(1)
         self.contact_state = np.zeros(robot.n_legs, dtype=np.int8)
+        self.contact_impulse = np.zeros(2 * robot.n_legs)  # last solve's impulses: warm start
         self._waves = pack([SquareWave(0.0, 1.0)] * robot.n_legs, robot.n_legs)
         self.waveforms: list[Waveform] = []
         self.set_waveforms(waves if waves is not None else [SquareWave(0.0, 1.0)] * robot.n_legs)
@@ -113,6 +129,7 @@ class Simulation:
         self.path[:] = 0.0
         self.time[0] = 0.0
         self.contact_state[:] = 0
+        self.contact_impulse[:] = 0.0
         self.wave_state[:, 1] = -np.inf
 
     def energy_j(self) -> float:
@@ -128,11 +145,43 @@ class Simulation:
         events = np.zeros((EVENT_CAPACITY if record_every > 0 else 1, 5))
         event_count = np.zeros(1, dtype=np.int64)
         n = kernel.advance(
-            n_steps, record_every, self.time, self.x, self.v, self.path, m.mode_par, m.mode_leg, m.mode_jac,
-            m.a_eff_inv, m.qb_grav, m.foot_jz, m.foot_jy, m.clearance, m.minv_gt, m.delassus, m.scalars,
-            w.kind, w.par, w.table_t, w.table_v, w.table_n, self.wave_state,
-            rec.t, rec.body_pose, rec.body_twist, rec.path, rec.feet, rec.contact, rec.impulse, rec.voltage,
-            events, event_count, m.dof_map, self.contact_state,
+            n_steps,
+            record_every,
+            self.time,
+            self.x,
+            self.v,
+            self.path,
+            m.mode_par,
+            m.mode_leg,
+            m.mode_jac,
+            m.a_eff_inv,
+            m.body_mass,
+            m.qb_grav,
+            m.foot_jz,
+            m.foot_jy,
+            m.clearance,
+            m.minv_gt,
+            m.delassus,
+            m.scalars,
+            w.kind,
+            w.par,
+            w.table_t,
+            w.table_v,
+            w.table_n,
+            self.wave_state,
+            rec.t,
+            rec.body_pose,
+            rec.body_twist,
+            rec.path,
+            rec.feet,
+            rec.contact,
+            rec.impulse,
+            rec.voltage,
+            events,
+            event_count,
+            m.dof_map,
+            self.contact_state,
+            self.contact_impulse,
         )
         return rec.trimmed(n, events[: event_count[0]].copy())
 

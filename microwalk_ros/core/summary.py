@@ -45,7 +45,9 @@ def forward_velocity(t: np.ndarray, odometry_m: np.ndarray, frame_rate_hz: float
     return float(np.mean(np.diff(s) / np.diff(frames)))
 
 
-def spectrum_peaks(t: np.ndarray, signal: np.ndarray, min_hz: float = 5.0, rel_height: float = 0.2) -> tuple[float, float]:
+def spectrum_peaks(
+    t: np.ndarray, signal: np.ndarray, min_hz: float = 5.0, rel_height: float = 0.2
+) -> tuple[float, float]:
     """First (lowest) significant peak and the dominant peak of a signal's amplitude spectrum."""
     if len(t) < 16:
         return float("nan"), float("nan")

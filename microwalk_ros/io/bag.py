@@ -19,16 +19,29 @@ from pathlib import Path
 
 import yaml
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
 from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 ROS_DISTRO = "jazzy"
 BAG_VERSION = 9
 SEPARATOR = "=" * 80 + "\n"
 PRIMITIVES = {
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-    "int32", "uint32", "int64", "uint64", "string", "wstring",
+    "bool",
+    "byte",
+    "char",
+    "float32",
+    "float64",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+    "string",
+    "wstring",
 }
 
 
@@ -49,7 +62,9 @@ def _interface_file(type_name: str, suffix: str) -> Path:
         p = d / pkg / kind / f"{name}{suffix}"
         if p.exists():
             return p
-    raise BagError(f"message type {type_name!r} is not installed (no {pkg}/{kind}/{name}{suffix} under AMENT_PREFIX_PATH)")
+    raise BagError(
+        f"message type {type_name!r} is not installed (no {pkg}/{kind}/{name}{suffix} under AMENT_PREFIX_PATH)"
+    )
 
 
 def _split(type_name: str) -> tuple[str, str, str]:
@@ -121,9 +136,14 @@ class Qos:
         zero = {"sec": 0, "nsec": 0}
         infinite = {"sec": 2147483647, "nsec": 4294967295}
         return {
-            "history": self.history, "depth": self.depth, "reliability": self.reliability,
-            "durability": self.durability, "deadline": infinite, "lifespan": infinite,
-            "liveliness": "automatic", "liveliness_lease_duration": infinite,
+            "history": self.history,
+            "depth": self.depth,
+            "reliability": self.reliability,
+            "durability": self.durability,
+            "deadline": infinite,
+            "lifespan": infinite,
+            "liveliness": "automatic",
+            "liveliness_lease_duration": infinite,
             "avoid_ros_namespace_conventions": False,
         } | ({} if self.depth else {"deadline": zero})
 
@@ -154,7 +174,9 @@ class BagWriter:
         self.path.mkdir(parents=True, exist_ok=True)
         self.file_name = f"{self.path.name}_0.mcap"
         self._fh = open(self.path / self.file_name, "wb")
-        comp = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}[self.compression]
+        comp = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}[
+            self.compression
+        ]
         self._mcap = Writer(self._fh, chunk_size=self.chunk_size, compression=comp)
         self._mcap.start(profile="ros2", library=f"microwalk_ros bag writer (rosbag2 {ROS_DISTRO} format)")
         self.start_ns: int | None = None
@@ -174,8 +196,10 @@ class BagWriter:
             topic=name,
             message_encoding="cdr",
             schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": yaml.safe_dump([qos.as_dict()], sort_keys=False),
-                      "topic_type_hash": type_hash(type_name)},
+            metadata={
+                "offered_qos_profiles": yaml.safe_dump([qos.as_dict()], sort_keys=False),
+                "topic_type_hash": type_hash(type_name),
+            },
         )
         self._topics[name] = _Topic(name, type_name, qos, channel)
 
@@ -184,9 +208,13 @@ class BagWriter:
         t = self._topics.get(topic)
         if t is None:
             raise BagError(f"topic {topic!r} was not added to the bag")
-        self._mcap.add_message(t.channel_id, log_time=log_time_ns, data=data,
-                               publish_time=publish_time_ns if publish_time_ns is not None else log_time_ns,
-                               sequence=self._sequence)
+        self._mcap.add_message(
+            t.channel_id,
+            log_time=log_time_ns,
+            data=data,
+            publish_time=publish_time_ns if publish_time_ns is not None else log_time_ns,
+            sequence=self._sequence,
+        )
         self._sequence += 1
         t.count += 1
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
@@ -200,27 +228,41 @@ class BagWriter:
         start = self.start_ns or 0
         duration = max(0, self.end_ns - start)
         count = sum(t.count for t in self._topics.values())
-        return {"rosbag2_bagfile_information": {
-            "version": BAG_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": count,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": t.name, "type": t.type, "serialization_format": "cdr",
-                                    "offered_qos_profiles": [t.qos.as_dict()],
-                                    "type_description_hash": type_hash(t.type)},
-                 "message_count": t.count}
-                for t in self._topics.values()
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.file_name],
-            "files": [{"path": self.file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": count}],
-            "custom_data": {"writer": "microwalk_ros"},
-            "ros_distro": ROS_DISTRO,
-        }}
+        return {
+            "rosbag2_bagfile_information": {
+                "version": BAG_VERSION,
+                "storage_identifier": "mcap",
+                "duration": {"nanoseconds": duration},
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "message_count": count,
+                "topics_with_message_count": [
+                    {
+                        "topic_metadata": {
+                            "name": t.name,
+                            "type": t.type,
+                            "serialization_format": "cdr",
+                            "offered_qos_profiles": [t.qos.as_dict()],
+                            "type_description_hash": type_hash(t.type),
+                        },
+                        "message_count": t.count,
+                    }
+                    for t in self._topics.values()
+                ],
+                "compression_format": "",
+                "compression_mode": "",
+                "relative_file_paths": [self.file_name],
+                "files": [
+                    {
+                        "path": self.file_name,
+                        "starting_time": {"nanoseconds_since_epoch": start},
+                        "duration": {"nanoseconds": duration},
+                        "message_count": count,
+                    }
+                ],
+                "custom_data": {"writer": "microwalk_ros"},
+                "ros_distro": ROS_DISTRO,
+            }
+        }
 
     def close(self) -> None:
         """Finish the MCAP summary and write ``metadata.yaml``; idempotent."""
@@ -228,12 +270,14 @@ class BagWriter:
             return
         self.closed = True
         meta = self.metadata()
-        self._mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(meta["rosbag2_bagfile_information"], sort_keys=False)})
+        self._mcap.add_metadata(
+            "rosbag2", {"serialized_metadata": yaml.safe_dump(meta["rosbag2_bagfile_information"], sort_keys=False)}
+        )
         self._mcap.finish()
         self._fh.close()
         (self.path / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -264,8 +308,10 @@ def read_messages(bag: Path):
     except BagError:
         raise
     except Exception as exc:  # noqa: BLE001 - mcap raises many kinds on corrupt input
-        raise BagError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc}); "
-                       f"if its recorder was killed, run 'microwalk bag repair {bag}'") from None
+        raise BagError(
+            f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc}); "
+            f"if its recorder was killed, run 'microwalk bag repair {bag}'"
+        ) from None
 
 
 def repair(bag: Path, out: Path | None = None) -> dict[str, int]:
@@ -300,8 +346,12 @@ def repair(bag: Path, out: Path | None = None) -> dict[str, int]:
         qos = Qos()
         try:
             prof = yaml.safe_load(ch.metadata.get("offered_qos_profiles", ""))[0]
-            qos = Qos(prof.get("reliability", "reliable"), prof.get("durability", "volatile"),
-                      prof.get("history", "keep_last"), int(prof.get("depth", 10)))
+            qos = Qos(
+                prof.get("reliability", "reliable"),
+                prof.get("durability", "volatile"),
+                prof.get("history", "keep_last"),
+                int(prof.get("depth", 10)),
+            )
         except Exception:  # noqa: BLE001 - keep the default profile
             pass
         writer.add_topic(ch.topic, schema.name, qos)

@@ -77,7 +77,7 @@ class _Reader:
     def fail(self, msg: str) -> ConfigError:
         return ConfigError(f"{self.where}: {self.path or '<top>'}: {msg}")
 
-    def child(self, key: str, required: bool = True) -> "_Reader | None":
+    def child(self, key: str, required: bool = True) -> _Reader | None:
         if not isinstance(self.data, dict):
             raise self.fail("must be a mapping")
         name = f"{self.path}.{key}" if self.path else key
@@ -87,8 +87,16 @@ class _Reader:
             return None
         return _Reader(self.data[key], self.where, name)
 
-    def quantity(self, key: str, *, minimum: float | None = None, exclusive: bool = False,
-                 maximum: float | None = None, length: int | None = None, required: bool = True):
+    def quantity(
+        self,
+        key: str,
+        *,
+        minimum: float | None = None,
+        exclusive: bool = False,
+        maximum: float | None = None,
+        length: int | None = None,
+        required: bool = True,
+    ):
         """A ``{value, unit}`` entry in SI: a float, or an array when ``length`` is set."""
         node = self.child(key, required)
         if node is None:
@@ -142,7 +150,9 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
         return p
     candidate = config_dir() / "robots" / f"{name_or_path}.yaml"
     if not candidate.exists():
-        raise ConfigError(f"unknown robot {str(name_or_path)!r}; known: {', '.join(robot_names())}, or a path to a robot YAML")
+        raise ConfigError(
+            f"unknown robot {str(name_or_path)!r}; known: {', '.join(robot_names())}, or a path to a robot YAML"
+        )
     return candidate
 
 

@@ -4,10 +4,19 @@ from __future__ import annotations
 
 TO_SI = {
     "1": 1.0,
-    "kg": 1.0, "g": 1e-3, "mg": 1e-6, "ug": 1e-9,
-    "m": 1.0, "mm": 1e-3, "um": 1e-6, "nm": 1e-9,
-    "s": 1.0, "ms": 1e-3, "us": 1e-6,
-    "Hz": 1.0, "kHz": 1e3,
+    "kg": 1.0,
+    "g": 1e-3,
+    "mg": 1e-6,
+    "ug": 1e-9,
+    "m": 1.0,
+    "mm": 1e-3,
+    "um": 1e-6,
+    "nm": 1e-9,
+    "s": 1.0,
+    "ms": 1e-3,
+    "us": 1e-6,
+    "Hz": 1.0,
+    "kHz": 1e3,
     "V": 1.0,
     "kN/m/kg": 1e3,  # Table 3: normalised stiffness; 1 kN/m/kg = 1e3 1/s^2
     "1/s^2": 1.0,

@@ -47,16 +47,33 @@ def simulator_topics(n_legs: int) -> list[Topic]:
         Topic(f"{ns}/odom", "nav_msgs/msg/Odometry", SENSOR_QOS, "body pose in odom and twist in base_link"),
         Topic(f"{ns}/pose", "geometry_msgs/msg/PoseStamped", SENSOR_QOS, "body pose in odom"),
         Topic(f"{ns}/twist", "geometry_msgs/msg/TwistStamped", SENSOR_QOS, "body twist in base_link"),
-        Topic(f"{ns}/feet/state", "sensor_msgs/msg/JointState", SENSOR_QOS,
-              "per foot: legN_y (forward) and legN_z (vertical) displacement and velocity relative to the "
-              "body, effort = contact impulse since the previous message (N s); legN_contact position 1/0"),
-        Topic(f"{ns}/contacts", "geometry_msgs/msg/Vector3Stamped", Qos(depth=1000),
-              "one message per foot impact: frame_id = foot, vector = (normal velocity before, normal impulse, tangential impulse)"),
-        Topic(f"{ns}/markers", "visualization_msgs/msg/MarkerArray", Qos(depth=1), "body, legs and feet for RViz/Foxglove"),
+        Topic(
+            f"{ns}/feet/state",
+            "sensor_msgs/msg/JointState",
+            SENSOR_QOS,
+            "per foot: legN_y (forward) and legN_z (vertical) displacement and velocity relative to the "
+            "body, effort = contact impulse since the previous message (N s); legN_contact position 1/0",
+        ),
+        Topic(
+            f"{ns}/contacts",
+            "geometry_msgs/msg/Vector3Stamped",
+            Qos(depth=1000),
+            "one message per foot impact: frame_id = foot, "
+            "vector = (normal velocity before, normal impulse, tangential impulse)",
+        ),
+        Topic(
+            f"{ns}/markers", "visualization_msgs/msg/MarkerArray", Qos(depth=1), "body, legs and feet for RViz/Foxglove"
+        ),
     ]
     for leg in leg_names(n_legs):
-        topics.append(Topic(f"{ns}/feet/{leg}/twist", "geometry_msgs/msg/TwistStamped", SENSOR_QOS,
-                            f"{leg} foot velocity relative to ground, in base_link"))
+        topics.append(
+            Topic(
+                f"{ns}/feet/{leg}/twist",
+                "geometry_msgs/msg/TwistStamped",
+                SENSOR_QOS,
+                f"{leg} foot velocity relative to ground, in base_link",
+            )
+        )
     return topics
 
 
@@ -70,8 +87,12 @@ def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, flo
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
 
 
 class SampleConverter:
@@ -82,7 +103,9 @@ class SampleConverter:
         self.legs = leg_names(n_legs)
         self.stand_height_m = stand_height_m
         self.foot_position_m = foot_position_m
-        self.joint_names = [f"{leg}_{axis}" for leg in self.legs for axis in ("y", "z")] + [f"{leg}_contact" for leg in self.legs]
+        self.joint_names = [f"{leg}_{axis}" for leg in self.legs for axis in ("y", "z")] + [
+            f"{leg}_contact" for leg in self.legs
+        ]
 
     def body(self, t: float, pose: np.ndarray, twist: np.ndarray, path: np.ndarray):
         """Odometry, PoseStamped and TwistStamped of the body (paper axes -> REP 103)."""
@@ -94,7 +117,11 @@ class SampleConverter:
         odom.header.frame_id = "odom"
         odom.child_frame_id = "base_link"
         p = odom.pose.pose
-        p.position.x, p.position.y, p.position.z = float(path[kernel.P_X]), float(path[kernel.P_Y]), float(self.stand_height_m + pose[1])
+        p.position.x, p.position.y, p.position.z = (
+            float(path[kernel.P_X]),
+            float(path[kernel.P_Y]),
+            float(self.stand_height_m + pose[1]),
+        )
         p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
         tw = odom.twist.twist
         tw.linear.x, tw.linear.z = float(twist[0]), float(twist[1])
@@ -148,7 +175,11 @@ class SampleConverter:
         body.header.frame_id = "base_link"
         body.ns, body.id, body.type, body.action = "body", 0, Marker.CUBE, Marker.ADD
         span = np.ptp(self.foot_position_m, axis=0)
-        body.scale.x, body.scale.y, body.scale.z = float(max(span[1], 1e-3)), float(max(0.3 * span[0], 1e-3)), float(0.2 * self.stand_height_m + 1e-4)
+        body.scale.x, body.scale.y, body.scale.z = (
+            float(max(span[1], 1e-3)),
+            float(max(0.3 * span[0], 1e-3)),
+            float(0.2 * self.stand_height_m + 1e-4),
+        )
         body.color.r = body.color.g = body.color.b = 0.6
         body.color.a = 1.0
         body.pose.orientation.w = 1.0
@@ -173,8 +204,9 @@ def clock(t: float) -> Clock:
     return Clock(clock=stamp(t))
 
 
-def write_trajectory_bag(bag, traj: Trajectory, converter: SampleConverter, marker_rate_hz: float = 30.0,
-                         start_ns: int = 0) -> dict[str, int]:
+def write_trajectory_bag(
+    bag, traj: Trajectory, converter: SampleConverter, marker_rate_hz: float = 30.0, start_ns: int = 0
+) -> dict[str, int]:
     """Write a whole trajectory into an open :class:`~microwalk_ros.io.bag.BagWriter`."""
     from rclpy.serialization import serialize_message
 
@@ -198,7 +230,7 @@ def write_trajectory_bag(bag, traj: Trajectory, converter: SampleConverter, mark
         bag.write(f"{ns}/twist", serialize_message(ts), tn)
         js, twists = converter.feet(t, traj.feet[i], traj.contact[i], traj.impulse[i])
         bag.write(f"{ns}/feet/state", serialize_message(js), tn)
-        for leg, tw in zip(converter.legs, twists):
+        for leg, tw in zip(converter.legs, twists, strict=True):
             bag.write(f"{ns}/feet/{leg}/twist", serialize_message(tw), tn)
         if t >= next_marker:
             bag.write(f"{ns}/markers", serialize_message(converter.markers(t, traj.feet[i], traj.contact[i])), tn)

@@ -64,12 +64,20 @@ def run_params(cfg: RobotConfig, cond: Condition, num: Numerics) -> RunParams:
     )
 
 
-def simulate(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotParams | None = None,
-             sample_rate_hz: float | None = None) -> tuple[Summary, Trajectory]:
+def simulate(
+    cfg: RobotConfig,
+    cond: Condition,
+    num: Numerics,
+    robot: RobotParams | None = None,
+    sample_rate_hz: float | None = None,
+) -> tuple[Summary, Trajectory]:
     """Run one condition (on ``robot``, a variant of the config's, if given)."""
     params = robot or cfg.params
-    sim = Simulation(params, run_params(cfg, cond, num),
-                     tripod(cond.amplitude_v, cond.frequency_hz, params.n_legs, cond.offset_v, cond.duty))
+    sim = Simulation(
+        params,
+        run_params(cfg, cond, num),
+        tripod(cond.amplitude_v, cond.frequency_hz, params.n_legs, cond.offset_v, cond.duty),
+    )
     traj = sim.run(num.duration_s, sample_rate_hz)
     return summarize(traj, cond.frequency_hz, num.transient_s), traj
 

@@ -15,17 +15,32 @@ from ..io.config import RobotConfig
 from .conditions import Condition, Numerics, simulate, variants
 
 SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor")
-_FIELD = {"frequency": "frequency_hz", "amplitude": "amplitude_v", "offset": "offset_v",
-          "payload_ratio": "payload_ratio", "duty": "duty", "cof": "cof", "cor": "cor"}
-SCALAR_SUMMARIES = ("forward_velocity_mm_s", "vertical_velocity_mm_s", "heading_change_rad",
-                    "airborne_fraction", "body_z_first_peak_hz", "max_penetration_um")
+_FIELD = {
+    "frequency": "frequency_hz",
+    "amplitude": "amplitude_v",
+    "offset": "offset_v",
+    "payload_ratio": "payload_ratio",
+    "duty": "duty",
+    "cof": "cof",
+    "cor": "cor",
+}
+SCALAR_SUMMARIES = (
+    "forward_velocity_mm_s",
+    "vertical_velocity_mm_s",
+    "heading_change_rad",
+    "airborne_fraction",
+    "body_z_first_peak_hz",
+    "max_penetration_um",
+)
 LEG_SUMMARIES = ("foot_z_amplitude_um", "contact_duty", "impacts_per_cycle")
 
 
 def parse_range(spec: str) -> tuple[str, np.ndarray]:
     """``name=start:stop:step`` (stop included) or ``name=v1,v2,...`` -> (name, values)."""
     if "=" not in spec:
-        raise ValueError(f"--vary {spec!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,...; NAME one of {', '.join(SWEEPABLE)}")
+        raise ValueError(
+            f"--vary {spec!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,...; NAME one of {', '.join(SWEEPABLE)}"
+        )
     name, rng = spec.split("=", 1)
     name = name.strip()
     if name not in SWEEPABLE:
@@ -39,7 +54,9 @@ def parse_range(spec: str) -> tuple[str, np.ndarray]:
         else:
             values = np.array([float(p) for p in rng.split(",")])
     except ValueError:
-        raise ValueError(f"--vary {spec!r}: range must be START:STOP:STEP with STEP > 0 and STOP >= START, or a comma list") from None
+        raise ValueError(
+            f"--vary {spec!r}: range must be START:STOP:STEP with STEP > 0 and STOP >= START, or a comma list"
+        ) from None
     return name, values
 
 
@@ -55,7 +72,7 @@ def grid(base: Condition, ranges: list[tuple[str, np.ndarray]]) -> list[Conditio
         raise ValueError(f"--vary names a variable twice: {names}")
     out = []
     for combo in itertools.product(*[vals for _, vals in ranges]):
-        out.append(replace(base, **{_FIELD[n]: float(v) for n, v in zip(names, combo)}))
+        out.append(replace(base, **{_FIELD[n]: float(v) for n, v in zip(names, combo, strict=True)}))
     return out
 
 
@@ -65,8 +82,15 @@ def _one(job):
     return summary.as_dict()
 
 
-def run_sweep(cfg: RobotConfig, conditions: list[Condition], num: Numerics, n_mc: int, seed: int,
-              workers: int | None = None, progress: bool = True) -> list[SweepRow]:
+def run_sweep(
+    cfg: RobotConfig,
+    conditions: list[Condition],
+    num: Numerics,
+    n_mc: int,
+    seed: int,
+    workers: int | None = None,
+    progress: bool = True,
+) -> list[SweepRow]:
     """Simulate every condition on every Monte Carlo variant; mean and std per condition.
 
     The same variants (same seed) are used for every condition, as one set of fabricated
@@ -97,7 +121,7 @@ def run_sweep(cfg: RobotConfig, conditions: list[Condition], num: Numerics, n_mc
     rows = []
     per = len(robots)
     for i, cond in enumerate(conditions):
-        chunk = results[i * per:(i + 1) * per]
+        chunk = results[i * per : (i + 1) * per]
         stats = {}
         for key in SCALAR_SUMMARIES:
             vals = np.array([c[key] for c in chunk], dtype=float)

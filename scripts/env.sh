@@ -1,0 +1,25 @@
+# Sourced by the project's commands: creates .venv on first use, then activates it and
+# sets the ROS 2 environment so that DDS traffic never leaves this machine.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${MICROWALK_VENV:-$ROOT/.venv}"
+STAMP="$VENV/.microwalk-deps"
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "microwalk: creating $VENV (first run; installs ROS 2 Jazzy wheels and the package)" >&2
+  python3 -m venv "$VENV"
+fi
+# shellcheck disable=SC1091
+. "$VENV/bin/activate"
+want="$(cat "$ROOT/requirements.txt" "$ROOT/requirements-dev.txt" "$ROOT/setup.py" | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
+  python -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
+  python -m pip install --quiet -r "$ROOT/requirements-dev.txt" 2>&1 | grep -v "^WARNING: Location" >&2 || true
+  python -m pip install --quiet --no-deps -e "$ROOT" 2>&1 | grep -v "^WARNING: Location" >&2 || true
+  python -c "import rclpy, numba, mcap, rosbags" || { echo "microwalk: dependency install failed" >&2; exit 1; }
+  echo "$want" > "$STAMP"
+fi
+export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$(mktemp -d -t microwalk-roslog-XXXXXX)}"
+export MPLBACKEND=Agg

@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The whole test suite, set up from nothing: bash scripts/test.sh [pytest args]
+set -euo pipefail
+. "$(dirname "${BASH_SOURCE[0]}")/env.sh"
+cd "$ROOT"
+ruff check microwalk_ros test bench
+python -m pytest -q -ra "$@" test

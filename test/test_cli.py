@@ -1,0 +1,88 @@
+"""The ``microwalk`` command: summaries, bags and one-line errors with exit code 2."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from microwalk_ros.cli.main import main
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "microwalk_ros.cli.main", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["simulate", "--robot", "no_such_robot"], "unknown robot 'no_such_robot'"),
+        (["simulate", "--duration", "-1"], "--duration must be a finite number > 0"),
+        (["simulate", "--frequency", "20000"], "cannot be resolved with time step"),
+        (["simulate", "--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
+        (["simulate", "--modes", "0"], "--modes must be >= 1"),
+        (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
+        (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
+        (["bag", "info", "/nonexistent/bag"], "no .mcap file"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(args, needle, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_malformed_config_names_the_field(tmp_path, capsys):
+    src = Path(__file__).resolve().parents[1] / "config" / "robots" / "proto_80mm.yaml"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        src.read_text().replace("value: [752.0, 752.0, 678.0, 740.0, 1195.0, 645.0]", "value: [752.0, 752.0]")
+    )
+    assert main(["simulate", "--robot", str(bad), "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "legs.first_mode_stiffness" in err and "6 entries" in err
+    bad.write_text("format: microwalk-robot/1\nmass: [1, 2\n")
+    assert main(["simulate", "--robot", str(bad)]) == 2
+    assert "not valid YAML" in capsys.readouterr().err
+
+
+def test_simulate_prints_speed_and_subprocess_exit_code():
+    r = run_cli("simulate", "--robot", "proto_80mm", "--frequency", "130", "--amplitude", "30", "--duration", "1.5")
+    assert r.returncode == 0, r.stderr
+    speed_line = next(line for line in r.stdout.splitlines() if line.startswith("forward velocity"))
+    assert float(speed_line.split()[2]) > 0
+    bad = run_cli("simulate", "--duration", "0")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_sweep_writes_csv_and_plot(tmp_path):
+    out = tmp_path / "sweep"
+    assert (
+        main(
+            [
+                "sweep",
+                "--robot",
+                "proto_80mm",
+                "--vary",
+                "frequency=120:140:20",
+                "--vary",
+                "amplitude=30,40",
+                "--mc",
+                "2",
+                "--duration",
+                "1.0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    rows = list(csv.DictReader(open(out / "sweep.csv")))
+    assert len(rows) == 4
+    assert {float(r["frequency_hz"]) for r in rows} == {120.0, 140.0}
+    assert all(float(r["forward_velocity_mm_s_std"]) >= 0 for r in rows)
+    assert (out / "sweep.png").stat().st_size > 10_000
