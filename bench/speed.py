@@ -1,0 +1,69 @@
+"""Speed benchmark: simulated seconds per wall-clock second at the configs' converged time steps.
+
+    python bench/speed.py [--seconds 10] [--batch 256]
+
+* one robot, 2 modes, 5DOF, one thread, recording at 1 kHz (what the ROS simulator
+  publishes): the real-time factor;
+* a batch of Monte Carlo variants of proto_80mm on all cores: robot-seconds per second.
+
+The time steps are the robot configs' (chosen by bench/convergence.py: the forward speed
+stays within 2 % of a 1 us run). The first call of each kernel compiles it (numba,
+cached on disk); compile time is excluded by a warm-up run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numba
+
+from microwalk_ros.core.actuation import tripod
+from microwalk_ros.core.batch import forward_speeds
+from microwalk_ros.core.robot import RunParams
+from microwalk_ros.core.simulation import Simulation
+from microwalk_ros.io.config import load_robot, surface
+from microwalk_ros.studies.conditions import variants
+
+
+def single(name: str, seconds: float) -> float:
+    cfg = load_robot(name)
+    run = RunParams(surface("wood"), time_step_s=cfg.time_step_s)
+    sim = Simulation(cfg.params, run, tripod(cfg.nominal_amplitude_v, cfg.nominal_frequency_hz))
+    every = max(1, round(1e-3 / cfg.time_step_s))
+    sim.step(every, every)  # compile / warm up
+    n = int(round(seconds / cfg.time_step_s))
+    t0 = time.perf_counter()
+    sim.step(n, every)
+    return seconds / (time.perf_counter() - t0)
+
+
+def batch(n_robots: int, seconds: float) -> float:
+    cfg = load_robot("proto_80mm")
+    run = RunParams(surface("wood"), time_step_s=cfg.time_step_s)
+    robots = variants(cfg, n_robots, seed=0)
+    waves = [tripod(30, 130)] * n_robots
+    forward_speeds(robots[:2], run, waves[:2], 0.01, 0.0)  # compile / warm up
+    t0 = time.perf_counter()
+    forward_speeds(robots, run, waves, seconds, 0.5)
+    return n_robots * seconds / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per robot")
+    ap.add_argument("--batch", type=int, default=256, help="Monte Carlo variants in the batch")
+    args = ap.parse_args()
+    print(f"cores: {os.cpu_count()}, numba threads: {numba.get_num_threads()}")
+    numba.set_num_threads(1)
+    for name in ("proto_80mm", "proto_30mm"):
+        dt = load_robot(name).time_step_s
+        print(f"{name}: real-time factor {single(name, args.seconds):6.1f}  (dt {dt * 1e6:g} us, one thread)")
+    numba.set_num_threads(os.cpu_count() or 1)
+    rate = batch(args.batch, args.seconds)
+    print(f"proto_80mm batch of {args.batch}: {rate:6.1f} robot-seconds per second ({numba.get_num_threads()} threads)")
+
+
+if __name__ == "__main__":
+    main()

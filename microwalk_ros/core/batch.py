@@ -1,0 +1,86 @@
+"""Many robots at once: Monte Carlo variants stepped in parallel on all cores.
+
+Each robot keeps its own matrices (leg variation changes the modal propagators), so the
+batch is a parallel loop over robots in compiled code (numba ``prange``), not a matrix
+product; it returns the mean forward speed of each robot after the transient.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import kernel
+from .actuation import Waveform, pack
+from .robot import RobotParams, RunParams, assemble
+
+
+def forward_speeds(
+    robots: list[RobotParams],
+    run: RunParams,
+    waves: list[list[Waveform]],
+    duration_s: float,
+    transient_s: float,
+) -> np.ndarray:
+    """Mean forward speed (m/s) of each robot over ``(transient_s, duration_s]``.
+
+    All robots must share leg count and the run's modes and DOF set (array shapes).
+    """
+    if len(robots) != len(waves):
+        raise ValueError(f"need one drive per robot: {len(robots)} robots, {len(waves)} drives")
+    if not 0 <= transient_s < duration_s:
+        raise ValueError(f"need 0 <= transient_s < duration_s, got {transient_s} and {duration_s}")
+    models = [assemble(r, run) for r in robots]
+    packed = [pack(w, m.n_legs) for w, m in zip(waves, models, strict=True)]
+    shapes = {(m.n_coordinates, m.n_legs) for m in models}
+    if len(shapes) != 1:
+        raise ValueError("all robots in a batch need the same number of legs, modes and body DOFs")
+    n_table = max(p.table_t.shape[1] for p in packed)
+
+    def stack(name: str, source) -> np.ndarray:
+        return np.ascontiguousarray(np.stack([getattr(s, name) for s in source]))
+
+    def tables(name: str) -> np.ndarray:
+        out = np.zeros((len(packed), models[0].n_legs, n_table))
+        for i, p in enumerate(packed):
+            arr = getattr(p, name)
+            out[i, :, : arr.shape[1]] = arr
+        return out
+
+    n = len(models)
+    n_gen, n_legs = models[0].n_coordinates, models[0].n_legs
+    dt = run.time_step_s
+    n_steps = int(round(duration_s / dt))
+    mark = int(round(transient_s / dt))
+    marks = np.zeros(n)
+    path = np.zeros((n, 4))
+    kernel.advance_batch(
+        n_steps,
+        np.zeros((n, 1)),
+        np.zeros((n, n_gen)),
+        np.zeros((n, n_gen)),
+        path,
+        stack("mode_par", models),
+        stack("mode_leg", models),
+        stack("mode_jac", models),
+        stack("a_eff_inv", models),
+        stack("body_mass", models),
+        stack("qb_grav", models),
+        stack("foot_jz", models),
+        stack("foot_jy", models),
+        stack("clearance", models),
+        stack("minv_gt", models),
+        stack("delassus", models),
+        stack("scalars", models),
+        stack("kind", packed),
+        stack("par", packed),
+        tables("table_t"),
+        tables("table_v"),
+        stack("table_n", packed),
+        np.full((n, n_legs, 3), -np.inf),
+        stack("dof_map", models),
+        np.zeros((n, n_legs), dtype=np.int8),
+        np.zeros((n, 2 * n_legs)),
+        marks,
+        mark,
+    )
+    return (path[:, kernel.P_ODOM] - marks) / ((n_steps - mark) * dt)
