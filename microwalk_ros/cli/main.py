@@ -136,15 +136,17 @@ def _load(args):
 
 
 def _condition(args, cfg):
+    from ..core.actuation import SquareWave, max_frequency_hz
     from ..studies.conditions import Condition, Numerics
 
     freq = args.frequency if args.frequency is not None else cfg.nominal_frequency_hz
     amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
     dt = args.dt or cfg.time_step_s
-    if freq * dt * 20 > 1.0 + 1e-9:
+    limit = max_frequency_hz(SquareWave, dt)
+    if freq > limit * (1 + 1e-9):
         raise CliError(
             f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
-            f"allowed up to {1 / (20 * dt):g} Hz (20 steps per period); lower --dt"
+            f"allowed up to {limit:g} Hz (4 steps per square-wave period); lower --dt"
         )
     cond = Condition(freq, amp, args.surface, args.payload_ratio, args.offset, args.duty)
     num = Numerics(args.duration, args.transient, dt, args.modes, args.dofs, True)
@@ -197,6 +199,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from ..core.actuation import SquareWave, max_frequency_hz
     from ..studies.sweep import grid, parse_range, plot, run_sweep, write_csv
 
     cfg = _load(args)
@@ -208,10 +211,10 @@ def cmd_sweep(args) -> int:
     base, num = _condition(args, cfg)
     conds = grid(base, ranges)
     for c in conds:
-        if c.frequency_hz * num.time_step_s * 20 > 1.0 + 1e-9:
+        if c.frequency_hz > max_frequency_hz(SquareWave, num.time_step_s) * (1 + 1e-9):
             raise CliError(
                 f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
-                f"{num.time_step_s:g} s: allowed up to {1 / (20 * num.time_step_s):g} Hz"
+                f"{num.time_step_s:g} s: allowed up to {max_frequency_hz(SquareWave, num.time_step_s):g} Hz"
             )
     args.out.mkdir(parents=True, exist_ok=True)
     rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True)

@@ -145,6 +145,20 @@ def pack(waves: list[Waveform], n_legs: int) -> WaveArrays:
     return out
 
 
+STEPS_PER_PERIOD = {"SquareWave": 4, "SineWave": 20}  # square edges are exact; a sine is held per step
+
+
+def max_frequency_hz(wave: Waveform | type, time_step_s: float) -> float:
+    """Highest frequency a time step resolves for this kind of waveform.
+
+    Square-wave edges act at their exact instants, so four steps a period suffice (each
+    step sees at most one edge); a sine is held at its midpoint value over a step and
+    needs twenty.
+    """
+    name = wave.__name__ if isinstance(wave, type) else type(wave).__name__
+    return 1.0 / (STEPS_PER_PERIOD.get(name, 4) * time_step_s)
+
+
 def highest_frequency_hz(waves: list[Waveform]) -> float:
     """Highest drive frequency, for checking the time step resolves it."""
     f = [w.frequency_hz for w in waves if isinstance(w, (SquareWave, SineWave))]

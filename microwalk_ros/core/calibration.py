@@ -18,14 +18,14 @@ def free_foot_amplitude(
     frequency_hz: float,
     amplitude_v: float,
     duty: float = 0.5,
-    harmonics: int = 99,
+    harmonics: int = 49,
 ) -> float:
     """Steady-state half peak-to-peak foot displacement of a held leg, square-wave drive.
 
     ``modal_gain`` is each mode's acceleration per volt; the foot is the sum of the modes
     (Eq. 5), each responding to the square wave's Fourier series.
     """
-    t = np.linspace(0.0, 1.0 / frequency_hz, 2001)
+    t = np.linspace(0.0, 1.0 / frequency_hz, 1001)
     omega = 2 * np.pi * frequency_hz
     n = np.arange(1, harmonics + 1)
     cn = 4 * amplitude_v / (n * np.pi) * np.sin(n * np.pi * duty)
@@ -44,7 +44,12 @@ def resonant_amplitude(
 ) -> tuple[float, float]:
     """Largest free amplitude over drive frequency near the first mode, and that frequency."""
     f1 = np.sqrt(stiffness_per_mass[0]) / (2 * np.pi)
-    freqs = np.linspace(0.6 * f1, 1.4 * f1, 161)
+    coarse = np.linspace(0.6 * f1, 1.4 * f1, 41)
+    amps = np.array(
+        [free_foot_amplitude(stiffness_per_mass, damping_per_mass, modal_gain, f, amplitude_v) for f in coarse]
+    )
+    i = int(np.argmax(amps))
+    freqs = np.linspace(coarse[max(i - 1, 0)], coarse[min(i + 1, len(coarse) - 1)], 21)
     amps = np.array(
         [free_foot_amplitude(stiffness_per_mass, damping_per_mass, modal_gain, f, amplitude_v) for f in freqs]
     )

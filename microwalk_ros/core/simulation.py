@@ -7,10 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernel
-from .actuation import SquareWave, Waveform, highest_frequency_hz, pack
+from .actuation import SquareWave, Waveform, highest_frequency_hz, max_frequency_hz, pack
 from .robot import Model, RobotParams, RunParams, assemble
 
-MIN_STEPS_PER_PERIOD = 20
 EVENT_CAPACITY = 200_000
 
 
@@ -112,12 +111,13 @@ class Simulation:
 
     def set_waveforms(self, waves: list[Waveform]) -> None:
         """Replace the drive; raises ``ValueError`` if the time step cannot resolve it."""
-        f = highest_frequency_hz(waves)
-        if f > 0 and f * self.dt * MIN_STEPS_PER_PERIOD > 1.0 + 1e-9:
-            raise ValueError(
-                f"frequency {f:g} Hz is too high for time step {self.dt:g} s: "
-                f"need at most {1.0 / (MIN_STEPS_PER_PERIOD * self.dt):g} Hz ({MIN_STEPS_PER_PERIOD} steps per period)"
-            )
+        for w in waves:
+            limit = max_frequency_hz(w, self.dt)
+            if getattr(w, "frequency_hz", 0.0) > limit * (1 + 1e-9):
+                raise ValueError(
+                    f"frequency {w.frequency_hz:g} Hz is too high for time step {self.dt:g} s: "
+                    f"allowed up to {limit:g} Hz for a {type(w).__name__}"
+                )
         self._waves = pack(list(waves), self.model.n_legs)
         self.waveforms = list(waves)
         self.wave_state = np.full((self.model.n_legs, 3), -np.inf)
@@ -142,7 +142,8 @@ class Simulation:
         m, w = self.model, self._waves
         n_samples = n_steps // record_every if record_every > 0 else 0
         rec = Trajectory.empty(n_samples, m.n_legs)
-        events = np.zeros((EVENT_CAPACITY if record_every > 0 else 1, 5))
+        capacity = min(EVENT_CAPACITY, m.n_legs * (n_steps + 1)) if record_every > 0 else 1
+        events = np.zeros((capacity, 5))
         event_count = np.zeros(1, dtype=np.int64)
         n = kernel.advance(
             n_steps,

@@ -35,6 +35,14 @@ class Topic:
     doc: str
 
 
+def message_class(type_name: str):
+    """The Python class of an installed message type ``pkg/msg/Name``."""
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
 def leg_names(n_legs: int) -> list[str]:
     return [f"leg{j + 1}" for j in range(n_legs)]
 
@@ -103,62 +111,69 @@ class SampleConverter:
         self.legs = leg_names(n_legs)
         self.stand_height_m = stand_height_m
         self.foot_position_m = foot_position_m
-        self.joint_names = [f"{leg}_{axis}" for leg in self.legs for axis in ("y", "z")] + [
-            f"{leg}_contact" for leg in self.legs
-        ]
+        self.joint_names = [f"{leg}_{axis}" for leg in self.legs for axis in ("y", "z")]
+        self.joint_names += [f"{leg}_contact" for leg in self.legs]
+        self._zeros = np.zeros(n_legs)
+        self._odom = Odometry()
+        self._odom.header.frame_id = "odom"
+        self._odom.child_frame_id = "base_link"
+        self._pose = PoseStamped()
+        self._pose.header.frame_id = "odom"
+        self._twist = TwistStamped()
+        self._twist.header.frame_id = "base_link"
+        self._joints = JointState()
+        self._joints.header.frame_id = "base_link"
+        self._joints.name = self.joint_names
+        self._foot_twists = []
+        for leg in self.legs:
+            ts = TwistStamped()
+            ts.header.frame_id = f"{leg}_foot"
+            self._foot_twists.append(ts)
 
     def body(self, t: float, pose: np.ndarray, twist: np.ndarray, path: np.ndarray):
-        """Odometry, PoseStamped and TwistStamped of the body (paper axes -> REP 103)."""
+        """Odometry, PoseStamped and TwistStamped of the body (paper axes -> REP 103).
+
+        The three messages are reused from call to call (building ROS messages in Python
+        costs more than stepping the model); publish them before the next call.
+        """
         h = stamp(t)
         roll, pitch = pose[3], -pose[2]  # paper pitch is nose-up about +x (right)
-        q = quaternion(roll, pitch, path[kernel.P_HEADING] + 0.0)
-        odom = Odometry()
+        q = quaternion(roll, pitch, float(path[kernel.P_HEADING]))
+        odom = self._odom
         odom.header.stamp = h
-        odom.header.frame_id = "odom"
-        odom.child_frame_id = "base_link"
         p = odom.pose.pose
-        p.position.x, p.position.y, p.position.z = (
-            float(path[kernel.P_X]),
-            float(path[kernel.P_Y]),
-            float(self.stand_height_m + pose[1]),
-        )
+        p.position.x, p.position.y = float(path[kernel.P_X]), float(path[kernel.P_Y])
+        p.position.z = float(self.stand_height_m + pose[1])
         p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
         tw = odom.twist.twist
         tw.linear.x, tw.linear.z = float(twist[0]), float(twist[1])
         tw.angular.x, tw.angular.y, tw.angular.z = float(twist[3]), float(-twist[2]), float(twist[4])
-        ps = PoseStamped()
-        ps.header = odom.header
-        ps.pose = odom.pose.pose
-        ts = TwistStamped()
-        ts.header.stamp = h
-        ts.header.frame_id = "base_link"
-        ts.twist = tw
-        return odom, ps, ts
+        self._pose.header.stamp = h
+        self._pose.pose = p
+        self._twist.header.stamp = h
+        self._twist.twist = tw
+        return odom, self._pose, self._twist
 
-    def feet(self, t: float, feet: np.ndarray, contact: np.ndarray, impulse: np.ndarray):
-        """JointState of all feet and one TwistStamped per foot."""
-        js = JointState()
+    def feet(self, t: float, feet: np.ndarray, contact: np.ndarray, impulse: np.ndarray) -> JointState:
+        """JointState of all feet (reused from call to call)."""
+        js = self._joints
         js.header.stamp = stamp(t)
-        js.header.frame_id = "base_link"
-        js.name = self.joint_names
-        pos, vel, eff = [], [], []
-        for j in range(self.n_legs):
-            pos += [float(feet[j, kernel.F_Y_REL]), float(feet[j, kernel.F_Z_REL])]
-            vel += [float(feet[j, kernel.F_VY_REL]), float(feet[j, kernel.F_VZ_REL])]
-            eff += [float(impulse[j, 1]), float(impulse[j, 0])]
-        pos += [float(c) for c in contact]
-        vel += [0.0] * self.n_legs
-        eff += [0.0] * self.n_legs
-        js.position, js.velocity, js.effort = pos, vel, eff
-        twists = []
-        for j in range(self.n_legs):
-            ts = TwistStamped()
-            ts.header.stamp = js.header.stamp
-            ts.header.frame_id = f"{self.legs[j]}_foot"
+        rel = feet[:, [kernel.F_Y_REL, kernel.F_Z_REL]].ravel()
+        vel = feet[:, [kernel.F_VY_REL, kernel.F_VZ_REL]].ravel()
+        eff = impulse[:, ::-1].ravel()  # (tangential, normal) to match (y, z)
+        js.position = np.concatenate([rel, contact.astype(float)]).tolist()
+        js.velocity = np.concatenate([vel, self._zeros]).tolist()
+        js.effort = np.concatenate([eff, self._zeros]).tolist()
+        return js
+
+    def foot_twists(self, t: float, feet: np.ndarray) -> list[TwistStamped]:
+        """One TwistStamped per foot: velocity relative to ground, in base_link."""
+        h = stamp(t)
+        for j, ts in enumerate(self._foot_twists):
+            ts.header.stamp = h
             ts.twist.linear.x = float(feet[j, kernel.F_VY_GROUND])
             ts.twist.linear.z = float(feet[j, kernel.F_VZ_GROUND])
-            twists.append(ts)
-        return js, twists
+        return self._foot_twists
 
     def contact_event(self, event: np.ndarray) -> Vector3Stamped:
         msg = Vector3Stamped()
@@ -228,9 +243,10 @@ def write_trajectory_bag(
         bag.write(f"{ns}/odom", serialize_message(odom), tn)
         bag.write(f"{ns}/pose", serialize_message(ps), tn)
         bag.write(f"{ns}/twist", serialize_message(ts), tn)
-        js, twists = converter.feet(t, traj.feet[i], traj.contact[i], traj.impulse[i])
-        bag.write(f"{ns}/feet/state", serialize_message(js), tn)
-        for leg, tw in zip(converter.legs, twists, strict=True):
+        bag.write(
+            f"{ns}/feet/state", serialize_message(converter.feet(t, traj.feet[i], traj.contact[i], traj.impulse[i])), tn
+        )
+        for leg, tw in zip(converter.legs, converter.foot_twists(t, traj.feet[i]), strict=True):
             bag.write(f"{ns}/feet/{leg}/twist", serialize_message(tw), tn)
         if t >= next_marker:
             bag.write(f"{ns}/markers", serialize_message(converter.markers(t, traj.feet[i], traj.contact[i])), tn)

@@ -1,0 +1,151 @@
+"""``bringup``: simulator, driver and recorder together for a while, then the speed walked.
+
+``ros2 launch`` is not available everywhere, so this starts the three nodes as separate
+processes (separate interpreters: no shared GIL), waits ``--duration`` seconds, stops
+them with SIGINT (the recorder closes its bag), and prints where the bag went and the
+speed the robot walked, from the recorded odometry. ``launch/microwalk.launch.py`` does
+the same on a full ROS 2 install.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+
+def _ros_args(params: dict) -> list[str]:
+    out = ["--ros-args"]
+    for k, v in params.items():
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+def odometry_speed(bag: Path, skip_s: float = 0.5) -> tuple[float, int]:
+    """Forward speed (mm/s) along the recorded path after ``skip_s``, and the odometry count."""
+    import numpy as np
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+
+    from ..io.bag import read_messages
+
+    t, s = [], []
+    for topic, _, _, data in read_messages(bag):
+        if topic == "/microwalk/odom":
+            m = deserialize_message(data, Odometry)
+            t.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+            s.append((m.pose.pose.position.x, m.pose.pose.position.y))
+    if len(t) < 2:
+        return float("nan"), len(t)
+    t, s = np.array(t), np.array(s)
+    keep = t >= t[0] + min(skip_s, 0.5 * (t[-1] - t[0]))
+    t, s = t[keep], s[keep]
+    dist = np.sum(np.hypot(*np.diff(s, axis=0).T) * np.sign(np.diff(s[:, 0]) + 1e-30))
+    return 1e3 * dist / (t[-1] - t[0]), len(t)
+
+
+def _wait_for_clock(procs: dict, timeout_s: float) -> bool:
+    """Block until the simulator publishes /clock (model loaded, compiled, stepping)."""
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+
+    rclpy.init(args=[])
+    try:
+        node = rclpy.create_node("microwalk_bringup")
+        seen = []
+        node.create_subscription(Clock, "/clock", lambda m: seen.append(m), qos_profile_sensor_data)
+        t_end = time.monotonic() + timeout_s
+        while not seen and time.monotonic() < t_end:
+            if any(p.poll() is not None for p in procs.values()):
+                print("bringup: error: a node exited during start-up", file=sys.stderr)
+                return False
+            rclpy.spin_once(node, timeout_sec=0.1)
+        node.destroy_node()
+        if not seen:
+            print(f"bringup: error: no /clock from the simulator within {timeout_s:g} s", file=sys.stderr)
+        return bool(seen)
+    finally:
+        rclpy.shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="bringup", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--robot", default="proto_80mm")
+    ap.add_argument("--surface", default="wood")
+    ap.add_argument("--frequency", type=float, default=130.0)
+    ap.add_argument("--amplitude", type=float, default=30.0)
+    ap.add_argument("--duration", type=float, default=10.0, help="wall-clock seconds to run")
+    ap.add_argument("--real-time-factor", type=float, default=1.0)
+    ap.add_argument("--out", type=Path, default=None, help="bag directory (default: ./microwalk_<time>)")
+    args = ap.parse_args(argv)
+    if not args.duration > 0 or not args.frequency > 0 or args.amplitude < 0:
+        print("bringup: error: --duration and --frequency must be > 0 and --amplitude >= 0", file=sys.stderr)
+        return 2
+    out = args.out or Path(f"microwalk_{datetime.now().strftime('%Y_%m_%d-%H_%M_%S')}")
+    if out.exists() and any(out.iterdir()):
+        print(f"bringup: error: {out} exists and is not empty", file=sys.stderr)
+        return 2
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    py = [sys.executable, "-m"]
+    procs = {
+        "recorder": subprocess.Popen(
+            py + ["microwalk_ros.ros.recorder_node"] + _ros_args({"output": str(out)}), env=env
+        ),
+    }
+    time.sleep(1.0)  # the recorder subscribes as topics appear; start it first
+    procs["simulator"] = subprocess.Popen(
+        py
+        + ["microwalk_ros.ros.simulator_node"]
+        + _ros_args({"robot": args.robot, "surface": args.surface, "real_time_factor": args.real_time_factor}),
+        env=env,
+    )
+    procs["driver"] = subprocess.Popen(
+        py + ["microwalk_ros.ros.driver_node"] + _ros_args({"frequency": args.frequency, "amplitude": args.amplitude}),
+        env=env,
+    )
+    code = 0
+    try:
+        if not _wait_for_clock(procs, timeout_s=120.0):
+            code = 1
+        t_end = time.monotonic() + args.duration if code == 0 else 0
+        while time.monotonic() < t_end:
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    print(f"bringup: error: {name} exited early with code {p.returncode}", file=sys.stderr)
+                    code = 1
+                    t_end = 0
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for name in ("driver", "simulator", "recorder"):
+            if procs[name].poll() is None:
+                procs[name].send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    if not (out / "metadata.yaml").exists():
+        print(f"bringup: error: no bag was closed at {out}", file=sys.stderr)
+        return 1
+    speed, n = odometry_speed(out)
+    print(f"bag: {out.resolve()}")
+    print(
+        f"robot {args.robot} at {args.frequency:g} Hz, {args.amplitude:g} V on {args.surface}: "
+        f"walked {speed:.3f} mm/s ({n} odometry messages)"
+    )
+    return code or procs["recorder"].returncode or 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,186 @@
+"""Actuation commands: their message layout, validation, and the drive they produce.
+
+Three topics, all from the standard message packages:
+
+``/microwalk/drive/square`` -- std_msgs/Float64MultiArray, a waveform *description*:
+    ``data`` holds, for every leg in order, ``amplitude_v, offset_v, frequency_hz, duty,
+    phase`` (length 5 x legs; ``layout.dim`` optional). The phase is a fraction of a
+    period referenced to simulated time zero, so every edge falls at its exact simulated
+    instant however late the message arrives. It replaces the drive from the next step.
+
+``/microwalk/drive/segments`` -- trajectory_msgs/JointTrajectory, timestamped look-ahead:
+    ``joint_names`` are leg names (``leg1``...), ``header.stamp`` the simulated start
+    time, and point k holds each named leg's voltage (``positions``) from
+    ``stamp + time_from_start[k]`` until the next point. Points replace that leg's drive
+    from their first time on. Edge timing is exact; DDS jitter only has to stay below the
+    look-ahead.
+
+``/microwalk/drive/voltage`` -- sensor_msgs/JointState: ``name`` = legs, ``position`` =
+    volts, held from ``header.stamp`` (zero: from now) until the next command.
+
+A command is accepted whole or rejected whole with a reason (NaN or infinite values,
+out-of-range voltages, wrong lengths, unknown legs, non-positive or unresolvable
+frequencies, timestamps in the past beyond the tolerance or beyond the horizon).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.actuation import SampledWave, SquareWave, Waveform, max_frequency_hz
+
+SQUARE_FIELDS = ("amplitude_v", "offset_v", "frequency_hz", "duty", "phase")
+
+
+class CommandError(ValueError):
+    """A command was rejected; the message says why."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    max_voltage_v: float = 200.0
+    time_step_s: float = 1e-5
+    stale_tolerance_s: float = 0.05  # segments may start this far in the simulated past
+    horizon_s: float = 10.0  # ... and no further ahead than this
+
+
+def _finite(values, what: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise CommandError(f"{what}: values must be finite (got NaN or infinity)")
+    return arr
+
+
+def _voltages(values, limits: Limits, what: str) -> np.ndarray:
+    arr = _finite(values, what)
+    if np.any(np.abs(arr) > limits.max_voltage_v):
+        raise CommandError(f"{what}: |voltage| must be <= {limits.max_voltage_v:g} V, got {np.abs(arr).max():g} V")
+    return arr
+
+
+def _leg_indices(names, leg_names: list[str], what: str) -> list[int]:
+    idx = []
+    for n in names:
+        if n not in leg_names:
+            raise CommandError(f"{what}: unknown leg {n!r}; legs are {', '.join(leg_names)}")
+        idx.append(leg_names.index(n))
+    if len(set(idx)) != len(idx):
+        raise CommandError(f"{what}: a leg is named twice")
+    return idx
+
+
+def parse_square(data, n_legs: int, limits: Limits) -> list[SquareWave]:
+    """A Float64MultiArray's data -> one square wave per leg."""
+    arr = _finite(data, "square")
+    if arr.size != 5 * n_legs:
+        raise CommandError(
+            f"square: data must hold 5 values ({', '.join(SQUARE_FIELDS)}) x {n_legs} legs, got {arr.size}"
+        )
+    out = []
+    limit = max_frequency_hz(SquareWave, limits.time_step_s)
+    for j, (amp, off, freq, duty, phase) in enumerate(arr.reshape(n_legs, 5)):
+        where = f"square: leg{j + 1}"
+        if not freq > 0:
+            raise CommandError(f"{where}: frequency_hz must be > 0, got {freq:g}")
+        if freq > limit:
+            raise CommandError(
+                f"{where}: frequency_hz {freq:g} cannot be resolved at time step "
+                f"{limits.time_step_s:g} s; allowed up to {limit:g} Hz"
+            )
+        if not 0 < duty < 1:
+            raise CommandError(f"{where}: duty must be in (0, 1), got {duty:g}")
+        if amp < 0:
+            raise CommandError(f"{where}: amplitude_v must be >= 0, got {amp:g}")
+        if abs(amp) + abs(off) > limits.max_voltage_v:
+            raise CommandError(f"{where}: amplitude + |offset| must be <= {limits.max_voltage_v:g} V")
+        out.append(SquareWave(float(amp), float(freq), float(off), float(duty), float(phase) % 1.0))
+    return out
+
+
+def check_start(stamp_s: float, now_s: float, limits: Limits, what: str) -> float:
+    """A command's simulated start time: zero means now; stale or far-future ones are rejected."""
+    if stamp_s == 0.0:
+        return now_s
+    if not math.isfinite(stamp_s):
+        raise CommandError(f"{what}: timestamp must be finite")
+    if stamp_s < now_s - limits.stale_tolerance_s:
+        raise CommandError(
+            f"{what}: stale timestamp {stamp_s:.6f} s, simulated time is {now_s:.6f} s "
+            f"(tolerance {limits.stale_tolerance_s:g} s)"
+        )
+    if stamp_s > now_s + limits.horizon_s:
+        raise CommandError(
+            f"{what}: timestamp {stamp_s:.6f} s is more than {limits.horizon_s:g} s ahead of "
+            f"simulated time {now_s:.6f} s"
+        )
+    return stamp_s
+
+
+@dataclass
+class LegTable:
+    """One leg's piecewise-constant drive: breakpoints and the value before the first."""
+
+    times: np.ndarray
+    values: np.ndarray
+    initial: float
+
+    def replace_from(self, t0: float, times: np.ndarray, values: np.ndarray) -> None:
+        keep = self.times < t0
+        self.times = np.concatenate([self.times[keep], times])
+        self.values = np.concatenate([self.values[keep], values])
+
+    def prune(self, now_s: float) -> None:
+        """Drop breakpoints already passed, keeping the value in force now."""
+        passed = np.flatnonzero(self.times <= now_s)
+        if len(passed) > 1:
+            last = passed[-1]
+            self.initial = float(self.values[last])
+            self.times, self.values = self.times[last:], self.values[last:]
+
+    def wave(self) -> SampledWave:
+        return SampledWave(self.times.copy(), self.values.copy(), self.initial)
+
+
+def table_from(wave: Waveform, now_s: float) -> LegTable:
+    """A leg table continuing whatever the leg did until now (its value at ``now_s``)."""
+    if isinstance(wave, SampledWave):
+        return LegTable(np.asarray(wave.times_s, float), np.asarray(wave.values_v, float), wave.initial_v)
+    if isinstance(wave, SquareWave):
+        s = (now_s * wave.frequency_hz - wave.phase) % 1.0
+        v = wave.offset_v + (wave.amplitude_v if s < wave.duty else -wave.amplitude_v)
+        return LegTable(np.zeros(0), np.zeros(0), v)
+    v = wave.offset_v + wave.amplitude_v * math.sin(2 * math.pi * (wave.frequency_hz * now_s - wave.phase))
+    return LegTable(np.zeros(0), np.zeros(0), v)
+
+
+def parse_segments(joint_names, start_s: float, offsets_s, positions, leg_names: list[str], limits: Limits):
+    """A JointTrajectory -> {leg index: (times, volts)}."""
+    legs = _leg_indices(joint_names, leg_names, "segments")
+    if not legs:
+        raise CommandError("segments: joint_names is empty")
+    offsets = _finite(offsets_s, "segments: time_from_start")
+    if len(offsets) == 0:
+        raise CommandError("segments: no points")
+    if np.any(np.diff(offsets) <= 0) or offsets[0] < 0:
+        raise CommandError("segments: time_from_start must be >= 0 and strictly increasing")
+    volts = []
+    for k, pos in enumerate(positions):
+        if len(pos) != len(legs):
+            raise CommandError(f"segments: point {k} has {len(pos)} positions for {len(legs)} joint_names")
+        volts.append(_voltages(pos, limits, f"segments: point {k}"))
+    volts = np.array(volts)
+    times = start_s + offsets
+    return {leg: (times, volts[:, i]) for i, leg in enumerate(legs)}
+
+
+def parse_voltage(names, positions, leg_names: list[str], limits: Limits) -> dict[int, float]:
+    legs = _leg_indices(names, leg_names, "voltage")
+    if len(positions) != len(legs):
+        raise CommandError(f"voltage: {len(positions)} positions for {len(legs)} names")
+    if not legs:
+        raise CommandError("voltage: name is empty")
+    volts = _voltages(positions, limits, "voltage")
+    return dict(zip(legs, (float(v) for v in volts), strict=True))

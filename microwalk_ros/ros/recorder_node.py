@@ -1,0 +1,152 @@
+"""``recorder``: writes topics into a rosbag2 MCAP bag without deserialising them.
+
+Subscriptions are raw (CDR bytes straight into the bag); QoS follows what the
+publishers offer, as rosbag2 does (a latched publisher is recorded latched). The bag is
+closed cleanly on SIGINT/SIGTERM; after a SIGKILL every complete chunk survives and
+``microwalk bag repair BAG`` makes it readable. Loss is measured against the
+simulator's own published counts (``/diagnostics``) and reported at the end.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+from ..io.bag import BagWriter, Qos
+from . import messages
+from .runtime import qos_profile, ros_main
+
+DRIVER_TOPICS = [
+    ("/microwalk/drive/square", "std_msgs/msg/Float64MultiArray"),
+    ("/microwalk/drive/segments", "trajectory_msgs/msg/JointTrajectory"),
+    ("/microwalk/drive/voltage", "sensor_msgs/msg/JointState"),
+]
+
+
+def default_topics(n_legs: int = 6) -> list[str]:
+    return [t.name for t in messages.simulator_topics(n_legs)] + [n for n, _ in DRIVER_TOPICS] + ["/diagnostics"]
+
+
+KNOWN_TYPES = dict(
+    [(t.name, t.type_name) for t in messages.simulator_topics(6)]
+    + DRIVER_TOPICS
+    + [("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")]
+)
+
+
+class RecorderNode(Node):
+    def __init__(self, context=None, **overrides) -> None:
+        super().__init__(
+            "microwalk_recorder",
+            context=context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+        )
+        stamp = datetime.now().strftime("%Y_%m_%d-%H_%M_%S")
+        self.declare_parameter("topics", default_topics(), ParameterDescriptor(description="topics to record"))
+        self.declare_parameter("output", f"microwalk_{stamp}", ParameterDescriptor(description="bag directory"))
+        self.declare_parameter("chunk_size", 256 * 1024, ParameterDescriptor(description="MCAP chunk size (bytes)"))
+        self.declare_parameter("discovery_period", 0.5, ParameterDescriptor(description="topic discovery period (s)"))
+        self.topics = list(self.get_parameter("topics").value)
+        self.path = Path(self.get_parameter("output").value)
+        self.bag = BagWriter(self.path, chunk_size=int(self.get_parameter("chunk_size").value))
+        self.subs = {}
+        self.received: dict[str, int] = {}
+        self._snapshots: list[tuple[dict, dict]] = []  # (published by the simulator, received here)
+        self._diag_cls = messages.message_class("diagnostic_msgs/msg/DiagnosticArray")
+        self._discover()
+        self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
+        self.get_logger().info(f"recording {len(self.topics)} topics to {self.path}")
+
+    def _offered(self, topic: str) -> Qos | None:
+        infos = self.get_publishers_info_by_topic(topic)
+        if not infos:
+            return None
+        latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+        reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+        return Qos(
+            "reliable" if reliable else "best_effort",
+            "transient_local" if latched else "volatile",
+            depth=max(1000, max(i.qos_profile.depth for i in infos)),
+        )
+
+    def _discover(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for topic in self.topics:
+            if topic in self.subs:
+                continue
+            type_name = KNOWN_TYPES.get(topic) or (graph.get(topic) or [None])[0]
+            offered = self._offered(topic)
+            if type_name is None or offered is None:
+                continue  # not published yet
+            cls = messages.message_class(type_name)
+            self.bag.add_topic(topic, type_name, offered)
+            self.received[topic] = 0
+            self.subs[topic] = self.create_subscription(
+                cls, topic, lambda data, t=topic: self._on_message(t, data), qos_profile(offered), raw=True
+            )
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self.bag.closed:
+            return
+        self.bag.write(topic, data, time.time_ns())
+        self.received[topic] += 1
+        if topic == "/diagnostics":
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(data, self._diag_cls)
+            for st in msg.status:
+                if st.name == "microwalk_simulator":
+                    published = {
+                        kv.key[len("published") :]: int(kv.value) for kv in st.values if kv.key.startswith("published/")
+                    }
+                    self._snapshots.append((published, dict(self.received)))
+
+    def losses(self) -> dict[str, int]:
+        """Messages lost between the first and the last simulator report recorded.
+
+        From report 0 to report k-1 the simulator published ``pub[k-1] - pub[0]`` messages
+        on a topic; all of them must have arrived by report k (one report period later),
+        so fewer received than that between reports 0 and k is loss.
+        """
+        if len(self._snapshots) < 3:
+            return {}
+        pub0, recv0 = self._snapshots[0]
+        pub1, _ = self._snapshots[-2]
+        _, recv1 = self._snapshots[-1]
+        out = {}
+        for t in pub1:
+            if t in self.subs and t != "/diagnostics" and t in pub0:
+                deficit = (pub1[t] - pub0[t]) - (recv1.get(t, 0) - recv0.get(t, 0))
+                if deficit > 0:
+                    out[t] = deficit
+        return out
+
+    def stop(self) -> None:
+        if self.bag.closed:
+            return
+        self.bag.close()
+        lost = self.losses()
+        total = sum(self.bag.counts.values())
+        print(f"recorder: {total} messages on {len(self.bag.counts)} topics -> {self.path}", file=sys.stderr)
+        for t, n in sorted(self.bag.counts.items()):
+            print(f"recorder: {n:9d}  {t}", file=sys.stderr)
+        if lost:
+            print(f"recorder: LOST messages (published but not recorded): {lost}", file=sys.stderr)
+            self.exit_code = 1
+        else:
+            print("recorder: no message lost", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return ros_main(RecorderNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""What every microwalk node shares: a host-local DDS default, QoS, a main that never tracebacks."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from ..io.bag import Qos
+
+
+def local_dds_defaults() -> None:
+    """Keep DDS discovery on this host unless the user chose otherwise (set before rclpy.init)."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def qos_profile(q: Qos):
+    """rclpy QoSProfile of a bag :class:`~microwalk_ros.io.bag.Qos`."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        depth=max(1, q.depth),
+        history=HistoryPolicy.KEEP_LAST if q.history == "keep_last" else HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE if q.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability == "transient_local" else DurabilityPolicy.VOLATILE,
+    )
+
+
+def make_executor():
+    """A single-threaded executor: each node does its timing-critical work in its own
+    thread, and one executor thread keeps GIL contention and callback overhead lowest.
+    (rclpy's experimental events executor does not return from spin on SIGINT here.)"""
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor()
+
+
+def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
+    """Init rclpy, build the node (config errors: one line, exit 2), spin until SIGINT/SIGTERM."""
+    local_dds_defaults()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from ..io.bag import BagError
+    from ..io.config import ConfigError
+
+    args = sys.argv if argv is None else argv
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = node_class(**kwargs)
+        except (ConfigError, BagError, ValueError) as exc:
+            print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            return 130
+        if hasattr(node, "start"):
+            node.start()
+        executor = make_executor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        return int(getattr(node, "exit_code", 0))
+    finally:
+        if node is not None:
+            if hasattr(node, "stop"):
+                node.stop()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

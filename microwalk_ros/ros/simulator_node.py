@@ -1,0 +1,451 @@
+"""``simulator``: steps the robot model locked to the wall clock and publishes its state.
+
+Timing runs in a plain thread that sleeps to absolute deadlines (an rclpy timer could
+not hold 1 kHz with a recorder running on two cores); rclpy callbacks (commands,
+services, parameters) run in the executor and share the simulation under a lock.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.actuation import SquareWave
+from ..core.simulation import Simulation
+from ..io.config import ConfigError, load_robot
+from ..studies.conditions import Condition, Numerics, run_params, variants
+from . import messages
+from .commands import (
+    CommandError,
+    LegTable,
+    Limits,
+    check_start,
+    parse_segments,
+    parse_square,
+    parse_voltage,
+    table_from,
+)
+from .runtime import qos_profile, ros_main
+
+DRIVE_TOPICS = {
+    "square": "/microwalk/drive/square",
+    "segments": "/microwalk/drive/segments",
+    "voltage": "/microwalk/drive/voltage",
+}
+MAX_LAG_S = 0.05  # behind the wall clock by more than this, ticks are dropped rather than caught up
+COMMAND_QOS = messages.Qos(reliability="reliable", durability="volatile", depth=10)  # accepts latched publishers too
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The parameters that define the simulation (changing any rebuilds it)."""
+
+    robot: str
+    surface: str
+    payload_ratio: float
+    dofs: str
+    n_modes: int
+    time_step: float
+    seed: int
+    initial_x: float
+    initial_y: float
+    initial_heading: float
+
+
+def _descriptor(text: str, lo=None, hi=None, integer=False) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=text)
+    if lo is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+PARAMETERS = {
+    # name: (default, descriptor text, range)
+    "robot": ("proto_80mm", "robot config name or YAML path", None),
+    "surface": ("wood", "ground surface (config/surfaces.yaml)", None),
+    "payload_ratio": (1.0, "total mass over robot mass", (1.0, 20.0)),
+    "dofs": ("5dof", "body degrees of freedom: 5dof or 3dof", None),
+    "n_modes": (2, "vibration modes per leg", (1, 8)),
+    "time_step": (0.0, "model time step in s; 0 = the robot config's converged step", (0.0, 1e-3)),
+    "seed": (-1, "Monte Carlo leg variant seed; -1 = nominal legs", (-1, 2**31 - 1)),
+    "initial_x": (0.0, "initial world x (m)", (-1e3, 1e3)),
+    "initial_y": (0.0, "initial world y (m)", (-1e3, 1e3)),
+    "initial_heading": (0.0, "initial heading (rad)", (-math.pi, math.pi)),
+    "publish_rate": (1000.0, "state publish rate in Hz (simulated time)", (1.0, 5000.0)),
+    "real_time_factor": (1.0, "simulated seconds per wall second; 0 = as fast as possible", (0.0, 1000.0)),
+    "clock_rate": (250.0, "/clock rate (Hz): every subscriber with use_sim_time wakes at this rate", (1.0, 5000.0)),
+    "pose_rate": (
+        100.0,
+        "rate of the PoseStamped and TwistStamped body topics (Hz); odom carries both at publish_rate",
+        (1.0, 5000.0),
+    ),
+    "foot_twist_rate": (100.0, "rate of the per-foot TwistStamped topics (Hz)", (1.0, 5000.0)),
+    "marker_rate": (30.0, "MarkerArray rate (Hz)", (1.0, 200.0)),
+    "diagnostics_rate": (1.0, "/diagnostics rate (Hz)", (0.1, 100.0)),
+    "max_voltage": (200.0, "commands with |V| above this are rejected", (0.0, 1000.0)),
+    "steps_per_request": (1, "model steps advanced by each ~/step call while paused", (1, 10**7)),
+    "start_paused": (False, "start paused (advance with ~/step)", None),
+}
+STRUCTURAL = (
+    "robot",
+    "surface",
+    "payload_ratio",
+    "dofs",
+    "n_modes",
+    "time_step",
+    "seed",
+    "initial_x",
+    "initial_y",
+    "initial_heading",
+)
+
+
+class SimulatorNode(Node):
+    """The microwalk simulator node; ``start()`` begins stepping in its own thread."""
+
+    def __init__(self, context=None, **overrides) -> None:
+        super().__init__(
+            "microwalk_simulator",
+            context=context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+        )
+        for name, (default, text, rng) in PARAMETERS.items():
+            integer = isinstance(default, int) and not isinstance(default, bool)
+            self.declare_parameter(name, default, _descriptor(text, *(rng or (None, None)), integer=integer))
+        self._lock = threading.RLock()
+        self._running = False
+        self._paused = bool(self.get_parameter("start_paused").value)
+        self._rebuild_requested = False
+        self.rejected_commands = 0
+        self.last_rejection = ""
+        self.counts: dict[str, int] = {}
+        self._build(self._settings())
+        self._make_publishers()
+        for kind, topic in DRIVE_TOPICS.items():
+            msg_type = {"square": Float64MultiArray, "segments": JointTrajectory, "voltage": JointState}[kind]
+            self.create_subscription(msg_type, topic, getattr(self, f"_on_{kind}"), qos_profile(COMMAND_QOS))
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self.create_service(SetBool, "~/pause", self._srv_pause)
+        self.create_service(Trigger, "~/step", self._srv_step)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self._thread = threading.Thread(target=self._loop, name="microwalk-sim", daemon=True)
+
+    # ---- configuration ---------------------------------------------------------------
+    def _settings(self, changes: dict | None = None) -> Settings:
+        values = {n: self.get_parameter(n).value for n in STRUCTURAL}
+        values.update(changes or {})
+        return Settings(**values)
+
+    def _make_simulation(self, s: Settings) -> tuple[Simulation, object]:
+        """Build (and so validate) a simulation; raises ValueError/ConfigError with the field."""
+        if s.dofs not in ("5dof", "3dof"):
+            raise ValueError(f"dofs must be '5dof' or '3dof', got {s.dofs!r}")
+        cfg = load_robot(s.robot)
+        num = Numerics(dofs=s.dofs, n_modes=s.n_modes, time_step_s=s.time_step or None)
+        run = run_params(cfg, Condition(cfg.nominal_frequency_hz, 0.0, s.surface, s.payload_ratio), num)
+        params = variants(cfg, 1, s.seed)[0] if s.seed >= 0 else cfg.params
+        sim = Simulation(params, run, [SquareWave(0.0, cfg.nominal_frequency_hz)] * params.n_legs)
+        sim.path[:3] = (s.initial_x, s.initial_y, s.initial_heading)
+        return sim, cfg
+
+    def _build(self, s: Settings) -> None:
+        sim, cfg = self._make_simulation(s)
+        with self._lock:
+            self.sim, self.cfg, self.settings = sim, cfg, s
+            self.legs = messages.leg_names(sim.model.n_legs)
+            self.converter = messages.SampleConverter(
+                sim.model.n_legs, float(-cfg.params.foot_position_m[0, 2]), cfg.params.foot_position_m
+            )
+            self.tables: list[LegTable] | None = None
+            self._last_footfall = np.full(sim.model.n_legs, -np.inf)
+            self._next_due = {}
+            self._drive_frequency = cfg.nominal_frequency_hz
+
+    def limits(self) -> Limits:
+        return Limits(max_voltage_v=float(self.get_parameter("max_voltage").value), time_step_s=self.sim.dt)
+
+    def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a change as a whole; structural changes rebuild the simulation."""
+        changes = {p.name: p.value for p in params}
+        structural = {k: v for k, v in changes.items() if k in STRUCTURAL}
+        if structural:
+            try:
+                candidate = self._settings(structural)
+                self._make_simulation(candidate)
+            except (ValueError, ConfigError, TypeError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self._pending = candidate
+            self._rebuild_requested = True
+        return SetParametersResult(successful=True)
+
+    # ---- commands -----------------------------------------------------------------
+    def _reject(self, exc: Exception) -> None:
+        self.rejected_commands += 1
+        self.last_rejection = str(exc)
+        self.get_logger().warning(f"command rejected: {exc}", throttle_duration_sec=1.0)
+
+    def _on_square(self, msg: Float64MultiArray) -> None:
+        try:
+            waves = parse_square(msg.data, self.sim.model.n_legs, self.limits())
+            with self._lock:
+                self.sim.set_waveforms(waves)
+                self.tables = None
+                self._drive_frequency = max(w.frequency_hz for w in waves)
+        except (CommandError, ValueError) as exc:
+            self._reject(exc)
+
+    def _ensure_tables(self) -> list[LegTable]:
+        if self.tables is None:
+            self.tables = [table_from(w, self.sim.t) for w in self.sim.waveforms]
+        return self.tables
+
+    def _apply_tables(self) -> None:
+        for tb in self.tables:
+            tb.prune(self.sim.t)
+        self.sim.set_waveforms([tb.wave() for tb in self.tables])
+
+    def _on_segments(self, msg: JointTrajectory) -> None:
+        try:
+            with self._lock:
+                now = self.sim.t
+                start = check_start(
+                    msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, now, self.limits(), "segments"
+                )
+                offsets = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
+                per_leg = parse_segments(
+                    msg.joint_names, start, offsets, [p.positions for p in msg.points], self.legs, self.limits()
+                )
+                tables = self._ensure_tables()
+                for leg, (times, volts) in per_leg.items():
+                    tables[leg].replace_from(times[0], np.maximum(times, now), volts)
+                self._apply_tables()
+        except (CommandError, ValueError) as exc:
+            self._reject(exc)
+
+    def _on_voltage(self, msg: JointState) -> None:
+        try:
+            with self._lock:
+                now = self.sim.t
+                start = check_start(
+                    msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, now, self.limits(), "voltage"
+                )
+                volts = parse_voltage(msg.name, msg.position, self.legs, self.limits())
+                tables = self._ensure_tables()
+                for leg, v in volts.items():
+                    tables[leg].replace_from(start, np.array([max(start, now)]), np.array([v]))
+                self._apply_tables()
+        except (CommandError, ValueError) as exc:
+            self._reject(exc)
+
+    # ---- services -----------------------------------------------------------------
+    def _srv_reset(self, request, response):
+        with self._lock:
+            self.sim.reset()
+            self._next_due = {}
+            self.sim.path[:3] = (self.settings.initial_x, self.settings.initial_y, self.settings.initial_heading)
+            self._restart_clock = True
+        response.success, response.message = True, "reset to the initial pose at t = 0"
+        return response
+
+    def pause(self, paused: bool) -> None:
+        """Pause or resume stepping; on resume the wall-clock lock restarts from now."""
+        self._paused = bool(paused)
+        self._restart_clock = True
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    def _srv_pause(self, request, response):
+        self.pause(request.data)
+        response.success, response.message = True, "paused" if self._paused else "running"
+        return response
+
+    def _srv_step(self, request, response):
+        if not self._paused:
+            response.success, response.message = False, "not paused: call ~/pause with data=true first"
+            return response
+        n = int(self.get_parameter("steps_per_request").value)
+        with self._lock:
+            self._publish(self.sim.step(n, n))
+        response.success, response.message = True, f"advanced {n} steps to t = {self.sim.t:.6f} s"
+        return response
+
+    # ---- publishing ---------------------------------------------------------------
+    def _make_publishers(self) -> None:
+        self.pubs = {}
+        n_legs = self.sim.model.n_legs
+        for topic in messages.simulator_topics(n_legs):
+            cls = messages.message_class(topic.type_name)
+            self.pubs[topic.name] = self.create_publisher(cls, topic.name, qos_profile(topic.qos))
+            self.counts[topic.name] = 0
+        self.pubs["/diagnostics"] = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.counts["/diagnostics"] = 0
+        self._next_due: dict[str, float] = {}
+
+    def _due(self, rate_name: str, t: float) -> bool:
+        """Whether a topic published at ``rate_name`` is due at simulated time ``t``."""
+        period = 1.0 / float(self.get_parameter(rate_name).value)
+        nxt = self._next_due.get(rate_name, -1.0)
+        if t + 0.5 * self.sim.dt < nxt:
+            return False
+        self._next_due[rate_name] = nxt + period if nxt + period > t else t + period
+        return True
+
+    def _send(self, topic: str, msg) -> None:
+        self.pubs[topic].publish(msg)
+        self.counts[topic] += 1
+
+    def _publish(self, tr) -> None:
+        if len(tr.t) == 0:
+            return
+        ns = messages.NAMESPACE
+        t = float(tr.t[-1])
+        for ev in tr.events:  # footfalls: first impact after a quarter period without one
+            j = int(ev[1])
+            if ev[0] - self._last_footfall[j] > 0.25 / max(self._drive_frequency, 1.0):
+                self._send(f"{ns}/contacts", self.converter.contact_event(ev))
+            self._last_footfall[j] = ev[0]
+        if self._due("clock_rate", t):
+            self._send("/clock", messages.clock(t))
+        odom, pose, twist = self.converter.body(t, tr.body_pose[-1], tr.body_twist[-1], tr.path[-1])
+        self._send(f"{ns}/odom", odom)
+        if self._due("pose_rate", t):
+            self._send(f"{ns}/pose", pose)
+            self._send(f"{ns}/twist", twist)
+        self._send(f"{ns}/feet/state", self.converter.feet(t, tr.feet[-1], tr.contact[-1], tr.impulse.sum(axis=0)))
+        if self._due("foot_twist_rate", t):
+            for leg, ts in zip(self.legs, self.converter.foot_twists(t, tr.feet[-1]), strict=True):
+                self._send(f"{ns}/feet/{leg}/twist", ts)
+        if self._due("marker_rate", t):
+            self._send(f"{ns}/markers", self.converter.markers(t, tr.feet[-1], tr.contact[-1]))
+
+    def _diagnostics(self, stats: dict) -> None:
+        st = DiagnosticStatus(name="microwalk_simulator", hardware_id=self.settings.robot)
+        behind = stats["target_rtf"] > 0 and stats["achieved_rtf"] < 0.95 * stats["target_rtf"]
+        st.level = DiagnosticStatus.WARN if (behind or stats["overruns_last_period"]) else DiagnosticStatus.OK
+        st.message = (
+            "cannot keep up with the requested real-time factor"
+            if behind
+            else "step overruns"
+            if stats["overruns_last_period"]
+            else "running"
+        )
+        if self._paused:
+            st.message = "paused"
+        values = {**stats, "rejected_commands": self.rejected_commands, "last_rejection": self.last_rejection}
+        values.update({f"published{k}": v for k, v in self.counts.items()})
+        st.values = [KeyValue(key=k, value=f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in values.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = messages.stamp(self.sim.t)
+        self._send("/diagnostics", arr)
+
+    # ---- the real-time loop ----------------------------------------------------------
+    def start(self) -> None:
+        self._running = True
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop stepping; report what was published (stderr, one JSON line) for loss checks."""
+        self._running = False
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        import json
+        import sys
+
+        print("simulator: published " + json.dumps(self.counts), file=sys.stderr, flush=True)
+
+    def _loop(self) -> None:
+        self._restart_clock = True
+        ticks = overruns = dropped = 0
+        period_ticks = period_overruns = 0
+        next_diag = time.monotonic()
+        diag_sim0 = self.sim.t
+        diag_wall0 = time.monotonic()
+        while self._running and self.context.ok():
+            if self._rebuild_requested:
+                self._rebuild_requested = False
+                try:
+                    self._build(self._pending)
+                except (ValueError, ConfigError) as exc:  # validated already; keep running regardless
+                    self.get_logger().error(f"rebuild failed, keeping the old model: {exc}")
+                self._restart_clock = True
+            rate = float(self.get_parameter("publish_rate").value)
+            rtf = float(self.get_parameter("real_time_factor").value)
+            period = 1.0 / rate
+            if self._restart_clock:
+                self._restart_clock = False
+                wall0, sim0, tick = time.monotonic(), self.sim.t, 0
+            if self._paused:
+                time.sleep(0.01)
+                continue
+            tick += 1
+            if rtf > 0:
+                target = sim0 + tick * period
+                steps = int(round((target - self.sim.t) / self.sim.dt))
+            else:
+                steps = max(1, int(round(period / self.sim.dt)))
+            try:
+                with self._lock:
+                    tr = self.sim.step(max(steps, 0), max(steps, 1)) if steps > 0 else None
+                    if tr is not None:
+                        self._publish(tr)
+            except RCLError:  # the context went away under us: shutting down
+                break
+            ticks += 1
+            period_ticks += 1
+            now = time.monotonic()
+            if rtf > 0:
+                deadline = wall0 + tick * period / rtf
+                if now > deadline + period / rtf:  # a whole tick late: an overrun
+                    overruns += 1
+                    period_overruns += 1
+                    if now - deadline > MAX_LAG_S:  # too far behind to catch up: drop ticks, say so
+                        tick += int((now - deadline) * rtf / period)
+                        dropped += 1
+                    # otherwise the next tick runs at once and the loop catches up
+                elif deadline > now:
+                    time.sleep(deadline - now)
+            if now >= next_diag and self.context.ok():
+                wall = now - diag_wall0
+                sim_elapsed = self.sim.t - diag_sim0
+                drift = (self.sim.t - sim0) - rtf * (now - wall0) if rtf > 0 else 0.0
+                self._diagnostics(
+                    {
+                        "achieved_rtf": sim_elapsed / wall if wall > 0 else 0.0,
+                        "target_rtf": rtf,
+                        "tick_rate_hz": period_ticks / wall if wall > 0 else 0.0,
+                        "ticks": ticks,
+                        "overruns": overruns,
+                        "dropped_tick_runs": dropped,
+                        "overruns_last_period": period_overruns,
+                        "sim_time_s": self.sim.t,
+                        "drift_ms": 1e3 * drift,
+                    }
+                )
+                next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
+                diag_sim0, diag_wall0, period_ticks, period_overruns = self.sim.t, now, 0, 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return ros_main(SimulatorNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,320 @@
+"""The ROS 2 system over real DDS: simulator, driver, recorder and player nodes.
+
+Every test runs on a DDS domain of its own with discovery limited to this host; node
+processes are started and stopped by the test, in-process nodes get their own context.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosproc import call, client, fresh_domain, spin_until, start_node, stop_node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from microwalk_ros.io.bag import read_messages, repair
+from microwalk_ros.io.config import load_robot
+from microwalk_ros.ros.driver_node import DriverNode
+from microwalk_ros.ros.simulator_node import SimulatorNode
+from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+
+TRIPOD_130 = [x for j in range(6) for x in (30.0, 0.0, 130.0, 0.5, 0.0 if j % 2 == 0 else 0.5)]
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _published_counts(stderr: str) -> dict:
+    line = next(x for x in stderr.splitlines() if x.startswith("simulator: published "))
+    return json.loads(line[len("simulator: published ") :])
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+def _spin(ex, predicate, timeout):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if predicate():
+            return True
+        ex.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+def test_driven_simulator_walks_at_the_library_speed(context):
+    """Simulator and driver nodes in one executor, as fast as possible: the library's speed."""
+    sim = SimulatorNode(context=context, real_time_factor=0.0, publish_rate=200.0, start_paused=True)
+    drv = DriverNode(context=context, frequency=130.0, amplitude=30.0)
+    ex = SingleThreadedExecutor(context=context)
+    for n in (sim, drv):
+        ex.add_node(n)
+    try:
+        sim.start()
+        assert _spin(ex, lambda: sim.sim.waveforms[0].amplitude_v == 30.0, 30), "driver command never arrived"
+        sim.pause(False)
+        assert _spin(ex, lambda: sim.sim.t > 4.0, 120)
+        sim.pause(True)
+        node_speed = sim.sim.path[3] / sim.sim.t * 1e3
+    finally:
+        sim.stop()
+        for n in (sim, drv):
+            n.destroy_node()
+    lib, _ = simulate(load_robot("proto_80mm"), Condition(130, 30), Numerics(duration_s=4.0, transient_s=0.0))
+    assert node_speed == pytest.approx(lib.forward_velocity_mm_s, rel=0.05)
+
+
+def test_bad_commands_are_rejected_while_the_simulation_goes_on(context):
+    sim = SimulatorNode(context=context, real_time_factor=0.0, publish_rate=200.0)
+    probe = rclpy.create_node("probe", context=context)
+    square = probe.create_publisher(Float64MultiArray, "/microwalk/drive/square", 10)
+    volt = probe.create_publisher(JointState, "/microwalk/drive/voltage", 10)
+    seg = probe.create_publisher(JointTrajectory, "/microwalk/drive/segments", 10)
+    ex = SingleThreadedExecutor(context=context)
+    for n in (sim, probe):
+        ex.add_node(n)
+    try:
+        sim.start()
+        assert _spin(
+            ex,
+            lambda: (
+                sim.count_subscribers("/microwalk/drive/square") >= 1
+                and probe.count_subscribers("/microwalk/drive/square") >= 1
+            ),
+            20,
+        )
+        square.publish(Float64MultiArray(data=TRIPOD_130))
+        assert _spin(ex, lambda: sim.sim.waveforms[0].amplitude_v == 30.0, 20)
+        bad = []
+        nan = list(TRIPOD_130)
+        nan[0] = float("nan")
+        bad.append((square, Float64MultiArray(data=nan), "finite"))
+        bad.append((square, Float64MultiArray(data=TRIPOD_130[:-1]), "5 values"))
+        neg = list(TRIPOD_130)
+        neg[2] = -5.0
+        bad.append((square, Float64MultiArray(data=neg), "frequency_hz must be > 0"))
+        fast = list(TRIPOD_130)
+        fast[2] = 1e6
+        bad.append((square, Float64MultiArray(data=fast), "cannot be resolved"))
+        bad.append((volt, JointState(name=["leg9"], position=[10.0]), "unknown leg"))
+        bad.append((volt, JointState(name=["leg1"], position=[5000.0]), "|voltage|"))
+        bad.append((volt, JointState(name=["leg1", "leg2"], position=[1.0]), "positions for 2 names"))
+        stale = JointTrajectory(joint_names=["leg1"], points=[JointTrajectoryPoint(positions=[10.0])])
+        stale.header.stamp.sec = 0
+        stale.header.stamp.nanosec = 1000  # long past once the simulation has run a while
+        future = JointTrajectory(joint_names=["leg1"], points=[JointTrajectoryPoint(positions=[10.0])])
+        future.header.stamp.sec = 10_000
+        assert _spin(ex, lambda: sim.sim.t > 0.5, 30)
+        bad.append((seg, stale, "stale timestamp"))
+        bad.append((seg, future, "ahead of"))
+        for i, (pub, msg, reason) in enumerate(bad):
+            t_before = sim.sim.t
+            pub.publish(msg)
+            assert _spin(ex, lambda i=i: sim.rejected_commands == i + 1, 10), reason
+            assert reason in sim.last_rejection
+            assert _spin(ex, lambda t=t_before: sim.sim.t > t + 0.05, 10)  # still stepping
+            assert sim.sim.waveforms[0].amplitude_v == 30.0  # the last valid command holds
+    finally:
+        sim.stop()
+        sim.destroy_node()
+        probe.destroy_node()
+
+
+def test_segments_give_exact_edges(context):
+    """Look-ahead segments switch the voltage at their timestamps, not at message arrival."""
+    sim = SimulatorNode(context=context, real_time_factor=0.0, publish_rate=100.0, start_paused=True)
+    probe = rclpy.create_node("probe", context=context)
+    seg = probe.create_publisher(JointTrajectory, "/microwalk/drive/segments", 10)
+    ex = SingleThreadedExecutor(context=context)
+    for n in (sim, probe):
+        ex.add_node(n)
+    try:
+        sim.start()
+        assert _spin(ex, lambda: probe.count_subscribers("/microwalk/drive/segments") >= 1, 20)
+        msg = JointTrajectory(joint_names=["leg1", "leg2"])
+        for k, (dt, v) in enumerate(((0.0123457, 20.0), (0.0200001, -20.0))):
+            p = JointTrajectoryPoint(positions=[v, -v])
+            p.time_from_start.nanosec = int(dt * 1e9)
+            msg.points.append(p)
+            del k
+        seg.publish(msg)
+        assert _spin(ex, lambda: sim.rejected_commands > 0 or sim.tables is not None, 10)
+        assert sim.rejected_commands == 0, sim.last_rejection
+        tr = sim.sim.step(int(0.03 / sim.sim.dt), 1)
+        leg1 = tr.voltage[:, 0]
+        first_on = tr.t[leg1 == 20.0][0]
+        assert first_on - 0.0123457 < sim.sim.dt + 1e-12 and first_on >= 0.0123457
+    finally:
+        sim.stop()
+        sim.destroy_node()
+        probe.destroy_node()
+
+
+def test_runtime_parameters_validated_as_a_whole(context):
+    sim = SimulatorNode(context=context, real_time_factor=0.0)
+    try:
+        from rclpy.parameter import Parameter
+
+        res = sim.set_parameters([Parameter("robot", value="no_such_robot")])
+        assert not res[0].successful and "unknown robot" in res[0].reason
+        res = sim.set_parameters([Parameter("dofs", value="7dof")])
+        assert not res[0].successful and "dofs" in res[0].reason
+        res = sim.set_parameters([Parameter("payload_ratio", value=0.5)])
+        assert not res[0].successful
+        res = sim.set_parameters([Parameter("surface", value="metal")])
+        assert res[0].successful
+    finally:
+        sim.destroy_node()
+
+
+def test_invalid_config_at_startup_exits_nonzero_naming_the_field():
+    domain = fresh_domain()
+    proc = start_node("simulator_node", domain, {"robot": "no_such_robot"})
+    code, _, err = stop_node(proc, sig=None, timeout=60)
+    assert code == 2 and "unknown robot 'no_such_robot'" in err
+
+
+def test_topics_rates_and_real_time(tmp_path):
+    """Separate processes: the documented topics at their rates, time locked to the wall clock."""
+    domain = fresh_domain()
+    sim = start_node("simulator_node", domain)
+    counts: dict[str, int] = {}
+    diags = []
+    topics = {"/microwalk/odom": Odometry, "/microwalk/feet/state": JointState, "/diagnostics": DiagnosticArray}
+    try:
+        with client(domain) as (node, ctx):
+            for name, cls in topics.items():
+                counts[name] = 0
+
+                def cb(msg, name=name):
+                    counts[name] += 1
+                    if name == "/diagnostics":
+                        diags.append({kv.key: kv.value for kv in msg.status[0].values})
+
+                node.create_subscription(cls, name, cb, 1000)
+            assert spin_until(node, ctx, lambda: counts["/microwalk/odom"] > 0, 90), "simulator never published"
+            names = dict(node.get_topic_names_and_types())
+            for t in (
+                "/clock",
+                "/microwalk/pose",
+                "/microwalk/twist",
+                "/microwalk/markers",
+                "/microwalk/contacts",
+                "/microwalk/feet/leg1/twist",
+                "/diagnostics",
+            ):
+                assert t in names, t
+            c0 = dict(counts)
+            t0 = time.monotonic()
+            spin_until(node, ctx, lambda: False, 10.0)
+            wall = time.monotonic() - t0
+    finally:
+        stop_node(sim)
+    rate = (counts["/microwalk/odom"] - c0["/microwalk/odom"]) / wall
+    assert rate == pytest.approx(1000.0, rel=0.05)
+    assert (counts["/microwalk/feet/state"] - c0["/microwalk/feet/state"]) / wall == pytest.approx(1000.0, rel=0.05)
+    last = diags[-1]
+    assert float(last["achieved_rtf"]) == pytest.approx(1.0, abs=0.01)
+    assert abs(float(last["drift_ms"])) < 1.0
+
+
+def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
+    domain = fresh_domain()
+    bag = tmp_path / "bag"
+    rec = start_node("recorder_node", domain, {"output": str(bag), "discovery_period": 0.2})
+    sim = start_node("simulator_node", domain, {"start_paused": True})
+    try:
+        with client(domain) as (node, ctx):
+            square = node.create_publisher(Float64MultiArray, "/microwalk/drive/square", LATCHED)
+            assert spin_until(node, ctx, lambda: node.count_subscribers("/microwalk/drive/square") >= 2, 90)
+            square.publish(Float64MultiArray(data=TRIPOD_130))
+            time.sleep(1.5)  # the recorder discovers the simulator's topics
+            assert spin_until(node, ctx, lambda: node.count_subscribers("/microwalk/odom") >= 1, 30)
+            call(node, ctx, SetBool, "/microwalk_simulator/pause", SetBool.Request(data=False))
+            spin_until(node, ctx, lambda: False, 5.0)
+            call(node, ctx, SetBool, "/microwalk_simulator/pause", SetBool.Request(data=True))
+            time.sleep(1.0)
+    finally:
+        _, _, sim_err = stop_node(sim)
+        rc, _, rec_err = stop_node(rec)
+    published = _published_counts(sim_err)
+    assert rc == 0, rec_err
+    assert "no message lost" in rec_err
+    recorded: dict[str, int] = {}
+    order = []
+    for topic, _, _, data in read_messages(bag):
+        recorded[topic] = recorded.get(topic, 0) + 1
+        if topic == "/microwalk/odom":
+            order.append(data)
+    assert published["/microwalk/odom"] > 3000
+    for topic, n in published.items():
+        if n:
+            assert recorded.get(topic, 0) == n, topic
+    # the independent reader sees the same bag
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types["/microwalk/odom"] == "nav_msgs/msg/Odometry"
+        odom = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic == "/microwalk/odom"]
+    xs = [m.pose.pose.position.x for m in odom]
+    assert xs[-1] > xs[0]
+    # replay: a subscriber receives the same messages in the same order
+    received = []
+    player = start_node("player_node", domain, {"bag": str(bag), "topics": "['/microwalk/odom']", "rate": 4.0})
+    try:
+        with client(domain) as (node, ctx):
+            from rclpy.serialization import serialize_message
+
+            node.create_subscription(
+                Odometry,
+                "/microwalk/odom",
+                lambda m: received.append(serialize_message(m)),
+                QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE),
+            )
+            spin_until(node, ctx, lambda: len(received) >= len(order) or player.poll() is not None, 120)
+            spin_until(node, ctx, lambda: len(received) >= len(order), 5)
+    finally:
+        code, _, perr = stop_node(player)
+    assert received == order[-len(received) :] and len(received) >= 0.98 * len(order), perr
+
+
+def test_killed_recorder_bag_is_repaired(tmp_path):
+    domain = fresh_domain()
+    bag = tmp_path / "killed"
+    rec = start_node("recorder_node", domain, {"output": str(bag), "chunk_size": 16384, "discovery_period": 0.2})
+    sim = start_node("simulator_node", domain)
+    try:
+        with client(domain) as (node, ctx):
+            assert spin_until(node, ctx, lambda: node.count_publishers("/microwalk/odom") >= 1, 90)
+            time.sleep(4.0)
+    finally:
+        stop_node(rec, sig=signal.SIGKILL)
+        stop_node(sim)
+    assert not (bag / "metadata.yaml").exists()
+    counts = repair(bag)
+    assert counts["/microwalk/odom"] > 500
+    assert sum(1 for _ in read_messages(bag)) == sum(counts.values())
+
+
+def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "bad_0.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 100)
+    t0 = time.monotonic()
+    proc = start_node("player_node", fresh_domain(), {"bag": str(bad)})
+    code, _, err = stop_node(proc, sig=None, timeout=60)
+    assert code == 2 and "not a readable MCAP file" in err
+    assert time.monotonic() - t0 < 60
