@@ -24,11 +24,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from microwalk_ros.io.bag import read_messages, repair
 from microwalk_ros.io.config import load_robot
+from microwalk_ros.ros import messages
 from microwalk_ros.ros.driver_node import DriverNode
 from microwalk_ros.ros.simulator_node import SimulatorNode
 from microwalk_ros.studies.conditions import Condition, Numerics, simulate
 
 TRIPOD_130 = [x for j in range(6) for x in (30.0, 0.0, 130.0, 0.5, 0.0 if j % 2 == 0 else 0.5)]
+RAW_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -192,42 +194,51 @@ def test_topics_rates_and_real_time(tmp_path):
     sim = start_node("simulator_node", domain)
     counts: dict[str, int] = {}
     diags = []
-    topics = {"/microwalk/odom": Odometry, "/microwalk/feet/state": JointState, "/diagnostics": DiagnosticArray}
+    rates = {
+        "/microwalk/odom": 1000.0,
+        "/microwalk/feet/state": 1000.0,
+        "/clock": 250.0,
+        "/microwalk/pose": 100.0,
+        "/microwalk/feet/leg1/twist": 100.0,
+        "/microwalk/markers": 30.0,
+    }
     try:
         with client(domain) as (node, ctx):
-            for name, cls in topics.items():
+            for name in rates:
                 counts[name] = 0
+                cls = messages.message_class(dict((t.name, t.type_name) for t in messages.simulator_topics(6))[name])
+                qos = (
+                    QoSProfile(depth=10000, reliability=ReliabilityPolicy.BEST_EFFORT) if name == "/clock" else RAW_QOS
+                )
 
-                def cb(msg, name=name):
+                def cb(data, name=name):
                     counts[name] += 1
-                    if name == "/diagnostics":
-                        diags.append({kv.key: kv.value for kv in msg.status[0].values})
 
-                node.create_subscription(cls, name, cb, 1000)
+                node.create_subscription(cls, name, cb, qos, raw=True)
+
+            def on_diag(msg):
+                diags.append((time.monotonic(), {kv.key: kv.value for kv in msg.status[0].values}))
+
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
             assert spin_until(node, ctx, lambda: counts["/microwalk/odom"] > 0, 90), "simulator never published"
             names = dict(node.get_topic_names_and_types())
-            for t in (
-                "/clock",
-                "/microwalk/pose",
-                "/microwalk/twist",
-                "/microwalk/markers",
-                "/microwalk/contacts",
-                "/microwalk/feet/leg1/twist",
-                "/diagnostics",
-            ):
+            for t in ("/microwalk/twist", "/microwalk/contacts", "/microwalk/feet/leg6/twist", "/diagnostics"):
                 assert t in names, t
+            spin_until(node, ctx, lambda: len(diags) >= 2, 10)
             c0 = dict(counts)
             t0 = time.monotonic()
-            spin_until(node, ctx, lambda: False, 10.0)
+            spin_until(node, ctx, lambda: False, 12.0)
             wall = time.monotonic() - t0
     finally:
         stop_node(sim)
-    rate = (counts["/microwalk/odom"] - c0["/microwalk/odom"]) / wall
-    assert rate == pytest.approx(1000.0, rel=0.05)
-    assert (counts["/microwalk/feet/state"] - c0["/microwalk/feet/state"]) / wall == pytest.approx(1000.0, rel=0.05)
-    last = diags[-1]
-    assert float(last["achieved_rtf"]) == pytest.approx(1.0, abs=0.01)
-    assert abs(float(last["drift_ms"])) < 1.0
+    for name, rate in rates.items():
+        assert (counts[name] - c0[name]) / wall == pytest.approx(rate, rel=0.08), name
+    (w0, first), (w1, last) = diags[1], diags[-1]
+    ticks = int(last["ticks"]) - int(first["ticks"])
+    expected = (float(last["sim_time_s"]) - float(first["sim_time_s"])) * 1000.0
+    assert ticks >= 0.99 * expected
+    assert (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (w1 - w0) == pytest.approx(1.0, abs=0.01)
+    assert max(abs(float(d["drift_ms"])) for _, d in diags[1:]) < 1.0
 
 
 def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
@@ -273,22 +284,19 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
     assert xs[-1] > xs[0]
     # replay: a subscriber receives the same messages in the same order
     received = []
-    player = start_node("player_node", domain, {"bag": str(bag), "topics": "['/microwalk/odom']", "rate": 4.0})
-    try:
-        with client(domain) as (node, ctx):
-            from rclpy.serialization import serialize_message
-
-            node.create_subscription(
-                Odometry,
-                "/microwalk/odom",
-                lambda m: received.append(serialize_message(m)),
-                QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE),
-            )
+    with client(domain) as (node, ctx):
+        node.create_subscription(Odometry, "/microwalk/odom", lambda m: received.append(m), RAW_QOS, raw=True)
+        player = start_node(
+            "player_node",
+            domain,
+            {"bag": str(bag), "topics": "['/microwalk/odom']", "rate": 4.0, "wait_for_subscribers": 1},
+        )
+        try:
             spin_until(node, ctx, lambda: len(received) >= len(order) or player.poll() is not None, 120)
             spin_until(node, ctx, lambda: len(received) >= len(order), 5)
-    finally:
-        code, _, perr = stop_node(player)
-    assert received == order[-len(received) :] and len(received) >= 0.98 * len(order), perr
+        finally:
+            _, _, perr = stop_node(player)
+    assert received == order, perr
 
 
 def test_killed_recorder_bag_is_repaired(tmp_path):

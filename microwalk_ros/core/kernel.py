@@ -34,7 +34,7 @@ import numpy as np
 
 from .oscillator import propagator
 
-# Columns of mode_par
+# Rows of mode_par (one column per mode coordinate)
 MP_K, MP_B, MP_GAIN, MP_GRAV, MP_P_OVER_M, MP_P = 0, 1, 2, 3, 4, 5
 MP_PHI11, MP_PHI12, MP_PHI21, MP_PHI22, MP_G1, MP_G2 = 6, 7, 8, 9, 10, 11
 N_MODE_PAR = 12
@@ -164,6 +164,8 @@ def _solve_small(a, b, out):
 def _free_motion(
     tau,
     full_step,
+    compose,
+    prop,
     t,
     x,
     v,
@@ -192,10 +194,12 @@ def _free_motion(
     """Motion without contact over ``tau`` seconds from ``t`` (Eqs. 4-6 and 9-12).
 
     ``full_step``: ``tau`` is the configured time step, whose propagators and body matrix
-    are cached in ``mode_par`` and ``a_eff_inv``; otherwise they are computed for ``tau``.
+    are cached in ``mode_par`` and ``a_eff_inv``. Otherwise the propagators for ``tau`` are
+    computed and stored in ``prop``, or, with ``compose``, derived from ``prop`` as the rest
+    of a step whose first part ``prop`` holds (no transcendental function evaluated).
     """
     n_body = a_eff_inv.shape[0]
-    n_cols = mode_par.shape[0]
+    n_cols = mode_par.shape[1]
     n_legs = wave_kind.shape[0]
     max_edges = edges.shape[1]
     vert = int(scalars[S_VERT])
@@ -226,31 +230,50 @@ def _free_motion(
             wave_state[j, 1] = te_next
             wave_state[j, 2] = after_next
     # leg modes, exact over the interval for the held force (Eqs. 4-6)
-    for c in range(n_cols):
-        g = n_body + c
-        j = mode_leg[c]
-        gain = mode_par[c, MP_GAIN]
-        f = gain * u_old[j] + mode_par[c, MP_GRAV]
-        if full_step:
-            p11 = mode_par[c, MP_PHI11]
-            p12 = mode_par[c, MP_PHI12]
-            p21 = mode_par[c, MP_PHI21]
-            p22 = mode_par[c, MP_PHI22]
-            g1 = mode_par[c, MP_G1]
-            g2 = mode_par[c, MP_G2]
-        else:
-            p11, p12, p21, p22, g1, g2 = propagator(mode_par[c, MP_K], mode_par[c, MP_B], tau)
-        q = x[g]
-        qd = v[g]
-        xs[c] = p11 * q + p12 * qd + g1 * f
-        vs[c] = p21 * q + p22 * qd + g2 * f
-        for e in range(n_edge[j]):
-            _, _, _, _, e1, e2 = propagator(mode_par[c, MP_K], mode_par[c, MP_B], t1 - edges[j, e])
-            xs[c] += e1 * gain * edge_du[j, e]
-            vs[c] += e2 * gain * edge_du[j, e]
-        if not full_step:
+    if full_step:
+        for c in range(n_cols):  # contiguous per parameter: vectorises
+            g = n_body + c
+            f = mode_par[MP_GAIN, c] * u_old[mode_leg[c]] + mode_par[MP_GRAV, c]
+            q = x[g]
+            qd = v[g]
+            xs[c] = mode_par[MP_PHI11, c] * q + mode_par[MP_PHI12, c] * qd + mode_par[MP_G1, c] * f
+            vs[c] = mode_par[MP_PHI21, c] * q + mode_par[MP_PHI22, c] * qd + mode_par[MP_G2, c] * f
+    else:
+        for c in range(n_cols):
+            g = n_body + c
+            f = mode_par[MP_GAIN, c] * u_old[mode_leg[c]] + mode_par[MP_GRAV, c]
+            if compose:
+                # the rest of a step whose first part (stored in prop) began at the step start:
+                # Phi(dt - t1) = Phi(dt) Phi(t1)^-1 and Gamma(dt - t1) = Gamma(dt) - Phi(dt - t1) Gamma(t1)
+                a, b, cc, d = prop[0, c], prop[1, c], prop[2, c], prop[3, c]
+                det = a * d - b * cc
+                i11, i12, i21, i22 = d / det, -b / det, -cc / det, a / det
+                f11, f12 = mode_par[MP_PHI11, c], mode_par[MP_PHI12, c]
+                f21, f22 = mode_par[MP_PHI21, c], mode_par[MP_PHI22, c]
+                p11 = f11 * i11 + f12 * i21
+                p12 = f11 * i12 + f12 * i22
+                p21 = f21 * i11 + f22 * i21
+                p22 = f21 * i12 + f22 * i22
+                g1 = mode_par[MP_G1, c] - (p11 * prop[4, c] + p12 * prop[5, c])
+                g2 = mode_par[MP_G2, c] - (p21 * prop[4, c] + p22 * prop[5, c])
+            else:
+                p11, p12, p21, p22, g1, g2 = propagator(mode_par[MP_K, c], mode_par[MP_B, c], tau)
+                prop[0, c], prop[1, c], prop[2, c], prop[3, c], prop[4, c], prop[5, c] = p11, p12, p21, p22, g1, g2
+            q = x[g]
+            qd = v[g]
+            xs[c] = p11 * q + p12 * qd + g1 * f
+            vs[c] = p21 * q + p22 * qd + g2 * f
             xs[c + n_cols] = g1  # keep this interval's unit responses for the coupling below
             vs[c + n_cols] = g2
+    # switching edges inside the interval: the exact response to each force jump from its instant
+    per_leg = n_cols // n_legs
+    for j in range(n_legs):
+        for e in range(n_edge[j]):
+            for c in range(j * per_leg, (j + 1) * per_leg):
+                gain = mode_par[MP_GAIN, c]
+                _, _, _, _, e1, e2 = propagator(mode_par[MP_K, c], mode_par[MP_B, c], t1 - edges[j, e])
+                xs[c] += e1 * gain * edge_du[j, e]
+                vs[c] += e2 * gain * edge_du[j, e]
     # body: generalized momentum changes by external forces only (Eqs. 9-12)
     if n_body == 0:
         for c in range(n_cols):
@@ -268,7 +291,7 @@ def _free_motion(
         c0 = grp * per
         dv = 0.0
         for c in range(c0, c0 + per):
-            dv += mode_par[c, MP_P] * (vs[c] - v[n_body + c])
+            dv += mode_par[MP_P, c] * (vs[c] - v[n_body + c])
         for d in range(n_body):
             rhs[d] -= mode_jac[c0, d] * dv
     if full_step:
@@ -280,7 +303,7 @@ def _free_motion(
     else:
         a_eff = body_mass * tau
         for c in range(n_cols):
-            w = mode_par[c, MP_P] * mode_par[c, MP_P_OVER_M] * vs[c + n_cols]
+            w = mode_par[MP_P, c] * mode_par[MP_P_OVER_M, c] * vs[c + n_cols]
             for d in range(n_body):
                 for e in range(n_body):
                     a_eff[d, e] -= w * mode_jac[c, d] * mode_jac[c, e]
@@ -294,10 +317,10 @@ def _free_motion(
         for d in range(n_body):
             ja0 += mode_jac[c0, d] * acc[d]
         for c in range(c0, c0 + per):
-            ja = ja0 * mode_par[c, MP_P_OVER_M]
+            ja = ja0 * mode_par[MP_P_OVER_M, c]
             if full_step:
-                g1 = mode_par[c, MP_G1]
-                g2 = mode_par[c, MP_G2]
+                g1 = mode_par[MP_G1, c]
+                g2 = mode_par[MP_G2, c]
             else:
                 g1 = xs[c + n_cols]
                 g2 = vs[c + n_cols]
@@ -505,7 +528,7 @@ def advance(
     """
     dt = scalars[S_DT]
     n_body = a_eff_inv.shape[0]
-    n_cols = mode_par.shape[0]
+    n_cols = mode_par.shape[1]
     n_legs = foot_jz.shape[0]
     n_modes = n_cols // (2 * n_legs)
     n_gen = x.shape[0]
@@ -534,6 +557,7 @@ def advance(
     foot_h = np.zeros(n_legs)
     foot_vy = np.zeros(n_legs)
     foot_vz = np.zeros(n_legs)
+    prop = np.zeros((6, n_cols))
     x0 = np.zeros(n_gen)
     v0 = np.zeros(n_gen)
     ws0 = np.zeros(wave_state.shape)
@@ -546,6 +570,7 @@ def advance(
             in_contact[j] = False
         remaining = dt
         splits = 0
+        prop_from_start = False  # prop holds the first part of this step: the rest composes
         while True:
             full = remaining == dt
             if ground and splits < n_legs:
@@ -555,6 +580,8 @@ def advance(
             _free_motion(
                 remaining,
                 full,
+                prop_from_start,
+                prop,
                 t,
                 x,
                 v,
@@ -595,6 +622,7 @@ def advance(
                     if tc < first:
                         first = tc
                         touch = j
+            prop_from_start = False
             if first < remaining - 1e-3 * dt and first > 1e-3 * dt:
                 x[:] = x0
                 v[:] = v0
@@ -602,6 +630,8 @@ def advance(
                 _free_motion(
                     first,
                     False,
+                    False,
+                    prop,
                     t,
                     x,
                     v,
@@ -627,6 +657,7 @@ def advance(
                     rhs,
                     acc,
                 )
+                prop_from_start = splits == 0
                 t += first
                 remaining -= first
                 splits += 1

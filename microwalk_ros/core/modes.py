@@ -18,6 +18,7 @@ From a mode shape follow the three masses the model needs:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -86,8 +87,9 @@ class LegModes:
         return (self.beta / self.beta[0]) ** 2
 
 
+@lru_cache(maxsize=256)
 def leg_modes(n_modes: int, beam_mass_kg: float, foot_mass_kg: float) -> LegModes:
-    """Effective masses of the first ``n_modes`` modes of a leg (Eqs. 1-3)."""
+    """Effective masses of the first ``n_modes`` modes of a leg (Eqs. 1-3); cached (pure)."""
     if beam_mass_kg <= 0:
         raise ValueError(f"beam_mass_kg must be > 0, got {beam_mass_kg}")
     if foot_mass_kg < 0:

@@ -196,9 +196,9 @@ class Model:
         """Kinetic + elastic + gravitational energy (gravity linear: small angles)."""
         kinetic = 0.5 * v @ self.mass_matrix @ v
         q = x[self.n_body :]
-        m = self.mode_par[:, kernel.MP_P] / self.mode_par[:, kernel.MP_P_OVER_M]
-        elastic = 0.5 * np.sum(m * self.mode_par[:, kernel.MP_K] * q * q)
-        grav_force = np.concatenate([self.qb_grav, m * self.mode_par[:, kernel.MP_GRAV]])
+        m = self.mode_par[kernel.MP_P] / self.mode_par[kernel.MP_P_OVER_M]
+        elastic = 0.5 * np.sum(m * self.mode_par[kernel.MP_K] * q * q)
+        grav_force = np.concatenate([self.qb_grav, m * self.mode_par[kernel.MP_GRAV]])
         return float(kinetic + elastic - grav_force @ x)
 
 
@@ -322,7 +322,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
         run=run,
         dof_map=dofs,
         mass_matrix=mass,
-        mode_par=mode_par,
+        mode_par=np.ascontiguousarray(mode_par.T),  # (parameter, column): contiguous per parameter
         mode_leg=mode_leg,
         mode_jac=np.ascontiguousarray(mode_jac),
         a_eff_inv=np.ascontiguousarray(a_eff_inv),

@@ -40,6 +40,8 @@ class PlayerNode(Node):
             ("start_offset", 0.0, "seconds into the bag to start at"),
             ("clock", False, "publish /clock from the bag's time line"),
             ("clock_rate", 100.0, "/clock rate (Hz) when clock is true"),
+            ("wait_for_subscribers", 0, "before playing, wait until every played topic has this many subscribers"),
+            ("wait_timeout", 30.0, "longest wait for subscribers (s)"),
         ):
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         self.rate = float(self.get_parameter("rate").value)
@@ -86,7 +88,17 @@ class PlayerNode(Node):
     def start(self) -> None:
         self._thread.start()
 
+    def _wait_for_subscribers(self) -> None:
+        need = int(self.get_parameter("wait_for_subscribers").value)
+        t_end = time.monotonic() + float(self.get_parameter("wait_timeout").value)
+        while need > 0 and self.context.ok() and time.monotonic() < t_end:
+            if all(p.get_subscription_count() >= need for p in self.pubs.values()):
+                time.sleep(0.2)  # let the matched readers finish discovery
+                return
+            time.sleep(0.05)
+
     def _play(self) -> None:
+        self._wait_for_subscribers()
         loop = bool(self.get_parameter("loop").value)
         clock_period = 1e9 / float(self.get_parameter("clock_rate").value)
         while self.context.ok():
