@@ -193,7 +193,7 @@ def cmd_simulate(args) -> int:
         sub = traj.decimated(decimate)
         conv = SampleConverter(cfg.params.n_legs, float(-cfg.params.foot_position_m[0, 2]), cfg.params.foot_position_m)
         with BagWriter(args.out) as bag:
-            counts = write_trajectory_bag(bag, sub, conv)
+            counts = write_trajectory_bag(bag, sub, conv, cond.frequency_hz)
         print(f"bag written to {args.out} ({sum(counts.values())} messages on {len(counts)} topics)")
     return 0
 

@@ -66,18 +66,19 @@ def spectrum_peaks(
     return first, dominant
 
 
-def _stance_onsets(events: np.ndarray, leg: int, min_gap_s: float) -> int:
-    """Impacts of one foot that start a stance: the first of each bounce sequence.
+def footfalls(events: np.ndarray, min_gap_s: float) -> np.ndarray:
+    """Mask of the impacts that start a stance: the first of each bounce sequence.
 
     A foot landing with restitution bounces in a geometric sequence of ever smaller hops;
-    only an impact after at least ``min_gap_s`` without one counts as a new footfall.
+    an impact counts as a new footfall only after ``min_gap_s`` without one on that foot.
     """
-    if len(events) == 0:
-        return 0
-    t = events[events[:, 1] == leg, 0]
-    if len(t) == 0:
-        return 0
-    return int(1 + np.sum(np.diff(t) > min_gap_s))
+    mask = np.zeros(len(events), dtype=bool)
+    last: dict[int, float] = {}
+    for i, (t, leg) in enumerate(events[:, :2]):
+        j = int(leg)
+        mask[i] = t - last.get(j, -np.inf) > min_gap_s
+        last[j] = t
+    return mask
 
 
 def summarize(traj: Trajectory, drive_frequency_hz: float, transient_s: float = 0.5) -> Summary:
@@ -91,7 +92,8 @@ def summarize(traj: Trajectory, drive_frequency_hz: float, transient_s: float = 
     events = traj.events[traj.events[:, 0] >= t[0]] if len(traj.events) else traj.events
     cycles = max(duration * drive_frequency_hz, 1e-9)
     n_legs = traj.feet.shape[1]
-    impacts = [_stance_onsets(events, j, 0.25 / drive_frequency_hz) / cycles for j in range(n_legs)]
+    starts = events[footfalls(events, 0.25 / drive_frequency_hz)] if len(events) else events
+    impacts = [float(np.sum(starts[:, 1] == j)) / cycles if len(starts) else 0.0 for j in range(n_legs)]
     first, dominant = spectrum_peaks(t, traj.body_pose[keep, 1])
     return Summary(
         forward_velocity_mm_s=1e3 * forward_velocity(t, traj.path[keep, kernel.P_ODOM]),

@@ -20,6 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import kernel
 from ..core.simulation import Trajectory
+from ..core.summary import footfalls
 from ..io.bag import Qos
 
 NAMESPACE = "/microwalk"
@@ -220,7 +221,8 @@ def clock(t: float) -> Clock:
 
 
 def write_trajectory_bag(
-    bag, traj: Trajectory, converter: SampleConverter, marker_rate_hz: float = 30.0, start_ns: int = 0
+    bag, traj: Trajectory, converter: SampleConverter, drive_frequency_hz: float, marker_rate_hz: float = 30.0,
+    start_ns: int = 0,
 ) -> dict[str, int]:
     """Write a whole trajectory into an open :class:`~microwalk_ros.io.bag.BagWriter`."""
     from rclpy.serialization import serialize_message
@@ -231,7 +233,7 @@ def write_trajectory_bag(
     ns = NAMESPACE
     next_marker = 0.0
     ev_i = 0
-    events = traj.events
+    events = traj.events[footfalls(traj.events, 0.25 / drive_frequency_hz)] if len(traj.events) else traj.events
     for i in range(len(traj.t)):
         t = float(traj.t[i])
         tn = start_ns + int(round(t * 1e9))

@@ -1,0 +1,104 @@
+"""Real-time figures of the ROS system: simulator + driver + recorder for a minute.
+
+    python bench/realtime.py [--seconds 60]
+
+Starts the three nodes as separate processes (as `bringup` does), lets them run, stops
+them with SIGINT, and reports from the recorded /diagnostics: publish ticks against the
+1 kHz schedule, the drift of simulated time from the wall clock, the achieved real-time
+factor, overruns; the CPU each process used; and the recorder's message counts against
+what the simulator published.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rclpy.serialization import deserialize_message
+
+from microwalk_ros.io.bag import read_messages
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def main() -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    args = ap.parse_args()
+    env = dict(
+        os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "61")
+    )
+    bag = Path(tempfile.mkdtemp(prefix="microwalk-rt-")) / "bag"
+    py = [sys.executable, "-m"]
+    procs = {
+        "recorder": subprocess.Popen(
+            py + ["microwalk_ros.ros.recorder_node", "--ros-args", "-p", f"output:={bag}"],
+            env=env,
+            stderr=subprocess.PIPE,
+            text=True,
+        ),
+    }
+    time.sleep(1.0)
+    procs["simulator"] = subprocess.Popen(
+        py + ["microwalk_ros.ros.simulator_node"], env=env, stderr=subprocess.PIPE, text=True
+    )
+    procs["driver"] = subprocess.Popen(
+        py + ["microwalk_ros.ros.driver_node"], env=env, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(5.0)  # start-up: model build, compiled-kernel load, discovery
+    cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+    t0 = time.monotonic()
+    time.sleep(args.seconds)
+    wall = time.monotonic() - t0
+    cpu = {n: (cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in procs.items()}
+    errs = {}
+    for name in ("driver", "simulator", "recorder"):
+        procs[name].send_signal(signal.SIGINT)
+        errs[name] = procs[name].communicate(timeout=30)[1]
+    published = json.loads(
+        next(x for x in errs["simulator"].splitlines() if x.startswith("simulator: published ")).split("published ", 1)[
+            1
+        ]
+    )
+    diags, recorded = [], {}
+    for topic, _, _, data in read_messages(bag):
+        recorded[topic] = recorded.get(topic, 0) + 1
+        if topic == "/diagnostics":
+            st = deserialize_message(data, DiagnosticArray).status[0]
+            diags.append({kv.key: kv.value for kv in st.values})
+    steady = diags[5:]
+    ticks = int(steady[-1]["ticks"]) - int(steady[0]["ticks"])
+    sim_span = float(steady[-1]["sim_time_s"]) - float(steady[0]["sim_time_s"])
+    print(f"window: {sim_span:.1f} s simulated over {len(steady)} diagnostics reports")
+    print(
+        f"publish ticks: {ticks} of {sim_span * 1000:.0f} scheduled at 1 kHz ({100 * ticks / (sim_span * 1000):.2f} %)"
+    )
+    print(f"overruns (ticks late by a period or more): {int(steady[-1]['overruns']) - int(steady[0]['overruns'])}")
+    print(f"drift of simulated from wall time: max |{max(abs(float(d['drift_ms'])) for d in steady):.3f}| ms")
+    print(
+        f"achieved real-time factor: {min(float(d['achieved_rtf']) for d in steady):.4f} to "
+        f"{max(float(d['achieved_rtf']) for d in steady):.4f}"
+    )
+    print("CPU (cores): " + ", ".join(f"{n} {c:.2f}" for n, c in cpu.items()))
+    lost = {t: n - recorded.get(t, 0) for t, n in published.items() if n != recorded.get(t, 0)}
+    print(
+        f"messages: simulator published {sum(published.values())}, bag holds "
+        f"{sum(recorded.get(t, 0) for t in published)} of them; differences {lost or 'none'}"
+    )
+    print(f"recorder: {errs['recorder'].strip().splitlines()[-1]}")
+
+
+if __name__ == "__main__":
+    main()
