@@ -66,6 +66,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=_positive("--dt"), default=None, help="time step (s); default: the robot config's")
     p.add_argument("--modes", type=int, default=2, help="vibration modes per leg (>= 1)")
     p.add_argument("--dofs", choices=("5dof", "3dof", "held"), default="5dof", help="body degrees of freedom")
+    p.add_argument(
+        "--effect",
+        action="append",
+        default=[],
+        help="add an unmodelled effect: NAME:param=value,... or module:Class:param=value,... (repeatable)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,6 +115,28 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     sw.add_argument("--out", type=Path, required=True, help="directory for sweep.csv and sweep.png")
 
+    dg = sub.add_parser("diagnose", help="locate and attribute the sim-to-real gap of a measurement set")
+    dg.add_argument("set", type=Path, help="measurement set directory (manifest.yaml, conditions.csv)")
+    dg.add_argument("--out", type=Path, required=True, help="directory for report.json, report.md, plots, model.yaml")
+    dg.add_argument(
+        "--effect",
+        action="append",
+        default=[],
+        help="candidate effects (default: all built-in); module:Class adds a user-defined one",
+    )
+    dg.add_argument("--mc", type=int, default=4, help="Monte Carlo leg variants for the gap")
+    dg.add_argument("--seed", type=int, default=0)
+    pr = sub.add_parser("predict", help="predict speeds of a (corrected) model at new conditions")
+    pr.add_argument("--model", required=True, help="model.yaml from diagnose, or a robot config name/path")
+    pr.add_argument("--conditions", type=Path, required=True, help="CSV with frequency_hz, amplitude_v, ... columns")
+    pr.add_argument("--out", type=Path, required=True, help="CSV with predicted mean and spread")
+    pr.add_argument("--mc", type=int, default=8)
+    pr.add_argument("--seed", type=int, default=0)
+    bm = sub.add_parser("diagnose-benchmark", help="blind benchmark of diagnose on sets with hidden effects")
+    bm.add_argument("--sets", type=int, default=21)
+    bm.add_argument("--seed", type=int, default=0)
+    bm.add_argument("--conditions", type=int, default=30, choices=(12, 30))
+    bm.add_argument("--out", type=Path, required=True)
     bag = sub.add_parser("bag", help="inspect or repair rosbag2 MCAP bags")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=_Parser)
     info = bag_sub.add_parser("info", help="topics and message counts")
@@ -153,12 +181,19 @@ def _condition(args, cfg):
     return cond, num
 
 
+def _effects(specs: list[str]) -> list:
+    from ..studies.effects import parse_effect
+
+    return [parse_effect(s) for s in specs]
+
+
 def cmd_simulate(args) -> int:
     from ..studies.conditions import simulate, variants
 
     cfg = _load(args)
     cond, num = _condition(args, cfg)
     robot = variants(cfg, 1, args.seed)[0] if args.seed is not None else None
+    effects = _effects(args.effect)
     # Record every `every` steps; the bag takes every `decimate`-th sample, so that the bag
     # rate sits exactly on the time-step grid and the summary sees >= 20 samples a period.
     bag_every = max(1, round(1.0 / (args.sample_rate * num.time_step_s)))
@@ -166,7 +201,7 @@ def cmd_simulate(args) -> int:
     decimate = next((d for d in range(max(1, need), bag_every + 1) if bag_every % d == 0), bag_every)
     every = bag_every // decimate
     t0 = time.perf_counter()
-    summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=1.0 / (every * num.time_step_s))
+    summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=1.0 / (every * num.time_step_s), effects=effects)
     wall = time.perf_counter() - t0
     if args.json:
         print(json.dumps(summary.as_dict() | {"wall_s": wall}, indent=2))
@@ -217,7 +252,7 @@ def cmd_sweep(args) -> int:
                 f"{num.time_step_s:g} s: allowed up to {max_frequency_hz(SquareWave, num.time_step_s):g} Hz"
             )
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True)
+    rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True, effects=_effects(args.effect))
     write_csv(rows, args.out / "sweep.csv")
     plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {args.surface}, MC {args.mc}")
     print(f"{len(rows)} conditions x {max(args.mc, 1)} variants -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
@@ -239,15 +274,107 @@ def cmd_bag(args) -> int:
     return 0
 
 
+def cmd_diagnose(args) -> int:
+    from ..diagnosis import report
+    from ..diagnosis.diagnose import Settings, diagnose
+    from ..diagnosis.measurements import load
+    from ..studies.effects import BUILTIN, resolve
+
+    mset = load(args.set)
+    effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
+    if args.mc < 2:
+        raise CliError(f"--mc must be >= 2 (the simulated spread needs two variants), got {args.mc}")
+    rep = diagnose(
+        mset, effects, Settings(mc=args.mc, seed=args.seed), progress=lambda m: print(f"diagnose: {m}", file=sys.stderr)
+    )
+    report.write(rep, args.out)
+    v = rep["verdict"]
+    sig = "significant" if rep["gap"]["significant"] else "not significant"
+    print(f"gap: rmse {rep['gap']['rmse_mm_s']:.3f} mm/s, {sig} (p = {rep['gap']['p_value']:.3g})")
+    if rep["where"]:
+        w = rep["where"][0]
+        print(f"where: {w['region']} holds {100 * w['share']:.0f} % of the squared gap")
+    for e in rep["effects"][:3]:
+        print(f"  {e['name']:20s} held-out shrink {100 * e['heldout_shrink']:5.1f} %  {e['params']}")
+    print(f"verdict: {v['effect']} ({v['reason']}); report in {args.out}")
+    return 0
+
+
+def cmd_predict(args) -> int:
+    import csv
+
+    from ..diagnosis.measurements import MeasurementError
+    from ..diagnosis.report import load_model
+    from ..io.config import load_robot
+    from ..studies.conditions import Condition, Numerics, batch_speeds, variants
+
+    model = Path(args.model)
+    if model.suffix in (".yaml", ".yml") and model.exists() and "microwalk-model/" in model.read_text():
+        robot, effects = load_model(model)
+    else:  # a robot config name or robot YAML, without effects
+        robot, effects = args.model, []
+    cfg = load_robot(robot)
+    with open(args.conditions, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    conds = []
+    for line, r in enumerate(rows, start=2):
+        try:
+            conds.append(
+                Condition(
+                    float(r["frequency_hz"]),
+                    float(r["amplitude_v"]),
+                    r.get("surface") or "wood",
+                    float(r.get("payload_ratio") or 1),
+                    float(r.get("offset_v") or 0),
+                    float(r.get("duty") or 0.5),
+                )
+            )
+        except (KeyError, ValueError) as exc:
+            raise MeasurementError(f"{args.conditions}: line {line}: {exc}") from None
+    v = batch_speeds(cfg, conds, Numerics(duration_s=2.0, transient_s=0.5), variants(cfg, args.mc, args.seed), effects)
+    with open(args.out, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(rows[0].keys()) + ["predicted_velocity_mm_s", "predicted_velocity_std_mm_s"])
+        for r, m, sd in zip(rows, v.mean(axis=1), v.std(axis=1, ddof=1), strict=True):
+            w.writerow(list(r.values()) + [f"{m:.4f}", f"{sd:.4f}"])
+    print(f"{len(conds)} conditions predicted by {robot} with {len(effects)} effect(s) -> {args.out}")
+    return 0
+
+
+def cmd_benchmark(args) -> int:
+    from ..diagnosis.benchmark import run
+
+    res = run(
+        args.out, args.sets, args.seed, args.conditions, progress=lambda m: print(f"benchmark: {m}", file=sys.stderr)
+    )
+    print(
+        f"sets {res['sets']}: named correctly {100 * res['named_correctly']:.0f} %, gap located "
+        f"{100 * res['gap_located']:.0f} %, median held-out shrink {100 * res['median_heldout_shrink']:.0f} %, "
+        f"false alarms {res['false_alarms']} of {res['sets_without_effect']}, "
+        f"slowest set {res['max_seconds_per_set']:.0f} s"
+    )
+    for p in res["per_set"]:
+        print(f"  {p['set']}: truth {p['truth']:18s} verdict {p['verdict']:18s} {p['seconds']:.0f} s")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    from ..diagnosis.measurements import MeasurementError
     from ..io.bag import BagError
     from ..io.config import ConfigError
 
     try:
         args = build_parser().parse_args(argv)
-        handler = {"simulate": cmd_simulate, "sweep": cmd_sweep, "bag": cmd_bag}[args.command]
+        handler = {
+            "simulate": cmd_simulate,
+            "sweep": cmd_sweep,
+            "bag": cmd_bag,
+            "diagnose": cmd_diagnose,
+            "predict": cmd_predict,
+            "diagnose-benchmark": cmd_benchmark,
+        }[args.command]
         return handler(args)
-    except (CliError, ConfigError, BagError, ValueError) as exc:
+    except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
         print(f"microwalk: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -16,20 +16,24 @@ from .robot import RobotParams, RunParams, assemble
 
 def forward_speeds(
     robots: list[RobotParams],
-    run: RunParams,
+    run: RunParams | list[RunParams],
     waves: list[list[Waveform]],
     duration_s: float,
     transient_s: float,
 ) -> np.ndarray:
     """Mean forward speed (m/s) of each robot over ``(transient_s, duration_s]``.
 
-    All robots must share leg count and the run's modes and DOF set (array shapes).
+    ``run`` is one for all or one per robot; all must share leg count, modes and DOF set
+    (array shapes) and the time step.
     """
     if len(robots) != len(waves):
         raise ValueError(f"need one drive per robot: {len(robots)} robots, {len(waves)} drives")
     if not 0 <= transient_s < duration_s:
         raise ValueError(f"need 0 <= transient_s < duration_s, got {transient_s} and {duration_s}")
-    models = [assemble(r, run) for r in robots]
+    runs = run if isinstance(run, list) else [run] * len(robots)
+    if len(runs) != len(robots) or len({r.time_step_s for r in runs}) != 1:
+        raise ValueError("need one run per robot, all with the same time step")
+    models = [assemble(r, rp) for r, rp in zip(robots, runs, strict=True)]
     packed = [pack(w, m.n_legs) for w, m in zip(waves, models, strict=True)]
     shapes = {(m.n_coordinates, m.n_legs) for m in models}
     if len(shapes) != 1:
@@ -48,7 +52,7 @@ def forward_speeds(
 
     n = len(models)
     n_gen, n_legs = models[0].n_coordinates, models[0].n_legs
-    dt = run.time_step_s
+    dt = runs[0].time_step_s
     n_steps = int(round(duration_s / dt))
     mark = int(round(transient_s / dt))
     marks = np.zeros(n)

@@ -117,6 +117,7 @@ class RunParams:
     n_modes: int = 2
     time_step_s: float = 10e-6
     contact: ContactSettings = field(default_factory=ContactSettings)
+    body_force_n: tuple[float, float] = (0.0, 0.0)  # external (forward, vertical) force on the body, e.g. a tether
 
     def __post_init__(self) -> None:
         if self.dofs not in DOF_SETS:
@@ -249,6 +250,8 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     for j in range(n_legs):
         mb += robot.leg_mass_kg * (np.outer(jf_all[j], jf_all[j]) + np.outer(jv_all[j], jv_all[j]))
     qb_grav_all = -GRAVITY_M_S2 * mb[1]  # generalized weight: -g dz/dq summed over masses
+    qb_grav_all[0] += run.body_force_n[0]  # external forces at the body origin (not a moment)
+    qb_grav_all[1] += run.body_force_n[1]
     mb_sel = mb[np.ix_(dofs, dofs)]
     jf, jv = jf_all[:, dofs], jv_all[:, dofs]
 

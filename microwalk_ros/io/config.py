@@ -46,7 +46,7 @@ class RobotConfig:
     nominal_amplitude_v: float
     time_step_s: float
     path: Path
-    effects: tuple = field(default=())
+    effects: tuple = field(default=())  # ({'name': ..., 'params': {...}}, ...): unmodelled effects added
 
 
 def config_dir() -> Path:
@@ -235,6 +235,18 @@ def _parse_robot(path: Path) -> RobotConfig:
             damping_rel_std=var.quantity("damping_rel_std", minimum=0, maximum=0.5),
             gain_rel_std=var.quantity("gain_rel_std", minimum=0, maximum=0.5),
         )
+    effects = []
+    node = r.child("effects", required=False)
+    if node is not None:
+        if not isinstance(node.data, list):
+            raise node.fail("must be a list of {name: ..., params: {...}}")
+        for i, item in enumerate(node.data):
+            if not isinstance(item, dict) or not isinstance(item.get("name"), str):
+                raise ConfigError(f"{path}: effects[{i}]: needs a 'name' (built-in effect or module:Class)")
+            params = item.get("params", {}) or {}
+            if not isinstance(params, dict) or not all(isinstance(v, (int, float)) for v in params.values()):
+                raise ConfigError(f"{path}: effects[{i}].params: must map parameter names to numbers")
+            effects.append({"name": item["name"], "params": {k: float(v) for k, v in params.items()}})
     drive = r.child("nominal_drive")
     return RobotConfig(
         params=params,
@@ -243,6 +255,7 @@ def _parse_robot(path: Path) -> RobotConfig:
         nominal_amplitude_v=drive.quantity("amplitude", minimum=0),
         time_step_s=r.quantity("time_step", minimum=0, exclusive=True, maximum=1e-3),
         path=path,
+        effects=tuple(effects),
     )
 
 

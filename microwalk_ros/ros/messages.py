@@ -221,7 +221,11 @@ def clock(t: float) -> Clock:
 
 
 def write_trajectory_bag(
-    bag, traj: Trajectory, converter: SampleConverter, drive_frequency_hz: float, marker_rate_hz: float = 30.0,
+    bag,
+    traj: Trajectory,
+    converter: SampleConverter,
+    drive_frequency_hz: float,
+    marker_rate_hz: float = 30.0,
     start_ns: int = 0,
 ) -> dict[str, int]:
     """Write a whole trajectory into an open :class:`~microwalk_ros.io.bag.BagWriter`."""

@@ -26,7 +26,8 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.actuation import SquareWave
 from ..core.simulation import Simulation
 from ..io.config import ConfigError, load_robot
-from ..studies.conditions import Condition, Numerics, run_params, variants
+from ..studies.conditions import Condition, Numerics, experiment, variants
+from ..studies.effects import parse_effect
 from . import messages
 from .commands import (
     CommandError,
@@ -53,6 +54,7 @@ COMMAND_QOS = messages.Qos(reliability="reliable", durability="volatile", depth=
 class Settings:
     """The parameters that define the simulation (changing any rebuilds it)."""
 
+    effects: tuple
     robot: str
     surface: str
     payload_ratio: float
@@ -84,6 +86,7 @@ PARAMETERS = {
     "n_modes": (2, "vibration modes per leg", (1, 8)),
     "time_step": (0.0, "model time step in s; 0 = the robot config's converged step", (0.0, 1e-3)),
     "seed": (-1, "Monte Carlo leg variant seed; -1 = nominal legs", (-1, 2**31 - 1)),
+    "effects": ([""], "unmodelled effects added: NAME:param=value,... or module:Class:param=value,..."),
     "initial_x": (0.0, "initial world x (m)", (-1e3, 1e3)),
     "initial_y": (0.0, "initial world y (m)", (-1e3, 1e3)),
     "initial_heading": (0.0, "initial heading (rad)", (-math.pi, math.pi)),
@@ -103,6 +106,7 @@ PARAMETERS = {
     "start_paused": (False, "start paused (advance with ~/step)", None),
 }
 STRUCTURAL = (
+    "effects",
     "robot",
     "surface",
     "payload_ratio",
@@ -150,6 +154,7 @@ class SimulatorNode(Node):
     def _settings(self, changes: dict | None = None) -> Settings:
         values = {n: self.get_parameter(n).value for n in STRUCTURAL}
         values.update(changes or {})
+        values["effects"] = tuple(values["effects"])
         return Settings(**values)
 
     def _make_simulation(self, s: Settings) -> tuple[Simulation, object]:
@@ -158,8 +163,12 @@ class SimulatorNode(Node):
             raise ValueError(f"dofs must be '5dof' or '3dof', got {s.dofs!r}")
         cfg = load_robot(s.robot)
         num = Numerics(dofs=s.dofs, n_modes=s.n_modes, time_step_s=s.time_step or None)
-        run = run_params(cfg, Condition(cfg.nominal_frequency_hz, 0.0, s.surface, s.payload_ratio), num)
         params = variants(cfg, 1, s.seed)[0] if s.seed >= 0 else cfg.params
+        effects = [parse_effect(e) for e in s.effects if e]
+        exp = experiment(
+            cfg, Condition(cfg.nominal_frequency_hz, 0.0, s.surface, s.payload_ratio), num, params, effects
+        )
+        params, run = exp.robot, exp.run
         sim = Simulation(params, run, [SquareWave(0.0, cfg.nominal_frequency_hz)] * params.n_legs)
         sim.path[:3] = (s.initial_x, s.initial_y, s.initial_heading)
         return sim, cfg
@@ -202,13 +211,26 @@ class SimulatorNode(Node):
 
     def _on_square(self, msg: Float64MultiArray) -> None:
         try:
-            waves = parse_square(msg.data, self.sim.model.n_legs, self.limits())
+            waves = [self._through_effects(w) for w in parse_square(msg.data, self.sim.model.n_legs, self.limits())]
             with self._lock:
                 self.sim.set_waveforms(waves)
                 self.tables = None
                 self._drive_frequency = max(w.frequency_hz for w in waves)
         except (CommandError, ValueError) as exc:
             self._reject(exc)
+
+    def _through_effects(self, wave: SquareWave) -> SquareWave:
+        """Drive-side effects (actuator gain, chassis resonance) act on commanded square waves."""
+        from dataclasses import replace
+
+        from ..studies.effects import Experiment, apply_all
+
+        effects = [parse_effect(e) for e in self.settings.effects if e]
+        if not effects or wave.amplitude_v == 0:
+            return wave
+        cond = Condition(wave.frequency_hz, wave.amplitude_v, self.settings.surface, self.settings.payload_ratio)
+        out = apply_all(Experiment(self.sim.model.robot, self.sim.model.run, cond), effects).condition
+        return replace(wave, amplitude_v=out.amplitude_v)
 
     def _ensure_tables(self) -> list[LegTable]:
         if self.tables is None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from ..core.actuation import tripod
 from ..core.robot import DofSet, RobotParams, RunParams
 from ..core.simulation import Simulation, Trajectory
@@ -64,22 +66,31 @@ def run_params(cfg: RobotConfig, cond: Condition, num: Numerics) -> RunParams:
     )
 
 
+def experiment(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotParams | None = None, effects=()):
+    """The robot, run and drive of one condition, with the effects applied (in order).
+
+    ``effects`` is a sequence of ``(effect, values)``; see :mod:`microwalk_ros.studies.effects`.
+    """
+    from .effects import Experiment, apply_all, from_config
+
+    exp = Experiment(robot or cfg.params, run_params(cfg, cond, num), cond)
+    return apply_all(exp, from_config(cfg.effects) + list(effects))
+
+
 def simulate(
     cfg: RobotConfig,
     cond: Condition,
     num: Numerics,
     robot: RobotParams | None = None,
     sample_rate_hz: float | None = None,
+    effects=(),
 ) -> tuple[Summary, Trajectory]:
-    """Run one condition (on ``robot``, a variant of the config's, if given)."""
-    params = robot or cfg.params
-    sim = Simulation(
-        params,
-        run_params(cfg, cond, num),
-        tripod(cond.amplitude_v, cond.frequency_hz, params.n_legs, cond.offset_v, cond.duty),
-    )
+    """Run one condition (on ``robot``, a variant of the config's, if given; with ``effects``)."""
+    exp = experiment(cfg, cond, num, robot, effects)
+    c = exp.condition
+    sim = Simulation(exp.robot, exp.run, tripod(c.amplitude_v, c.frequency_hz, exp.robot.n_legs, c.offset_v, c.duty))
     traj = sim.run(num.duration_s, sample_rate_hz)
-    return summarize(traj, cond.frequency_hz, num.transient_s), traj
+    return summarize(traj, c.frequency_hz, num.transient_s), traj
 
 
 def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
@@ -88,3 +99,27 @@ def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
         return [cfg.params]
     v = cfg.variation
     return leg_variants(cfg.params, n, seed, v.stiffness_rel_std, v.damping_rel_std, v.gain_rel_std)
+
+
+def batch_speeds(
+    cfg: RobotConfig, conditions: list[Condition], num: Numerics, robots: list[RobotParams], effects=()
+) -> np.ndarray:
+    """Forward speed (mm/s) of every condition on every robot, in one parallel batch.
+
+    Returns ``(conditions, robots)``; the mean of the numerical derivative of the position
+    after the transient, as :func:`simulate` measures it.
+    """
+    from ..core.batch import forward_speeds
+
+    exps = [experiment(cfg, c, num, r, effects) for c in conditions for r in robots]
+    dt = exps[0].run.time_step_s
+    waves = [
+        tripod(
+            e.condition.amplitude_v, e.condition.frequency_hz, e.robot.n_legs, e.condition.offset_v, e.condition.duty
+        )
+        for e in exps
+    ]
+    v = forward_speeds(
+        [e.robot for e in exps], [replace(e.run, time_step_s=dt) for e in exps], waves, num.duration_s, num.transient_s
+    )
+    return 1e3 * v.reshape(len(conditions), len(robots))

@@ -77,8 +77,8 @@ def grid(base: Condition, ranges: list[tuple[str, np.ndarray]]) -> list[Conditio
 
 
 def _one(job):
-    cfg, cond, num, robot = job
-    summary, _ = simulate(cfg, cond, num, robot)
+    cfg, cond, num, robot, effects = job
+    summary, _ = simulate(cfg, cond, num, robot, effects=effects)
     return summary.as_dict()
 
 
@@ -90,6 +90,7 @@ def run_sweep(
     seed: int,
     workers: int | None = None,
     progress: bool = True,
+    effects=(),
 ) -> list[SweepRow]:
     """Simulate every condition on every Monte Carlo variant; mean and std per condition.
 
@@ -97,7 +98,7 @@ def run_sweep(
     robots would be measured under every condition.
     """
     robots = variants(cfg, n_mc, seed)
-    jobs = [(cfg, c, num, r) for c in conditions for r in robots]
+    jobs = [(cfg, c, num, r, list(effects)) for c in conditions for r in robots]
     workers = workers or os.cpu_count() or 1
     results: list[dict] = []
     bar = None

@@ -1,0 +1,301 @@
+"""Sim-to-real gap diagnosis: measure the gap, locate it, attribute it, check on held-out data.
+
+1. **Gap.** Every measured condition is simulated on Monte Carlo leg variants; residuals
+   are weighed by the measurement spread and the simulated spread together, and a
+   chi-square test over all conditions says whether the gap is significant at all.
+2. **Where.** The squared residual is split by region of each swept variable (thirds of
+   its range, or surfaces), each with its share of the total.
+3. **Which effect.** Each candidate effect is fitted (bounded grid and coordinate search)
+   on part of the conditions and judged on conditions held out *by whole regions* (the
+   upper and lower thirds of each swept variable in turn), so the test is extrapolation.
+   Candidates are ranked by held-out gap shrink minus a penalty per parameter.
+4. **Verdict.** ``none`` without a significant gap; the best effect if it shrinks the
+   held-out gap by at least ``min_shrink``; ``unexplained`` otherwise: nothing is invented.
+
+Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
+parameter whose interval spans most of its bounds is reported as not identifiable.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.stats import chi2 as chi2_dist
+
+from ..io.config import load_robot
+from ..studies.conditions import Numerics, batch_speeds, variants
+from ..studies.effects import BUILTIN, Effect
+from .measurements import MeasurementSet
+
+REPORT_FORMAT = "microwalk-diagnosis/1"
+NUMERIC_VARIABLES = ("frequency_hz", "amplitude_v", "payload_ratio")
+
+
+@dataclass(frozen=True)
+class Settings:
+    mc: int = 4  # Monte Carlo leg variants for the gap
+    seed: int = 0
+    duration_s: float = 1.5
+    transient_s: float = 0.4
+    alpha: float = 0.01  # significance of the gap
+    min_shrink: float = 0.3  # held-out shrink an effect must reach to be named
+    param_penalty: float = 0.05  # score = shrink - penalty x parameters
+    default_rel_std: float = 0.10  # measurement spread when the set gives none
+    floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
+
+
+@dataclass
+class EffectResult:
+    name: str
+    params: dict
+    intervals: dict
+    identifiable: dict
+    heldout_rmse_before_mm_s: float
+    heldout_rmse_after_mm_s: float
+    heldout_shrink: float
+    score: float
+    n_params: int
+    fold_shrinks: list = field(default_factory=list)
+
+
+def _folds(mset: MeasurementSet) -> list[tuple[str, np.ndarray]]:
+    """Held-out regions: the upper and the lower third of each variable with >= 3 levels."""
+    out = []
+    n = len(mset.rows)
+    for var in NUMERIC_VARIABLES:
+        vals = np.array([getattr(r.condition, var) for r in mset.rows])
+        levels = np.unique(vals)
+        if len(levels) < 3:
+            continue
+        k = max(1, len(levels) // 3)
+        for label, region in ((f"{var} >= {levels[-k]:g}", levels[-k:]), (f"{var} <= {levels[k - 1]:g}", levels[:k])):
+            mask = np.isin(vals, region)
+            if 1 <= mask.sum() <= n - 3:
+                out.append((label, mask))
+    return out
+
+
+def _where(mset: MeasurementSet, resid: np.ndarray) -> list[dict]:
+    total = float(np.sum(resid**2)) or 1.0
+    out = []
+    for var in NUMERIC_VARIABLES + ("surface",):
+        vals = [getattr(r.condition, var) for r in mset.rows]
+        levels = sorted(set(vals))
+        if len(levels) < 2:
+            continue
+        if var == "surface":
+            groups = [(f"surface = {lv}", np.array([v == lv for v in vals])) for lv in levels]
+        else:
+            arr = np.array(vals)
+            edges = np.quantile(arr, [1 / 3, 2 / 3])
+            groups = [
+                (f"{var} < {edges[0]:g}", arr < edges[0]),
+                (f"{edges[0]:g} <= {var} <= {edges[1]:g}", (arr >= edges[0]) & (arr <= edges[1])),
+                (f"{var} > {edges[1]:g}", arr > edges[1]),
+            ]
+        for label, mask in groups:
+            if mask.any():
+                out.append(
+                    {
+                        "variable": var,
+                        "region": label,
+                        "conditions": int(mask.sum()),
+                        "share": float(np.sum(resid[mask] ** 2) / total),
+                        "mean_residual_mm_s": float(np.mean(resid[mask])),
+                    }
+                )
+    out.sort(key=lambda d: -d["share"] / max(d["conditions"], 1))
+    return out
+
+
+class _Problem:
+    """Simulated speeds of the nominal robot with an effect, memoised per parameter vector."""
+
+    def __init__(self, cfg, mset, num, effect: Effect):
+        self.cfg, self.mset, self.num, self.effect = cfg, mset, num, effect
+        self.names = list(effect.params)
+        self.cache: dict[tuple, np.ndarray] = {}
+
+    def speeds(self, theta: tuple, mask: np.ndarray | None = None) -> np.ndarray:
+        key = tuple(round(float(t), 9) for t in theta)
+        if key not in self.cache:
+            values = dict(zip(self.names, key, strict=True))
+            conds = [r.condition for r in self.mset.rows]
+            self.cache[key] = batch_speeds(self.cfg, conds, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
+        v = self.cache[key]
+        return v if mask is None else v[mask]
+
+
+def _fit(problem: _Problem, meas: np.ndarray, sigma: np.ndarray, train: np.ndarray, budget: int):
+    """Bounded search: a coarse grid (or Latin sample), then coordinate refinement."""
+    effect = problem.effect
+    bounds = np.array(effect.bounds())
+    d = len(bounds)
+    rng = np.random.default_rng(1)
+    if d == 1:
+        starts = [(x,) for x in np.linspace(bounds[0, 0], bounds[0, 1], 5)]
+    elif d == 2:
+        starts = list(itertools.product(*[np.linspace(lo, hi, 3) for lo, hi in bounds]))
+    else:
+        u = (rng.permutation(7)[:, None] + rng.random((7, d))) / 7
+        starts = [tuple(bounds[:, 0] + u[i] * (bounds[:, 1] - bounds[:, 0])) for i in range(7)]
+    evaluated = []
+
+    def cost(theta):
+        c = float(np.sum(((meas[train] - problem.speeds(theta, train)) / sigma[train]) ** 2))
+        evaluated.append((tuple(theta), c))
+        return c
+
+    best = min(starts, key=cost)
+    best_cost = cost(best)
+    step = (bounds[:, 1] - bounds[:, 0]) / 4
+    left = max(0, budget - len(starts))
+    while left > 0 and np.any(step > 1e-3 * (bounds[:, 1] - bounds[:, 0])):
+        improved = False
+        for i in range(d):
+            for sgn in (1, -1):
+                if left <= 0:
+                    break
+                trial = np.array(best, float)
+                trial[i] = np.clip(trial[i] + sgn * step[i], bounds[i, 0], bounds[i, 1])
+                left -= 1
+                c = cost(tuple(trial))
+                if c < best_cost:
+                    best, best_cost, improved = tuple(trial), c, True
+        if not improved:
+            step = step / 2
+    return best, best_cost, evaluated
+
+
+def _intervals(effect: Effect, best, evaluated, threshold: float):
+    """Likelihood-ratio intervals from the evaluated points (chi^2 within ``threshold`` of best)."""
+    names = list(effect.params)
+    bounds = np.array(effect.bounds())
+    good = np.array([t for t, c in evaluated if c <= min(c for _, c in evaluated) + threshold])
+    intervals, ident = {}, {}
+    for i, n in enumerate(names):
+        lo, hi = float(good[:, i].min()), float(good[:, i].max())
+        intervals[n] = [lo, hi]
+        ident[n] = bool((hi - lo) < 0.7 * (bounds[i, 1] - bounds[i, 0]))
+    return intervals, ident
+
+
+def diagnose(
+    mset: MeasurementSet, effects: list[Effect] | None = None, settings: Settings = Settings(), progress=None
+) -> dict:
+    """Diagnose a measurement set; returns the report (``microwalk-diagnosis/1``) as a dict."""
+    t0 = time.perf_counter()
+    settings = settings or Settings()
+    cfg = load_robot(mset.robot)
+    effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
+    num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s)
+    conds = [r.condition for r in mset.rows]
+    meas = np.array([r.velocity_mm_s for r in mset.rows])
+    meas_std = np.array(
+        [
+            r.velocity_std_mm_s if r.velocity_std_mm_s is not None else settings.default_rel_std * abs(r.velocity_mm_s)
+            for r in mset.rows
+        ]
+    )
+    robots = [cfg.params] + variants(cfg, settings.mc, settings.seed)
+    speeds = batch_speeds(cfg, conds, num, robots)
+    nominal, mc = speeds[:, 0], speeds[:, 1:]
+    sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1) if mc.shape[1] > 1 else np.zeros(len(conds))
+    sigma = np.sqrt(meas_std**2 + sim_std**2 + settings.floor_mm_s**2)
+    resid = meas - sim_mean
+    chi2 = float(np.sum((resid / sigma) ** 2))
+    p_value = float(chi2_dist.sf(chi2, len(conds)))
+    significant = p_value < settings.alpha
+    folds = _folds(mset)
+    results: list[EffectResult] = []
+    threshold = 3.84
+    for k, effect in enumerate(effects):
+        if progress:
+            progress(f"effect {k + 1}/{len(effects)}: {effect.name}")
+        problem = _Problem(cfg, mset, num, effect)
+        budget = 8 + 4 * len(effect.params)
+        before_sq, after_sq, fold_shrinks = 0.0, 0.0, []
+        for _, held in folds:
+            best, _, _ = _fit(problem, meas, sigma, ~held, budget)
+            b = float(np.sum((meas[held] - nominal[held]) ** 2))
+            a = float(np.sum((meas[held] - problem.speeds(best, held)) ** 2))
+            before_sq, after_sq = before_sq + b, after_sq + a
+            fold_shrinks.append(1 - np.sqrt(a / b) if b > 0 else 0.0)
+        n_held = sum(int(m.sum()) for _, m in folds) or 1
+        rb, ra = np.sqrt(before_sq / n_held), np.sqrt(after_sq / n_held)
+        shrink = float(1 - ra / rb) if rb > 0 else 0.0
+        best, _, evaluated = _fit(problem, meas, sigma, np.ones(len(conds), bool), budget)
+        intervals, ident = _intervals(effect, best, evaluated, threshold)
+        results.append(
+            EffectResult(
+                name=effect.name,
+                params=dict(zip(problem.names, map(float, best), strict=True)),
+                intervals=intervals,
+                identifiable=ident,
+                heldout_rmse_before_mm_s=float(rb),
+                heldout_rmse_after_mm_s=float(ra),
+                heldout_shrink=shrink,
+                score=shrink - settings.param_penalty * len(effect.params),
+                n_params=len(effect.params),
+                fold_shrinks=[float(f) for f in fold_shrinks],
+            )
+        )
+    results.sort(key=lambda r: -r.score)
+    if not significant:
+        verdict = {
+            "effect": "none",
+            "heldout_shrink": 0.0,
+            "reason": f"no significant gap (chi2 {chi2:.1f} on {len(conds)} conditions, p = {p_value:.3g})",
+        }
+    elif results and results[0].heldout_shrink >= settings.min_shrink:
+        best = results[0]
+        verdict = {
+            "effect": best.name,
+            "heldout_shrink": best.heldout_shrink,
+            "params": best.params,
+            "reason": f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} %",
+        }
+    else:
+        top = results[0].heldout_shrink if results else 0.0
+        verdict = {
+            "effect": "unexplained",
+            "heldout_shrink": top,
+            "reason": f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % "
+            f"(best {100 * top:.0f} %)",
+        }
+    return {
+        "format": REPORT_FORMAT,
+        "set": str(mset.path),
+        "robot": mset.robot,
+        "settings": asdict(settings),
+        "gap": {
+            "significant": significant,
+            "chi2": chi2,
+            "p_value": p_value,
+            "rmse_mm_s": float(np.sqrt(np.mean(resid**2))),
+            "per_condition": [
+                {
+                    "condition": r.id,
+                    "frequency_hz": r.condition.frequency_hz,
+                    "amplitude_v": r.condition.amplitude_v,
+                    "surface": r.condition.surface,
+                    "payload_ratio": r.condition.payload_ratio,
+                    "measured_mm_s": float(m),
+                    "measured_std_mm_s": float(ms),
+                    "simulated_mm_s": float(s),
+                    "simulated_std_mm_s": float(ss),
+                    "residual_mm_s": float(m - s),
+                    "z": float((m - s) / sg),
+                }
+                for r, m, ms, s, ss, sg in zip(mset.rows, meas, meas_std, sim_mean, sim_std, sigma, strict=True)
+            ],
+        },
+        "where": _where(mset, resid),
+        "heldout_regions": [label for label, _ in folds],
+        "effects": [asdict(r) for r in results],
+        "verdict": verdict,
+        "seconds": time.perf_counter() - t0,
+    }

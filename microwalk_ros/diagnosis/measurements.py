@@ -1,0 +1,192 @@
+"""Measurement sets: what users fill from their experiments (format ``microwalk-measurements/1``).
+
+A set is a directory with
+
+* ``manifest.yaml``: ``format: microwalk-measurements/1``, ``robot:`` (config name or a
+  path relative to the set), ``surface:`` (default for rows naming none), ``description:``;
+* ``conditions.csv``: one row per tested condition. Required columns: ``condition``
+  (unique id), ``frequency_hz``, ``amplitude_v``, ``velocity_mm_s`` (measured mean forward
+  speed). Optional: ``surface``, ``payload_ratio`` (1), ``offset_v`` (0), ``duty`` (0.5),
+  ``velocity_std_mm_s``, ``n_trials``, ``foot_z_amplitude_um``, ``body_z_peak_hz``,
+  ``trace`` (path of a rosbag2 MCAP bag of measured time series, relative to the set).
+
+Unknown columns are kept and ignored with a warning; a malformed row fails with the
+file, line and column named.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from ..studies.conditions import Condition
+
+FORMAT = "microwalk-measurements/1"
+REQUIRED = ("condition", "frequency_hz", "amplitude_v", "velocity_mm_s")
+OPTIONAL = {
+    "surface": None,
+    "payload_ratio": 1.0,
+    "offset_v": 0.0,
+    "duty": 0.5,
+    "velocity_std_mm_s": None,
+    "n_trials": None,
+    "foot_z_amplitude_um": None,
+    "body_z_peak_hz": None,
+    "trace": None,
+}
+NUMERIC = (
+    "frequency_hz",
+    "amplitude_v",
+    "velocity_mm_s",
+    "payload_ratio",
+    "offset_v",
+    "duty",
+    "velocity_std_mm_s",
+    "n_trials",
+    "foot_z_amplitude_um",
+    "body_z_peak_hz",
+)
+
+
+class MeasurementError(ValueError):
+    """A measurement set is malformed; the message names file, line and column."""
+
+
+@dataclass
+class Row:
+    id: str
+    condition: Condition
+    velocity_mm_s: float
+    velocity_std_mm_s: float | None = None
+    n_trials: int | None = None
+    foot_z_amplitude_um: float | None = None
+    body_z_peak_hz: float | None = None
+    trace: Path | None = None
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class MeasurementSet:
+    path: Path
+    robot: str
+    surface: str
+    description: str
+    rows: list[Row]
+
+    def ids(self) -> list[str]:
+        return [r.id for r in self.rows]
+
+
+def load(path: str | Path) -> MeasurementSet:
+    """Load and validate a measurement set directory."""
+    path = Path(path)
+    manifest = path / "manifest.yaml"
+    if not manifest.exists():
+        raise MeasurementError(f"{path}: not a measurement set (no manifest.yaml)")
+    try:
+        meta = yaml.safe_load(manifest.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise MeasurementError(f"{manifest}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    if meta.get("format") != FORMAT:
+        raise MeasurementError(f"{manifest}: format must be {FORMAT!r}, got {meta.get('format')!r}")
+    robot = meta.get("robot")
+    if not isinstance(robot, str) or not robot:
+        raise MeasurementError(f"{manifest}: robot: a config name or a robot YAML path is required")
+    if robot.endswith((".yaml", ".yml")) and not Path(robot).is_absolute():
+        robot = str(path / robot)
+    surface = str(meta.get("surface") or "wood")
+    table = path / "conditions.csv"
+    if not table.exists():
+        raise MeasurementError(f"{path}: no conditions.csv")
+    with open(table, newline="") as fh:
+        reader = csv.DictReader(fh)
+        columns = reader.fieldnames or []
+        missing = [c for c in REQUIRED if c not in columns]
+        if missing:
+            raise MeasurementError(f"{table}: line 1: missing required column(s) {', '.join(missing)}")
+        unknown = [c for c in columns if c not in REQUIRED and c not in OPTIONAL]
+        if unknown:
+            warnings.warn(f"{table}: unknown column(s) kept and ignored: {', '.join(unknown)}", stacklevel=2)
+        rows, seen = [], set()
+        for line, raw in enumerate(reader, start=2):
+            rows.append(_row(table, line, raw, surface, unknown, path))
+            if rows[-1].id in seen:
+                raise MeasurementError(f"{table}: line {line}: column condition: duplicate id {rows[-1].id!r}")
+            seen.add(rows[-1].id)
+    if not rows:
+        raise MeasurementError(f"{table}: no condition rows")
+    return MeasurementSet(path, robot, surface, str(meta.get("description", "")), rows)
+
+
+def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], root: Path) -> Row:
+    def fail(column: str, msg: str) -> MeasurementError:
+        return MeasurementError(f"{table}: line {line}: column {column}: {msg}")
+
+    values: dict = {}
+    for col in NUMERIC:
+        text = (raw.get(col) or "").strip()
+        if not text:
+            if col in REQUIRED:
+                raise fail(col, "required value is empty")
+            values[col] = OPTIONAL.get(col)
+            continue
+        try:
+            values[col] = float(text)
+        except ValueError:
+            raise fail(col, f"not a number: {text!r}") from None
+        if not math.isfinite(values[col]):
+            raise fail(col, f"must be finite, got {text!r}")
+    cid = (raw.get("condition") or "").strip()
+    if not cid:
+        raise fail("condition", "required value is empty")
+    if values["frequency_hz"] <= 0:
+        raise fail("frequency_hz", f"must be > 0, got {values['frequency_hz']:g}")
+    if values["amplitude_v"] < 0:
+        raise fail("amplitude_v", f"must be >= 0, got {values['amplitude_v']:g}")
+    if values["payload_ratio"] < 1:
+        raise fail("payload_ratio", f"must be >= 1 (total over robot mass), got {values['payload_ratio']:g}")
+    if not 0 < values["duty"] < 1:
+        raise fail("duty", f"must be in (0, 1), got {values['duty']:g}")
+    if values["velocity_std_mm_s"] is not None and values["velocity_std_mm_s"] < 0:
+        raise fail("velocity_std_mm_s", "must be >= 0")
+    trace = (raw.get("trace") or "").strip()
+    cond = Condition(
+        values["frequency_hz"],
+        values["amplitude_v"],
+        (raw.get("surface") or "").strip() or surface,
+        values["payload_ratio"],
+        values["offset_v"],
+        values["duty"],
+    )
+    return Row(
+        id=cid,
+        condition=cond,
+        velocity_mm_s=values["velocity_mm_s"],
+        velocity_std_mm_s=values["velocity_std_mm_s"],
+        n_trials=int(values["n_trials"]) if values["n_trials"] is not None else None,
+        foot_z_amplitude_um=values["foot_z_amplitude_um"],
+        body_z_peak_hz=values["body_z_peak_hz"],
+        trace=(root / trace) if trace else None,
+        extra={c: raw.get(c) for c in unknown},
+    )
+
+
+def write(path: Path, robot: str, surface: str, description: str, rows: list[dict]) -> None:
+    """Write a measurement set (used by the blind benchmark and the paper's own set)."""
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "manifest.yaml").write_text(
+        yaml.safe_dump(
+            {"format": FORMAT, "robot": robot, "surface": surface, "description": description}, sort_keys=False
+        )
+    )
+    cols = list(REQUIRED) + [c for c in OPTIONAL if any(c in r for r in rows)]
+    with open(path / "conditions.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({c: r.get(c, "") for c in cols})

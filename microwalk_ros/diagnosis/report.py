@@ -1,0 +1,145 @@
+"""Diagnosis outputs: report.json, report.md, plots, and model.yaml (the corrected model)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+MODEL_FORMAT = "microwalk-model/1"
+
+
+def write(report: dict, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    (out / "report.md").write_text(markdown(report))
+    verdict = report["verdict"]
+    effects = []
+    if verdict["effect"] not in ("none", "unexplained"):
+        effects.append({"name": verdict["effect"], "params": verdict["params"]})
+    (out / "model.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "format": MODEL_FORMAT,
+                "robot": report["robot"],
+                "effects": effects,
+                "source": f"microwalk diagnose {report['set']}: verdict {verdict['effect']}",
+            },
+            sort_keys=False,
+        )
+    )
+    plots(report, out)
+
+
+def markdown(report: dict) -> str:
+    g, v = report["gap"], report["verdict"]
+    lines = [
+        f"# Sim-to-real diagnosis of `{report['set']}`",
+        "",
+        f"Robot `{report['robot']}`, {len(g['per_condition'])} conditions, {report['seconds']:.0f} s.",
+        "",
+        f"**Verdict: {v['effect']}** — {v['reason']}.",
+        "",
+        "## Gap",
+        "",
+        f"RMSE {g['rmse_mm_s']:.3f} mm/s; chi-square {g['chi2']:.1f} on {len(g['per_condition'])} conditions "
+        f"(p = {g['p_value']:.3g}): {'significant' if g['significant'] else 'not significant'}.",
+        "",
+        "## Where",
+        "",
+        "| region | conditions | share of squared gap | mean residual (mm/s) |",
+        "| --- | --- | --- | --- |",
+    ]
+    for w in report["where"][:8]:
+        lines.append(
+            f"| {w['region']} | {w['conditions']} | {100 * w['share']:.0f} % | {w['mean_residual_mm_s']:+.3f} |"
+        )
+    lines += [
+        "",
+        "## Candidate effects (held out: " + "; ".join(report["heldout_regions"]) + ")",
+        "",
+        "| effect | held-out RMSE before -> after (mm/s) | shrink | parameters (interval; identifiable) |",
+        "| --- | --- | --- | --- |",
+    ]
+    for e in report["effects"]:
+        params = ", ".join(
+            f"{k} = {val:.4g} [{e['intervals'][k][0]:.3g}, {e['intervals'][k][1]:.3g}]"
+            f"{'' if e['identifiable'][k] else ' (not identifiable)'}"
+            for k, val in e["params"].items()
+        )
+        lines.append(
+            f"| {e['name']} | {e['heldout_rmse_before_mm_s']:.3f} -> {e['heldout_rmse_after_mm_s']:.3f} | "
+            f"{100 * e['heldout_shrink']:.0f} % | {params} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plots(report: dict, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = report["gap"]["per_condition"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, var in zip(axes, ("frequency_hz", "amplitude_v"), strict=True):
+        x = np.array([r[var] for r in rows])
+        ax.errorbar(
+            x,
+            [r["measured_mm_s"] for r in rows],
+            yerr=[r["measured_std_mm_s"] for r in rows],
+            fmt="ko",
+            ms=4,
+            capsize=2,
+            label="measured",
+        )
+        ax.errorbar(
+            x + 0.3,
+            [r["simulated_mm_s"] for r in rows],
+            yerr=[r["simulated_std_mm_s"] for r in rows],
+            fmt="r^",
+            ms=4,
+            capsize=2,
+            label="nominal model",
+        )
+        ax.set_xlabel(var)
+        ax.set_ylabel("forward velocity (mm/s)")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"verdict: {report['verdict']['effect']}")
+    fig.tight_layout()
+    fig.savefig(out / "speed.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    sc = ax.scatter(
+        [r["frequency_hz"] for r in rows],
+        [r["amplitude_v"] for r in rows],
+        c=[r["residual_mm_s"] for r in rows],
+        cmap="coolwarm",
+        s=80,
+    )
+    fig.colorbar(sc, label="measured - simulated (mm/s)")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("amplitude (V)")
+    ax.set_title("residual map")
+    fig.tight_layout()
+    fig.savefig(out / "residuals.png", dpi=110)
+    plt.close(fig)
+
+
+def load_model(path: Path) -> tuple[str, list[tuple]]:
+    """A model.yaml -> (robot, [(effect, values)]); ValueError names what is wrong."""
+    from ..studies.effects import resolve
+
+    data = yaml.safe_load(Path(path).read_text())
+    if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path}: format must be {MODEL_FORMAT!r}")
+    effects = []
+    for i, e in enumerate(data.get("effects") or []):
+        try:
+            eff = resolve(e["name"])
+        except (KeyError, TypeError):
+            raise ValueError(f"{path}: effects[{i}]: needs a name") from None
+        effects.append((eff, eff.check(e.get("params") or {})))
+    return str(data["robot"]), effects

@@ -1,0 +1,208 @@
+"""Candidate unmodelled effects: model extensions with a few bounded parameters.
+
+An effect is a class with a ``name``, a ``params`` table ``{name: (low, high, default,
+unit, meaning)}`` and a method ``apply(experiment, values) -> Experiment`` that returns
+the experiment (robot parameters, run parameters and drive condition) as the effect
+changes it. The built-in effects below use exactly this interface; a user's effect is
+the same kind of class in their own module, named as ``module:Class`` wherever effects
+are accepted (``--effect my_module:MyEffect:param=value``, ``diagnose --effect``, robot
+YAML ``effects:``).
+
+The built-ins are the effects the paper names as missing from its model.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..core.robot import ContactSettings, RobotParams, RunParams
+from .conditions import Condition
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything one simulated run depends on: what effects modify."""
+
+    robot: RobotParams
+    run: RunParams
+    condition: Condition
+
+
+class Effect:
+    """Base class: subclasses set ``name``, ``params`` and implement ``apply``."""
+
+    name = "effect"
+    params: dict[str, tuple[float, float, float, str, str]] = {}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def defaults(self) -> dict[str, float]:
+        return {k: v[2] for k, v in self.params.items()}
+
+    def bounds(self) -> list[tuple[float, float]]:
+        return [(v[0], v[1]) for v in self.params.values()]
+
+    def check(self, values: dict[str, float]) -> dict[str, float]:
+        """Complete ``values`` with defaults and check the bounds; ValueError names the parameter."""
+        out = self.defaults()
+        for k, v in values.items():
+            if k not in self.params:
+                raise ValueError(f"effect {self.name}: unknown parameter {k!r}; allowed: {', '.join(self.params)}")
+            lo, hi = self.params[k][:2]
+            if not (lo <= float(v) <= hi):
+                raise ValueError(f"effect {self.name}: {k} = {v} outside [{lo:g}, {hi:g}] {self.params[k][3]}")
+            out[k] = float(v)
+        return out
+
+
+class ChassisMode(Effect):
+    """A compliant chassis mode (the paper's ~180 Hz peak): a resonance adding leg amplitude."""
+
+    name = "chassis_mode"
+    params = {
+        "frequency_hz": (100.0, 400.0, 180.0, "Hz", "chassis mode frequency"),
+        "gain": (0.0, 3.0, 0.0, "1", "added amplitude at the mode's peak, relative to the drive"),
+        "damping_ratio": (0.03, 0.3, 0.1, "1", "chassis mode damping ratio"),
+    }
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        r = exp.condition.frequency_hz / values["frequency_hz"]
+        z = values["damping_ratio"]
+        h = 2 * z / np.sqrt((1 - r * r) ** 2 + (2 * z * r) ** 2)  # 1 at resonance
+        scale = 1.0 + values["gain"] * h
+        return replace(exp, condition=replace(exp.condition, amplitude_v=exp.condition.amplitude_v * scale))
+
+
+class PiezoNonlinearity(Effect):
+    """Voltage-dependent actuator gain: g(V) = g0 (1 + alpha (V - V_cal)).
+
+    ``V_cal`` is the voltage the gain was calibrated at (30 V for the 80 mm robot, the
+    paper's 60 V peak-to-peak), where the nominal gain is right by construction.
+    """
+
+    name = "piezo_nonlinearity"
+    reference_v = 30.0
+    params = {"alpha_per_v": (-0.025, 0.025, 0.0, "1/V", "relative gain change per volt from the calibration voltage")}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        a = exp.condition.amplitude_v
+        scale = max(0.05, 1.0 + values["alpha_per_v"] * (a - self.reference_v))
+        return replace(exp, condition=replace(exp.condition, amplitude_v=a * scale))
+
+
+class FootAdhesion(Effect):
+    """Adhesion or stiction at the foot: slow landings stick, and friction rises."""
+
+    name = "foot_adhesion"
+    params = {
+        "pulloff_velocity_m_s": (0.0, 0.05, 0.0, "m/s", "landings slower than this stick (no bounce)"),
+        "extra_friction": (0.0, 0.6, 0.0, "1", "added coefficient of friction"),
+    }
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        c = exp.run.contact
+        contact = ContactSettings(c.resting_velocity_m_s + values["pulloff_velocity_m_s"], c.penetration_slop_m)
+        surf = replace(
+            exp.run.surface, coefficient_of_friction=exp.run.surface.coefficient_of_friction + values["extra_friction"]
+        )
+        return replace(exp, run=replace(exp.run, contact=contact, surface=surf))
+
+
+class GroundCompliance(Effect):
+    """A ground of finite stiffness in series with each leg: lower effective leg stiffness."""
+
+    name = "ground_compliance"
+    params = {"stiffness_ratio": (0.3, 50.0, 50.0, "1", "ground stiffness over leg stiffness")}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        r = values["stiffness_ratio"]
+        return replace(exp, robot=exp.robot.with_legs(stiffness_scale=np.full(exp.robot.n_legs, r / (1 + r))))
+
+
+class UnevenLoading(Effect):
+    """Feet at different heights: the middle feet raised (fewer feet carry) or lowered (more do)."""
+
+    name = "uneven_loading"
+    params = {"middle_height_change_um": (-400.0, 400.0, 0.0, "um", "change of the middle feet's height")}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        n = exp.robot.n_legs
+        mid = (n // 2) // 2
+        clearance = exp.robot.foot_clearance_m.copy()
+        for j in (mid, n - 1 - mid):  # the middle leg on each side
+            clearance[j] = max(0.0, clearance[j] + 1e-6 * values["middle_height_change_um"])
+        return replace(exp, robot=replace(exp.robot, foot_clearance_m=clearance))
+
+
+class TetherDrag(Effect):
+    """A power cord pulling the body backwards with a constant force."""
+
+    name = "tether_drag"
+    params = {"force_mn": (0.0, 2.0, 0.0, "mN", "rearward pull on the body")}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        fwd, vert = exp.run.body_force_n
+        return replace(exp, run=replace(exp.run, body_force_n=(fwd - 1e-3 * values["force_mn"], vert)))
+
+
+BUILTIN: dict[str, type[Effect]] = {
+    cls.name: cls for cls in (ChassisMode, PiezoNonlinearity, FootAdhesion, GroundCompliance, UnevenLoading, TetherDrag)
+}
+
+
+def resolve(spec: str) -> Effect:
+    """An effect by built-in name or ``module:Class``; ValueError lists what exists."""
+    if spec in BUILTIN:
+        return BUILTIN[spec]()
+    if ":" in spec:
+        module, _, cls_name = spec.partition(":")
+        try:
+            cls = getattr(importlib.import_module(module), cls_name)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"effect {spec!r}: cannot import ({exc})") from None
+        effect = cls()
+        if not isinstance(effect, Effect):
+            raise ValueError(f"effect {spec!r}: {cls_name} is not a microwalk_ros.studies.effects.Effect")
+        return effect
+    raise ValueError(f"unknown effect {spec!r}; built-in: {', '.join(BUILTIN)}, or module:Class")
+
+
+def parse_effect(spec: str) -> tuple[Effect, dict[str, float]]:
+    """``name:param=value,...`` or ``module:Class:param=value,...`` -> (effect, checked values)."""
+    parts = spec.split(":")
+    if parts[0] in BUILTIN:
+        name, rest = parts[0], ":".join(parts[1:])
+    elif len(parts) >= 2:
+        name, rest = ":".join(parts[:2]), ":".join(parts[2:])
+    else:
+        name, rest = spec, ""
+    effect = resolve(name)
+    values = {}
+    for item in filter(None, rest.split(",")):
+        if "=" not in item:
+            raise ValueError(f"effect {spec!r}: expected param=value, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            values[k.strip()] = float(v)
+        except ValueError:
+            raise ValueError(f"effect {spec!r}: {k} must be a number, got {v!r}") from None
+    return effect, effect.check(values)
+
+
+def apply_all(exp: Experiment, effects: list[tuple[Effect, dict[str, float]]]) -> Experiment:
+    for effect, values in effects:
+        exp = effect.apply(exp, values)
+    return exp
+
+
+def from_config(specs) -> list[tuple[Effect, dict[str, float]]]:
+    """Effects listed in a robot YAML (``effects: [{name: ..., params: {...}}]``)."""
+    out = []
+    for spec in specs:
+        effect = resolve(spec["name"])
+        out.append((effect, effect.check(spec.get("params", {}))))
+    return out
