@@ -50,6 +50,7 @@ class Settings:
 @dataclass
 class EffectResult:
     name: str
+    spec: str
     params: dict
     intervals: dict
     identifiable: dict
@@ -232,6 +233,7 @@ def diagnose(
         results.append(
             EffectResult(
                 name=effect.name,
+                spec=effect.spec,
                 params=dict(zip(problem.names, map(float, best), strict=True)),
                 intervals=intervals,
                 identifiable=ident,
@@ -254,6 +256,7 @@ def diagnose(
         best = results[0]
         verdict = {
             "effect": best.name,
+            "spec": best.spec,
             "heldout_shrink": best.heldout_shrink,
             "params": best.params,
             "reason": f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} %",

@@ -18,7 +18,7 @@ def write(report: dict, out: Path) -> None:
     verdict = report["verdict"]
     effects = []
     if verdict["effect"] not in ("none", "unexplained"):
-        effects.append({"name": verdict["effect"], "params": verdict["params"]})
+        effects.append({"name": verdict.get("spec", verdict["effect"]), "params": verdict["params"]})
     (out / "model.yaml").write_text(
         yaml.safe_dump(
             {

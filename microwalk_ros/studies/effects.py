@@ -37,6 +37,17 @@ class Effect:
     name = "effect"
     params: dict[str, tuple[float, float, float, str, str]] = {}
 
+    @property
+    def spec(self) -> str:
+        """How :func:`resolve` finds this effect: its built-in name or ``module:Class``."""
+        return getattr(self, "_spec", None) or (
+            self.name if self.name in BUILTIN else f"{type(self).__module__}:{type(self).__name__}"
+        )
+
+    @spec.setter
+    def spec(self, value: str) -> None:
+        self._spec = value
+
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:  # pragma: no cover - interface
         raise NotImplementedError
 
@@ -157,7 +168,9 @@ BUILTIN: dict[str, type[Effect]] = {
 def resolve(spec: str) -> Effect:
     """An effect by built-in name or ``module:Class``; ValueError lists what exists."""
     if spec in BUILTIN:
-        return BUILTIN[spec]()
+        effect = BUILTIN[spec]()
+        effect.spec = spec
+        return effect
     if ":" in spec:
         module, _, cls_name = spec.partition(":")
         try:
@@ -167,6 +180,7 @@ def resolve(spec: str) -> Effect:
         effect = cls()
         if not isinstance(effect, Effect):
             raise ValueError(f"effect {spec!r}: {cls_name} is not a microwalk_ros.studies.effects.Effect")
+        effect.spec = spec  # how to find it again (model.yaml, reports)
         return effect
     raise ValueError(f"unknown effect {spec!r}; built-in: {', '.join(BUILTIN)}, or module:Class")
 

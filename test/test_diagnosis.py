@@ -1,0 +1,183 @@
+"""Sim-to-real diagnosis: the measurement-set format, effects, diagnose, predict, blind benchmark."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import REPO
+
+from microwalk_ros.cli.main import main
+from microwalk_ros.diagnosis import benchmark, measurements
+from microwalk_ros.diagnosis.measurements import MeasurementError
+from microwalk_ros.io.config import load_robot
+from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+from microwalk_ros.studies.effects import BUILTIN, parse_effect
+
+PLUGINS = str(Path(__file__).resolve().parent / "plugins")
+
+
+def _set(tmp_path, text: str, manifest: dict | None = None) -> Path:
+    d = tmp_path / "set"
+    d.mkdir(exist_ok=True)
+    (d / "manifest.yaml").write_text(
+        yaml.safe_dump(manifest or {"format": "microwalk-measurements/1", "robot": "proto_80mm", "surface": "wood"})
+    )
+    (d / "conditions.csv").write_text(text)
+    return d
+
+
+def test_measurement_set_errors_name_file_line_and_column(tmp_path):
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s\na,130,30,3.0\nb,abc,30,2.0\n")
+    with pytest.raises(MeasurementError, match=r"conditions.csv: line 3: column frequency_hz: not a number"):
+        measurements.load(d)
+    d = _set(tmp_path, "condition,frequency_hz,velocity_mm_s\na,130,3.0\n")
+    with pytest.raises(MeasurementError, match="missing required column.*amplitude_v"):
+        measurements.load(d)
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s\na,130,30,3\na,120,30,2\n")
+    with pytest.raises(MeasurementError, match="line 3: column condition: duplicate id 'a'"):
+        measurements.load(d)
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,payload_ratio\na,130,30,3,0.5\n")
+    with pytest.raises(MeasurementError, match="line 2: column payload_ratio: must be >= 1"):
+        measurements.load(d)
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,lab_note\na,130,30,3,ok\n")
+    with pytest.warns(UserWarning, match="unknown column.*lab_note"):
+        s = measurements.load(d)
+    assert s.rows[0].extra == {"lab_note": "ok"} and s.rows[0].condition.surface == "wood"
+
+
+def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
+    cfg = load_robot("proto_80mm")
+    num = Numerics(duration_s=1.5, transient_s=0.4)
+    base = simulate(cfg, Condition(120, 35), num)[0].forward_velocity_mm_s
+    strong = {
+        "chassis_mode": "frequency_hz=130,gain=2",
+        "piezo_nonlinearity": "alpha_per_v=-0.02",
+        "foot_adhesion": "pulloff_velocity_m_s=0.04,extra_friction=0.5",
+        "ground_compliance": "stiffness_ratio=1",
+        "uneven_loading": "middle_height_change_um=-150",
+        "tether_drag": "force_mn=1.5",
+    }
+    for name in BUILTIN:
+        effect = parse_effect(f"{name}:{strong[name]}")
+        v = simulate(cfg, Condition(120, 35), num, effects=[effect])[0].forward_velocity_mm_s
+        assert abs(v - base) > 0.05 * abs(base), name
+    with pytest.raises(ValueError, match=r"tether_drag: force_mn = 50.0 outside \[0, 2\]"):
+        parse_effect("tether_drag:force_mn=50")
+    with pytest.raises(ValueError, match="unknown effect 'gravity_waves'"):
+        parse_effect("gravity_waves")
+
+
+def test_user_defined_effect_works_in_simulate_and_diagnose(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(PLUGINS)
+    assert (
+        main(
+            [
+                "simulate",
+                "--duration",
+                "1.5",
+                "--frequency",
+                "110",
+                "--json",
+                "--effect",
+                "my_effects:AmplitudeScale:factor=0.5",
+            ]
+        )
+        == 0
+    )
+    half = json.loads(capsys.readouterr().out)["forward_velocity_mm_s"]
+    assert main(["simulate", "--duration", "1.5", "--frequency", "110", "--json"]) == 0
+    full = json.loads(capsys.readouterr().out)["forward_velocity_mm_s"]
+    assert half < 0.5 * full
+    # a set measured with a miscalibrated amplifier: the plug-in explains it
+    cfg = load_robot("proto_80mm")
+    eff = parse_effect("my_effects:AmplitudeScale:factor=0.7")
+    rows = []
+    for k, (f, a) in enumerate((f, a) for f in (100, 110, 120, 130) for a in (25, 35, 45)):
+        v = simulate(cfg, Condition(f, a), Numerics(duration_s=1.5, transient_s=0.4), effects=[eff])[0]
+        rows.append(
+            {
+                "condition": f"c{k}",
+                "frequency_hz": f,
+                "amplitude_v": a,
+                "velocity_mm_s": round(v.forward_velocity_mm_s, 4),
+                "velocity_std_mm_s": 0.05,
+            }
+        )
+    measurements.write(tmp_path / "amp", "proto_80mm", "wood", "amplifier at 70 %", rows)
+    out = tmp_path / "diag"
+    assert (
+        main(
+            [
+                "diagnose",
+                str(tmp_path / "amp"),
+                "--out",
+                str(out),
+                "--effect",
+                "my_effects:AmplitudeScale",
+                "--effect",
+                "tether_drag",
+            ]
+        )
+        == 0
+    )
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["format"] == "microwalk-diagnosis/1"
+    assert rep["verdict"]["effect"] == "amplitude_scale"
+    assert rep["effects"][0]["params"]["factor"] == pytest.approx(0.7, abs=0.1)
+    assert (out / "report.md").read_text().startswith("# Sim-to-real diagnosis")
+    assert (out / "speed.png").exists() and (out / "residuals.png").exists()
+    model = yaml.safe_load((out / "model.yaml").read_text())
+    assert (
+        model["effects"][0]["name"] == "my_effects:AmplitudeScale" or model["effects"][0]["name"] == "amplitude_scale"
+    )
+
+
+def test_predict_with_a_corrected_model(tmp_path):
+    model = tmp_path / "model.yaml"
+    model.write_text(
+        yaml.safe_dump(
+            {
+                "format": "microwalk-model/1",
+                "robot": "proto_80mm",
+                "effects": [{"name": "tether_drag", "params": {"force_mn": 1.0}}],
+            }
+        )
+    )
+    conds = tmp_path / "new.csv"
+    conds.write_text("condition,frequency_hz,amplitude_v\nn1,110,30\nn2,120,40\n")
+    out = tmp_path / "pred.csv"
+    assert main(["predict", "--model", str(model), "--conditions", str(conds), "--out", str(out), "--mc", "3"]) == 0
+    rows = list(csv.DictReader(open(out)))
+    assert [r["condition"] for r in rows] == ["n1", "n2"]
+    plain = tmp_path / "plain.csv"
+    assert main(["predict", "--model", "proto_80mm", "--conditions", str(conds), "--out", str(plain), "--mc", "3"]) == 0
+    dragged = [float(r["predicted_velocity_mm_s"]) for r in rows]
+    free = [float(r["predicted_velocity_mm_s"]) for r in csv.DictReader(open(plain))]
+    assert all(d < f for d, f in zip(dragged, free, strict=True))
+    assert all(float(r["predicted_velocity_std_mm_s"]) > 0 for r in rows)
+
+
+def test_paper_measurements_are_diagnosed(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["diagnose", str(REPO / "data" / "paper_measurements" / "proto_80mm"), "--out", str(out)]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["gap"]["significant"]  # the model misses the measured ~3 mm/s above 125 Hz
+    assert rep["where"][0]["variable"] == "frequency_hz"
+    assert rep["verdict"]["effect"] in BUILTIN or rep["verdict"]["effect"] == "unexplained"
+
+
+def test_blind_mini_benchmark_meets_the_thresholds(tmp_path):
+    """Three sets whose effect is withheld: chassis mode, tether drag, none."""
+    res = benchmark.run(tmp_path / "bench", 3, seed=5, n_conditions=12, labels=["chassis_mode", "tether_drag", "none"])
+    assert res["named_correctly"] >= 0.9, res["per_set"]
+    assert res["median_heldout_shrink"] >= 0.7
+    assert res["false_alarms"] <= 1
+    assert res["max_seconds_per_set"] < 120
+    answers = json.loads((tmp_path / "bench" / "answers.json").read_text())
+    for a in answers:  # the label never reaches the set diagnose reads
+        assert a["effect"] not in (tmp_path / "bench" / a["set"] / "conditions.csv").read_text()
+        assert a["effect"] not in (tmp_path / "bench" / a["set"] / "manifest.yaml").read_text()
