@@ -25,30 +25,29 @@ class _Parser(argparse.ArgumentParser):
         raise CliError(message)
 
 
-def _positive(name: str):
+def _number(name: str, strict: bool):
+    """argparse type: a finite number > 0 (``strict``) or >= 0, with a message naming the option."""
+    bound = "> 0" if strict else ">= 0"
+
     def conv(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not value > 0 or value != value or value == float("inf"):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text}")
+        ok = value > 0 if strict else value >= 0
+        if not ok or value == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number {bound}, got {text}")
         return value
 
     return conv
+
+
+def _positive(name: str):
+    return _number(name, strict=True)
 
 
 def _nonnegative(name: str):
-    def conv(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not value >= 0 or value == float("inf"):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {text}")
-        return value
-
-    return conv
+    return _number(name, strict=False)
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
