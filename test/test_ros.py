@@ -259,7 +259,7 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
             time.sleep(1.0)
     finally:
         _, _, sim_err = stop_node(sim)
-        rc, _, rec_err = stop_node(rec)
+        rc, _, rec_err = stop_node(rec, sig=signal.SIGTERM)  # a clean close on SIGTERM too
     published = _published_counts(sim_err)
     assert rc == 0, rec_err
     assert "no message lost" in rec_err

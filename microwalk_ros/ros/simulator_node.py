@@ -86,7 +86,7 @@ PARAMETERS = {
     "n_modes": (2, "vibration modes per leg", (1, 8)),
     "time_step": (0.0, "model time step in s; 0 = the robot config's converged step", (0.0, 1e-3)),
     "seed": (-1, "Monte Carlo leg variant seed; -1 = nominal legs", (-1, 2**31 - 1)),
-    "effects": ([""], "unmodelled effects added: NAME:param=value,... or module:Class:param=value,..."),
+    "effects": ([""], "unmodelled effects added: NAME:param=value,... or module:Class:param=value,...", None),
     "initial_x": (0.0, "initial world x (m)", (-1e3, 1e3)),
     "initial_y": (0.0, "initial world y (m)", (-1e3, 1e3)),
     "initial_heading": (0.0, "initial heading (rad)", (-math.pi, math.pi)),
