@@ -233,12 +233,13 @@ def test_topics_rates_and_real_time(tmp_path):
         stop_node(sim)
     for name, rate in rates.items():
         assert (counts[name] - c0[name]) / wall == pytest.approx(rate, rel=0.08), name
-    (w0, first), (w1, last) = diags[1], diags[-1]
+    steady = [(w, d) for w, d in diags if w >= t0]  # reports from the measured window, after start-up
+    (w0, first), (w1, last) = steady[0], steady[-1]
     ticks = int(last["ticks"]) - int(first["ticks"])
     expected = (float(last["sim_time_s"]) - float(first["sim_time_s"])) * 1000.0
     assert ticks >= 0.99 * expected
     assert (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (w1 - w0) == pytest.approx(1.0, abs=0.01)
-    assert max(abs(float(d["drift_ms"])) for _, d in diags[1:]) < 1.0
+    assert max(abs(float(d["drift_ms"])) for _, d in steady) < 1.0
 
 
 def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
