@@ -327,3 +327,30 @@ def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
     code, _, err = stop_node(proc, sig=None, timeout=60)
     assert code == 2 and "not a readable MCAP file" in err
     assert time.monotonic() - t0 < 60
+
+
+def test_bringup_runs_the_system_and_reports_the_speed(tmp_path):
+    """The README's main command: simulator, driver and recorder; the bag holds everything published."""
+    import subprocess
+    import sys
+
+    from rosproc import node_env
+
+    bag = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "microwalk_ros.ros.bringup", "--duration", "3", "--out", str(bag)],
+        env=node_env(fresh_domain()),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    assert f"bag: {bag.resolve()}" in r.stdout and "walked" in r.stdout
+    speed = float(r.stdout.split("walked ")[1].split()[0])
+    assert speed > 0
+    published = _published_counts(r.stderr)
+    recorded: dict[str, int] = {}
+    for topic, _, _, _ in read_messages(bag):
+        recorded[topic] = recorded.get(topic, 0) + 1
+    assert published["/microwalk/odom"] >= 2500
+    assert recorded["/microwalk/odom"] == published["/microwalk/odom"]

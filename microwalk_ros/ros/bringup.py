@@ -3,7 +3,8 @@
 ``ros2 launch`` is not available everywhere, so this starts the three nodes as separate
 processes (separate interpreters: no shared GIL), waits ``--duration`` seconds, stops
 them with SIGINT (the recorder closes its bag), and prints where the bag went and the
-speed the robot walked, from the recorded odometry. ``launch/microwalk.launch.py`` does
+speed the robot walked, from the recorded odometry. The simulator starts paused and runs
+once the recorder has subscribed, so the bag holds everything it published. ``launch/microwalk.launch.py`` does
 the same on a full ROS 2 install.
 """
 
@@ -49,27 +50,60 @@ def odometry_speed(bag: Path, skip_s: float = 0.5) -> tuple[float, int]:
     return 1e3 * dist / (t[-1] - t[0]), len(t)
 
 
-def _wait_for_clock(procs: dict, timeout_s: float) -> bool:
-    """Block until the simulator publishes /clock (model loaded, compiled, stepping)."""
+def _set_paused(node, paused: bool) -> bool:
+    """Call the simulator's ~/pause service."""
     import rclpy
-    from rclpy.qos import qos_profile_sensor_data
-    from rosgraph_msgs.msg import Clock
+    from std_srvs.srv import SetBool
+
+    cli = node.create_client(SetBool, "/microwalk_simulator/pause")
+    if not cli.wait_for_service(timeout_sec=30.0):
+        print("bringup: error: the simulator's ~/pause service did not appear", file=sys.stderr)
+        return False
+    fut = cli.call_async(SetBool.Request(data=paused))
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+    return bool(fut.done() and fut.result().success)
+
+
+def _pause_before_stop(timeout_s: float = 10.0) -> None:
+    """Pause the simulator and give the recorder time to write what is in flight."""
+    import rclpy
+
+    rclpy.init(args=[])
+    try:
+        node = rclpy.create_node("microwalk_bringup_stop")
+        _set_paused(node, True)
+        node.destroy_node()
+        time.sleep(1.0)
+    finally:
+        rclpy.shutdown()
+
+
+def _start_when_recorded(procs: dict, timeout_s: float) -> bool:
+    """Wait until the recorder subscribes to the simulator's topics, then un-pause the simulator.
+
+    The simulator starts paused, so the bag holds every message it publishes.
+    """
+    import rclpy
 
     rclpy.init(args=[])
     try:
         node = rclpy.create_node("microwalk_bringup")
-        seen = []
-        node.create_subscription(Clock, "/clock", lambda m: seen.append(m), qos_profile_sensor_data)
         t_end = time.monotonic() + timeout_s
-        while not seen and time.monotonic() < t_end:
+        topics = ("/microwalk/odom", "/microwalk/feet/state", "/clock")
+        while time.monotonic() < t_end:
             if any(p.poll() is not None for p in procs.values()):
                 print("bringup: error: a node exited during start-up", file=sys.stderr)
                 return False
+            if all(node.count_subscribers(t) >= 1 for t in topics):
+                break
             rclpy.spin_once(node, timeout_sec=0.1)
+        else:
+            print(f"bringup: error: the recorder did not subscribe within {timeout_s:g} s", file=sys.stderr)
+            return False
+        time.sleep(0.5)  # let the recorder finish matching every topic
+        ok = _set_paused(node, False)
         node.destroy_node()
-        if not seen:
-            print(f"bringup: error: no /clock from the simulator within {timeout_s:g} s", file=sys.stderr)
-        return bool(seen)
+        return ok
     finally:
         rclpy.shutdown()
 
@@ -101,11 +135,17 @@ def main(argv: list[str] | None = None) -> int:
             py + ["microwalk_ros.ros.recorder_node"] + _ros_args({"output": str(out)}), env=env
         ),
     }
-    time.sleep(1.0)  # the recorder subscribes as topics appear; start it first
     procs["simulator"] = subprocess.Popen(
         py
         + ["microwalk_ros.ros.simulator_node"]
-        + _ros_args({"robot": args.robot, "surface": args.surface, "real_time_factor": args.real_time_factor}),
+        + _ros_args(
+            {
+                "robot": args.robot,
+                "surface": args.surface,
+                "real_time_factor": args.real_time_factor,
+                "start_paused": True,
+            }
+        ),
         env=env,
     )
     procs["driver"] = subprocess.Popen(
@@ -114,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     code = 0
     try:
-        if not _wait_for_clock(procs, timeout_s=120.0):
+        if not _start_when_recorded(procs, timeout_s=120.0):
             code = 1
         t_end = time.monotonic() + args.duration if code == 0 else 0
         while time.monotonic() < t_end:
@@ -127,6 +167,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if procs["simulator"].poll() is None:
+            try:
+                _pause_before_stop()
+            except Exception as exc:  # noqa: BLE001 - stopping goes on regardless
+                print(f"bringup: could not pause the simulator before stopping: {exc}", file=sys.stderr)
         for name in ("driver", "simulator", "recorder"):
             if procs[name].poll() is None:
                 procs[name].send_signal(signal.SIGINT)
