@@ -7,6 +7,7 @@ processes are started and stopped by the test, in-process nodes get their own co
 from __future__ import annotations
 
 import json
+import os
 import signal
 import time
 
@@ -177,6 +178,8 @@ def test_runtime_parameters_validated_as_a_whole(context):
         assert not res[0].successful
         res = sim.set_parameters([Parameter("surface", value="metal")])
         assert res[0].successful
+        res = sim.set_parameters([Parameter("thread_priority", value=10)])  # read at start only
+        assert not res[0].successful and "read-only" in res[0].reason
     finally:
         sim.destroy_node()
 
@@ -255,6 +258,8 @@ def test_topics_rates_and_real_time():
 )
 def test_simulated_time_stays_within_1ms_of_wall_time():
     _, _, _, _, steady = _run_and_count()
+    if os.geteuid() == 0:  # root may use SCHED_FIFO: the node must have taken its default priority
+        assert all(d["tick_thread_priority"] == "50" for _, d in steady)
     assert max(abs(float(d["drift_ms"])) for _, d in steady) < 1.0
 
 
