@@ -3,5 +3,5 @@
 set -euo pipefail
 . "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$ROOT"
-ruff check microwalk_ros test bench
+ruff check microwalk_ros test bench launch
 python -m pytest -q -ra "$@" test
