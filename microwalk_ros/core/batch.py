@@ -72,7 +72,7 @@ def forward_speeds(
         stack("foot_jz", models),
         stack("foot_jy", models),
         stack("clearance", models),
-        stack("minv_gt", models),
+        stack("contact_response", models),
         stack("delassus", models),
         stack("scalars", models),
         stack("kind", packed),

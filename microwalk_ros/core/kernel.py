@@ -339,7 +339,7 @@ def _resolve_contacts(
     foot_jz,
     foot_jy,
     clearance,
-    minv_gt,
+    contact_response,
     delassus,
     scalars,
     n_modes,
@@ -406,8 +406,8 @@ def _resolve_contacts(
                     lam[k] = lk
                     for b in range(n_active):
                         m = active_list[b]
-                        vfeet[2 * m] += delassus[2 * m, k] * lk
-                        vfeet[2 * m + 1] += delassus[2 * m + 1, k] * lk
+                        vfeet[2 * m] += delassus[k, 2 * m] * lk  # symmetric: row access
+                        vfeet[2 * m + 1] += delassus[k, 2 * m + 1] * lk
     for _ in range(PGS_ITERATIONS):
         change = 0.0
         for a in range(n_active):
@@ -421,8 +421,8 @@ def _resolve_contacts(
             if dl != 0.0:
                 for b in range(n_active):
                     m = active_list[b]
-                    vfeet[2 * m] += delassus[2 * m, kn] * dl
-                    vfeet[2 * m + 1] += delassus[2 * m + 1, kn] * dl
+                    vfeet[2 * m] += delassus[kn, 2 * m] * dl
+                    vfeet[2 * m + 1] += delassus[kn, 2 * m + 1] * dl
                 change = max(change, abs(dl * delassus[kn, kn]))
             dl = -vfeet[kt] / delassus[kt, kt]
             bound = cf * lam[kn]
@@ -432,8 +432,8 @@ def _resolve_contacts(
             if dl != 0.0:
                 for b in range(n_active):
                     m = active_list[b]
-                    vfeet[2 * m] += delassus[2 * m, kt] * dl
-                    vfeet[2 * m + 1] += delassus[2 * m + 1, kt] * dl
+                    vfeet[2 * m] += delassus[kt, 2 * m] * dl
+                    vfeet[2 * m + 1] += delassus[kt, 2 * m + 1] * dl
                 change = max(change, abs(dl * delassus[kt, kt]))
         if change < PGS_TOLERANCE:
             break
@@ -443,10 +443,13 @@ def _resolve_contacts(
             lk = lam[k]
             lam_warm[k] = lk
             if lk != 0.0:
-                lt = lk * tau[j]
+                row = contact_response[k]
                 for g in range(n_gen):
-                    v[g] += minv_gt[g, k] * lk
-                    x[g] += minv_gt[g, k] * lt
+                    v[g] += row[g] * lk
+                if tau[j] != 0.0:
+                    lt = lk * tau[j]
+                    for g in range(n_gen):
+                        x[g] += row[g] * lt
     # position projection (moves no velocity): remove penetration past the slop
     for _ in range(4):
         worst = 0.0
@@ -455,8 +458,9 @@ def _resolve_contacts(
             h, _, _, _, _, _, _ = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
             if h < -slop:
                 mu = (-slop - h) / delassus[2 * j, 2 * j]
+                row = contact_response[2 * j]
                 for g in range(n_gen):
-                    x[g] += minv_gt[g, 2 * j] * mu
+                    x[g] += row[g] * mu
                 worst = max(worst, -slop - h)
         if worst < 0.01 * slop:
             break
@@ -494,7 +498,7 @@ def advance(
     foot_jz,
     foot_jy,
     clearance,
-    minv_gt,
+    contact_response,
     delassus,
     scalars,
     wave_kind,
@@ -676,7 +680,7 @@ def advance(
                     foot_jz,
                     foot_jy,
                     clearance,
-                    minv_gt,
+                    contact_response,
                     delassus,
                     scalars,
                     n_modes,
@@ -708,7 +712,7 @@ def advance(
                 foot_jz,
                 foot_jy,
                 clearance,
-                minv_gt,
+                contact_response,
                 delassus,
                 scalars,
                 n_modes,
@@ -788,7 +792,7 @@ def advance_batch(
     foot_jz,
     foot_jy,
     clearance,
-    minv_gt,
+    contact_response,
     delassus,
     scalars,
     wave_kind,
@@ -838,7 +842,7 @@ def advance_batch(
                 foot_jz[bi],
                 foot_jy[bi],
                 clearance[bi],
-                minv_gt[bi],
+                contact_response[bi],
                 delassus[bi],
                 scalars[bi],
                 wave_kind[bi],

@@ -165,7 +165,7 @@ class Model:
     foot_jz: np.ndarray
     foot_jy: np.ndarray
     clearance: np.ndarray
-    minv_gt: np.ndarray
+    contact_response: np.ndarray  # (contact rows, coordinates): velocity change per unit impulse
     delassus: np.ndarray
     scalars: np.ndarray
     stiffness_per_mass: np.ndarray  # (legs, modes)
@@ -300,8 +300,8 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
             contact_rows[2 * j, n_body + (2 * j + 1) * n_modes + i] = 1.0
             contact_rows[2 * j + 1, n_body + (2 * j) * n_modes + i] = 1.0
     minv = np.linalg.inv(mass)
-    minv_gt = minv @ contact_rows.T
-    delassus = contact_rows @ minv_gt
+    contact_response = contact_rows @ minv  # row k: M^-1 G^T column k (M is symmetric)
+    delassus = contact_response @ contact_rows.T
 
     def index_of(coordinate: int) -> int:
         hits = np.flatnonzero(dofs == coordinate)
@@ -334,7 +334,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
         foot_jz=np.ascontiguousarray(jv),
         foot_jy=np.ascontiguousarray(jf),
         clearance=np.asarray(robot.foot_clearance_m, dtype=float).copy(),
-        minv_gt=np.ascontiguousarray(minv_gt),
+        contact_response=np.ascontiguousarray(contact_response),
         delassus=np.ascontiguousarray(delassus),
         scalars=scalars,
         stiffness_per_mass=k,

@@ -161,7 +161,7 @@ class Simulation:
             m.foot_jz,
             m.foot_jy,
             m.clearance,
-            m.minv_gt,
+            m.contact_response,
             m.delassus,
             m.scalars,
             w.kind,
