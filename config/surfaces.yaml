@@ -1,4 +1,5 @@
-# Ground surfaces (Table 4). Add your own: name -> cof, cor with their source.
+# Ground surfaces (Table 4). Add your own: name -> cof, cor with their source, and optionally
+# adhesion_mn: the pull-off force per foot in mN (0, the paper's model, when absent).
 format: microwalk-surfaces/1
 surfaces:
   wood:  {cof: 0.27, cof_pm: 0.01, cor: 0.59, cor_pm: 0.04, source: "Table 4"}

@@ -56,7 +56,7 @@ def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
     strong = {
         "chassis_mode": "frequency_hz=130,gain=2",
         "piezo_nonlinearity": "alpha_per_v=-0.02",
-        "foot_adhesion": "pulloff_velocity_m_s=0.04,extra_friction=0.5",
+        "foot_adhesion": "pulloff_force_mn=5",
         "ground_compliance": "stiffness_ratio=1",
         "uneven_loading": "middle_height_change_um=-150",
         "tether_drag": "force_mn=1.5",

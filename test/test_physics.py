@@ -35,8 +35,8 @@ def test_free_leg_resonates_at_sqrt_k_with_configured_damping(proto_80mm):
     assert zeta_measured == pytest.approx(zeta, rel=0.03)
 
 
-def _drop(cfg, height_m, cor=0.59, cof=0.27, duration=0.3, dofs="5dof"):
-    sim = Simulation(cfg.params, RunParams(Surface("s", cor, cof), dofs=dofs, time_step_s=2e-6))
+def _drop(cfg, height_m, cor=0.59, cof=0.27, duration=0.3, dofs="5dof", adhesion_n=0.0):
+    sim = Simulation(cfg.params, RunParams(Surface("s", cor, cof, adhesion_n), dofs=dofs, time_step_s=2e-6))
     vert = int(sim.model.scalars[kernel.S_VERT])
     sim.x[vert] = height_m
     return sim, vert
@@ -75,8 +75,10 @@ def test_friction_impulse_follows_eq8(proto_80mm):
         assert vy_after == pytest.approx(expected, abs=2e-4)
 
 
-def test_zero_friction_conserves_forward_momentum_and_cannot_walk(proto_80mm):
-    sim = Simulation(proto_80mm.params, RunParams(Surface("ice", 0.59, 0.0)), tripod(30, 120))
+@pytest.mark.parametrize("adhesion_n", [0.0, 5e-3])
+def test_zero_friction_conserves_forward_momentum_and_cannot_walk(proto_80mm, adhesion_n):
+    """Adhesion pulls normal to the ground only: it cannot make a frictionless robot walk."""
+    sim = Simulation(proto_80mm.params, RunParams(Surface("ice", 0.59, 0.0, adhesion_n)), tripod(30, 120))
     fwd = int(sim.model.scalars[kernel.S_FWD])
     p0 = sim.model.mass_matrix[fwd] @ sim.v
     tr = sim.run(2.0)
@@ -88,8 +90,9 @@ def test_zero_friction_conserves_forward_momentum_and_cannot_walk(proto_80mm):
     assert np.all(np.isfinite(tr.body_pose))
 
 
-def test_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm):
-    sim, _ = _drop(proto_80mm, 0.3e-3, duration=1.0)
+@pytest.mark.parametrize("adhesion_n", [0.0, 5e-3])
+def test_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm, adhesion_n):
+    sim, _ = _drop(proto_80mm, 0.3e-3, duration=1.0, adhesion_n=adhesion_n)
     energies = [sim.energy_j()]
     for _ in range(500):
         sim.step(500)
@@ -99,6 +102,22 @@ def test_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm):
     assert np.all(np.diff(e) <= 1e-6 * scale)
     kinetic = 0.5 * sim.v @ sim.model.mass_matrix @ sim.v
     assert kinetic < 1e-6 * scale
+
+
+def test_adhesion_holds_the_feet_of_a_weakly_driven_robot(proto_80mm):
+    """A pull-off force of a third of each foot's load stops the marginal gait (30 V, 130 Hz)
+    and barely changes a strong one: the voltage-dependent signature diagnosis looks for."""
+    from microwalk_ros.studies.effects import resolve
+
+    num = Numerics(duration_s=1.5, transient_s=0.4)
+    adhesion = [(resolve("foot_adhesion"), {"pulloff_force_mn": 4.0})]
+
+    def mm_s(cond, effects):
+        return simulate(proto_80mm, cond, num, effects=effects)[0].forward_velocity_mm_s
+
+    weak, strong = Condition(130, 30), Condition(130, 60)
+    assert mm_s(weak, adhesion) < 0.2 * mm_s(weak, [])
+    assert mm_s(strong, adhesion) == pytest.approx(mm_s(strong, []), rel=0.1)
 
 
 @pytest.mark.parametrize("name", robot_names())

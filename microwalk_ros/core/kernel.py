@@ -19,6 +19,9 @@ One step of length ``dt`` does, in order:
    reduces to for equal effective masses). Approaches slower than the resting threshold
    are treated as plastic, so resting contact neither chatters nor loops (no Zeno), and
    a position projection that moves no velocity removes penetration beyond the slop.
+   With a pull-off force ``F_a`` (foot adhesion, 0 in the paper's model) an attached foot
+   also resists separation, by a tensile impulse of at most ``F_a dt``, and friction is
+   bounded by ``c_f (N + F_a)`` (adhesion-controlled friction, DMT).
 
 Coordinates: body DOFs first (a subset of forward, vertical, pitch, roll, yaw; small
 angles, so the mass matrix is constant), then the modes of leg j, axis a (0 = forward y,
@@ -40,8 +43,8 @@ MP_PHI11, MP_PHI12, MP_PHI21, MP_PHI22, MP_G1, MP_G2 = 6, 7, 8, 9, 10, 11
 N_MODE_PAR = 12
 
 # Entries of scalars
-S_DT, S_G, S_DRAG, S_CR, S_CF, S_VREST, S_SLOP, S_GROUND, S_VERT, S_YAW, S_FWD = range(11)
-N_SCALARS = 11
+S_DT, S_G, S_DRAG, S_CR, S_CF, S_VREST, S_SLOP, S_GROUND, S_VERT, S_YAW, S_FWD, S_ADHESION = range(12)
+N_SCALARS = 12
 
 # Waveform kinds and wave_par columns
 WAVE_SQUARE, WAVE_SINE, WAVE_TABLE = 0, 1, 2
@@ -362,6 +365,8 @@ def _resolve_contacts(
 ):
     """Contact impulses at ``t_now`` (Eqs. 7-8); ``late``: penetrations happened inside the step.
 
+    ``dt`` is the interval the impulses act over (for the adhesion bound and late timing).
+
     ``touch_leg`` (or -1) is a foot known to be touching down now, whatever the small
     error of its interpolated touchdown time leaves of its height.
 
@@ -375,12 +380,15 @@ def _resolve_contacts(
     cf = scalars[S_CF]
     v_rest = scalars[S_VREST]
     slop = scalars[S_SLOP]
+    pull_off = scalars[S_ADHESION] * dt  # largest tensile impulse an attached foot takes
     n_active = 0
     for j in range(n_legs):
         h = foot_h[j]
         vy = foot_vy[j]
         vz = foot_vz[j]
         active[j] = h < 0.0 or (h < slop and vz < 0.0) or (j == touch_leg and vz < 0.0)
+        if pull_off > 0.0 and contact_state[j] == 1 and h < slop:
+            active[j] = True  # attached: separating takes the pull-off force
         lam[2 * j] = 0.0
         lam[2 * j + 1] = 0.0
         if not active[j]:
@@ -415,7 +423,7 @@ def _resolve_contacts(
             kn = 2 * j
             kt = kn + 1
             dl = (target[j] - vfeet[kn]) / delassus[kn, kn]
-            new = max(0.0, lam[kn] + dl)
+            new = max(-pull_off, lam[kn] + dl)
             dl = new - lam[kn]
             lam[kn] = new
             if dl != 0.0:
@@ -425,7 +433,7 @@ def _resolve_contacts(
                     vfeet[2 * m + 1] += delassus[kn, 2 * m + 1] * dl
                 change = max(change, abs(dl * delassus[kn, kn]))
             dl = -vfeet[kt] / delassus[kt, kt]
-            bound = cf * lam[kn]
+            bound = cf * (lam[kn] + pull_off)
             new = min(bound, max(-bound, lam[kt] + dl))
             dl = new - lam[kt]
             lam[kt] = new
@@ -466,7 +474,7 @@ def _resolve_contacts(
             break
     for a in range(n_active):
         j = active_list[a]
-        if lam[2 * j] > 0.0:
+        if lam[2 * j] > 0.0 or (lam[2 * j] < 0.0 and lam[2 * j] > -pull_off):  # pressed, or held by adhesion
             in_contact[j] = True
             imp_acc[j, 0] += lam[2 * j]
             imp_acc[j, 1] += lam[2 * j + 1]
@@ -672,7 +680,7 @@ def advance(
                     foot_vz[j] = vz
                 _resolve_contacts(
                     t,
-                    dt,
+                    first,
                     False,
                     touch,
                     x,

@@ -33,8 +33,11 @@ class Surface:
     name: str
     coefficient_of_restitution: float
     coefficient_of_friction: float
+    adhesion_force_n: float = 0.0  # pull-off force per foot; 0 in the paper's model
 
     def __post_init__(self) -> None:
+        if not self.adhesion_force_n >= 0.0:
+            raise ValueError(f"surface {self.name!r}: adhesion_force_n must be >= 0, got {self.adhesion_force_n}")
         if not 0.0 <= self.coefficient_of_restitution <= 1.0:
             raise ValueError(
                 f"surface {self.name!r}: coefficient_of_restitution must be in [0, 1], "
@@ -313,6 +316,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     scalars[kernel.S_DRAG] = robot.drag_coefficient_kg_m
     scalars[kernel.S_CR] = run.surface.coefficient_of_restitution
     scalars[kernel.S_CF] = run.surface.coefficient_of_friction
+    scalars[kernel.S_ADHESION] = run.surface.adhesion_force_n
     scalars[kernel.S_VREST] = run.contact.resting_velocity_m_s
     scalars[kernel.S_SLOP] = run.contact.penetration_slop_m
     scalars[kernel.S_GROUND] = 1.0 if run.ground else 0.0

@@ -23,7 +23,7 @@ from .diagnose import Settings, diagnose
 STRENGTHS = {
     "chassis_mode": {"frequency_hz": (150.0, 170.0), "gain": (1.2, 2.5), "damping_ratio": (0.05, 0.12)},
     "piezo_nonlinearity": {"alpha_per_v": (-0.02, -0.012)},
-    "foot_adhesion": {"pulloff_velocity_m_s": (0.02, 0.04), "extra_friction": (0.2, 0.5)},
+    "foot_adhesion": {"pulloff_force_mn": (3.0, 8.0)},
     "ground_compliance": {"stiffness_ratio": (1.0, 3.0)},
     "uneven_loading": {"middle_height_change_um": (-150.0, -110.0)},
     "tether_drag": {"force_mn": (0.6, 1.2)},

@@ -290,9 +290,13 @@ def load_surfaces(path: str | None = None) -> dict[str, Surface]:
     out = {}
     for name, entry in (data.get("surfaces") or {}).items():
         try:
-            out[name] = Surface(name, float(entry["cor"]), float(entry["cof"]))
+            out[name] = Surface(
+                name, float(entry["cor"]), float(entry["cof"]), 1e-3 * float(entry.get("adhesion_mn", 0.0))
+            )
         except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{p}: surfaces.{name}: needs numeric 'cof' and 'cor' ({exc})") from None
+            raise ConfigError(
+                f"{p}: surfaces.{name}: needs numeric 'cof' and 'cor', optional 'adhesion_mn' >= 0 ({exc})"
+            ) from None
     return out
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core.robot import ContactSettings, RobotParams, RunParams
+from ..core.robot import RobotParams, RunParams
 from .conditions import Condition
 
 
@@ -106,21 +106,23 @@ class PiezoNonlinearity(Effect):
 
 
 class FootAdhesion(Effect):
-    """Adhesion or stiction at the foot: slow landings stick, and friction rises."""
+    """Adhesion at the foot (capillary or van der Waals): a pull-off force holds feet down.
+
+    An attached foot separates only once its leg pulls harder than the pull-off force,
+    and friction grows with it (``c_f (N + F_a)``). Its signature is voltage-dependent:
+    at low drive the legs cannot unstick their feet and the speed collapses, while at
+    high drive the force matters little. A capillary bridge on a ~1 mm foot holds about
+    4 pi gamma R ~ 0.5 mN, hence the bounds.
+    """
 
     name = "foot_adhesion"
-    params = {
-        "pulloff_velocity_m_s": (0.0, 0.05, 0.0, "m/s", "landings slower than this stick (no bounce)"),
-        "extra_friction": (0.0, 0.6, 0.0, "1", "added coefficient of friction"),
-    }
+    params = {"pulloff_force_mn": (0.0, 10.0, 0.0, "mN", "pull-off force per foot")}
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        c = exp.run.contact
-        contact = ContactSettings(c.resting_velocity_m_s + values["pulloff_velocity_m_s"], c.penetration_slop_m)
         surf = replace(
-            exp.run.surface, coefficient_of_friction=exp.run.surface.coefficient_of_friction + values["extra_friction"]
+            exp.run.surface, adhesion_force_n=exp.run.surface.adhesion_force_n + 1e-3 * values["pulloff_force_mn"]
         )
-        return replace(exp, run=replace(exp.run, contact=contact, surface=surf))
+        return replace(exp, run=replace(exp.run, surface=surf))
 
 
 class GroundCompliance(Effect):
