@@ -197,3 +197,39 @@ def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmar
     _, res = mini_benchmark
     assert res["named_correctly"] >= 0.9, res["per_set"]
     assert res["median_heldout_shrink"] >= 0.7
+
+
+def test_combination_splits_its_parameters_and_applies_both():
+    from microwalk_ros.studies.effects import Combination, resolve
+
+    pair = Combination([resolve("piezo_nonlinearity"), resolve("tether_drag")])
+    assert list(pair.params) == ["piezo_nonlinearity.alpha_per_v", "tether_drag.force_mn"]
+    values = {"piezo_nonlinearity.alpha_per_v": -0.02, "tether_drag.force_mn": 1.0}
+    assert [(e.name, v) for e, v in pair.parts(values)] == [
+        ("piezo_nonlinearity", {"alpha_per_v": -0.02}),
+        ("tether_drag", {"force_mn": 1.0}),
+    ]
+    cfg, num, cond = load_robot("proto_80mm"), Numerics(duration_s=1.5, transient_s=0.4), Condition(110, 40)
+    both = simulate(cfg, cond, num, effects=[(pair, values)])[0].forward_velocity_mm_s
+    one_by_one = simulate(cfg, cond, num, effects=pair.parts(values))[0].forward_velocity_mm_s
+    assert both == pytest.approx(one_by_one, rel=1e-12)
+    with pytest.raises(ValueError, match="two or more different effects"):
+        Combination([resolve("tether_drag"), resolve("tether_drag")])
+
+
+def test_a_hidden_pair_is_named_and_its_model_predicts(tmp_path):
+    """Gain nonlinearity and a tether together: the pair beats either alone on held-out regions,
+    the verdict names it, and model.yaml carries both effects for predict."""
+    from microwalk_ros.diagnosis import report
+    from microwalk_ros.diagnosis.diagnose import diagnose
+    from microwalk_ros.studies.effects import resolve
+
+    (answer,) = benchmark.generate(tmp_path, 1, 3, 12, labels=["piezo_nonlinearity+tether_drag"])
+    names = ("piezo_nonlinearity", "tether_drag", "ground_compliance")
+    rep = diagnose(measurements.load(tmp_path / answer["set"]), [resolve(n) for n in names])
+    assert rep["verdict"]["effect"] == "piezo_nonlinearity+tether_drag"
+    singles = {e["name"]: e["heldout_shrink"] for e in rep["effects"]}
+    assert rep["verdict"]["heldout_shrink"] >= max(singles["piezo_nonlinearity"], singles["tether_drag"]) + 0.1
+    report.write(rep, tmp_path / "out")
+    robot, effects = report.load_model(tmp_path / "out" / "model.yaml")
+    assert robot == "proto_80mm" and [e.name for e, _ in effects] == ["piezo_nonlinearity", "tether_drag"]

@@ -48,7 +48,8 @@ def generate(
     noise_rel: float = 0.06,
     labels: list[str] | None = None,
 ) -> list[dict]:
-    """Write ``n_sets`` sets cycling through ``labels`` (default: every built-in effect, then none)."""
+    """Write ``n_sets`` sets cycling through ``labels`` (default: every built-in effect, then none;
+    a label ``"a+b"`` hides a pair)."""
     rng = np.random.default_rng(seed)
     cfg = load_robot(robot)
     labels = labels or list(STRENGTHS) + ["none"]
@@ -59,10 +60,12 @@ def generate(
         label = labels[i % len(labels)]
         values = {}
         effects = []
-        if label != "none":
-            effect = BUILTIN[label]()
-            values = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in STRENGTHS[label].items()}
-            effects = [(effect, effect.check(values))]
+        if label != "none":  # one effect, or a pair written "a+b"
+            for part in label.split("+"):
+                effect = BUILTIN[part]()
+                drawn = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in STRENGTHS[part].items()}
+                effects.append((effect, effect.check(drawn)))
+                values.update({(f"{part}.{k}" if "+" in label else k): v for k, v in drawn.items()})
         robot_variant = variants(cfg, 1, seed * 1000 + i)[0]
         true = batch_speeds(cfg, conds, num, [robot_variant], effects)[:, 0]
         std = noise_rel * np.abs(true) + 0.05

@@ -9,8 +9,11 @@
    on part of the conditions and judged on conditions held out *by whole regions* (the
    upper and lower thirds of each swept variable in turn), so the test is extrapolation.
    Candidates are ranked by held-out gap shrink minus a penalty per parameter.
-4. **Verdict.** ``none`` without a significant gap; the best effect if it shrinks the
-   held-out gap by at least ``min_shrink``; ``unexplained`` otherwise: nothing is invented.
+4. **Pairs.** When the best effect alone still leaves a significant gap (chi-square on
+   all conditions), the best two are fitted together (warm-started from their single fits); the pair enters the ranking
+   only if it shrinks the held-out gap clearly more (``pair_margin``) than either alone.
+5. **Verdict.** ``none`` without a significant gap; the best effect (or pair) if it shrinks
+   the held-out gap by at least ``min_shrink``; ``unexplained`` otherwise: nothing is invented.
 
 Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
 parameter whose interval spans most of its bounds is reported as not identifiable.
@@ -27,7 +30,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from ..io.config import load_robot
 from ..studies.conditions import Numerics, batch_speeds, variants
-from ..studies.effects import BUILTIN, Effect
+from ..studies.effects import BUILTIN, Combination, Effect
 from .measurements import MeasurementSet
 
 REPORT_FORMAT = "microwalk-diagnosis/1"
@@ -45,6 +48,7 @@ class Settings:
     param_penalty: float = 0.05  # score = shrink - penalty x parameters
     default_rel_std: float = 0.10  # measurement spread when the set gives none
     floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
+    pair_margin: float = 0.1  # a pair is named only if it shrinks this much more than either alone
 
 
 @dataclass
@@ -130,13 +134,15 @@ class _Problem:
         return v if mask is None else v[mask]
 
 
-def _fit(problem: _Problem, meas: np.ndarray, sigma: np.ndarray, train: np.ndarray, budget: int):
-    """Bounded search: a coarse grid (or Latin sample), then coordinate refinement."""
+def _fit(problem: _Problem, meas: np.ndarray, sigma: np.ndarray, train: np.ndarray, budget: int, starts=None):
+    """Bounded search: a coarse grid (or Latin sample, or the given starts), then coordinate refinement."""
     effect = problem.effect
     bounds = np.array(effect.bounds())
     d = len(bounds)
     rng = np.random.default_rng(1)
-    if d == 1:
+    if starts is not None:
+        starts = [tuple(np.clip(st, bounds[:, 0], bounds[:, 1])) for st in starts]
+    elif d == 1:
         starts = [(x,) for x in np.linspace(bounds[0, 0], bounds[0, 1], 5)]
     elif d == 2:
         starts = list(itertools.product(*[np.linspace(lo, hi, 3) for lo, hi in bounds]))
@@ -184,6 +190,66 @@ def _intervals(effect: Effect, best, evaluated, threshold: float):
     return intervals, ident
 
 
+def _evaluate(effect, cfg, mset, num, meas, sigma, nominal, folds, settings, fold_starts=None, full_starts=None):
+    """Fit ``effect`` outside each held-out region, judge it inside; then fit it on everything.
+
+    Returns the result, the best parameters of each fold (warm starts for pairs) and the
+    speeds of the fit on all conditions.
+    """
+    problem = _Problem(cfg, mset, num, effect)
+    d = len(effect.params)
+    budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
+    before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
+    for i, (_, held) in enumerate(folds):
+        best, _, _ = _fit(problem, meas, sigma, ~held, budget, None if fold_starts is None else fold_starts[i])
+        bests.append(best)
+        b = float(np.sum((meas[held] - nominal[held]) ** 2))
+        a = float(np.sum((meas[held] - problem.speeds(best, held)) ** 2))
+        before_sq, after_sq = before_sq + b, after_sq + a
+        fold_shrinks.append(1 - np.sqrt(a / b) if b > 0 else 0.0)
+    n_held = sum(int(m.sum()) for _, m in folds) or 1
+    rb, ra = np.sqrt(before_sq / n_held), np.sqrt(after_sq / n_held)
+    shrink = float(1 - ra / rb) if rb > 0 else 0.0
+    best, _, evaluated = _fit(problem, meas, sigma, np.ones(len(meas), bool), budget, full_starts)
+    intervals, ident = _intervals(effect, best, evaluated, 3.84)
+    result = EffectResult(
+        name=effect.name,
+        spec=effect.spec,
+        params=dict(zip(problem.names, map(float, best), strict=True)),
+        intervals=intervals,
+        identifiable=ident,
+        heldout_rmse_before_mm_s=float(rb),
+        heldout_rmse_after_mm_s=float(ra),
+        heldout_shrink=shrink,
+        score=shrink - settings.param_penalty * d,
+        n_params=d,
+        fold_shrinks=[float(f) for f in fold_shrinks],
+    )
+    return result, bests, problem.speeds(best)
+
+
+def _try_pair(results, objects, fold_bests, cfg, mset, num, meas, sigma, nominal, folds, settings, progress):
+    """Fit the best two effects together; rank the pair if clearly better than either alone."""
+    ra, rb = results[0], results[1]
+    a, b = objects[ra.name], objects[rb.name]
+    pair = Combination([a, b])
+    if progress:
+        progress(f"pair: {pair.name}")
+    da, db = tuple(a.defaults().values()), tuple(b.defaults().values())
+    full = tuple(ra.params.values()) + tuple(rb.params.values())
+    starts = [
+        [tuple(fa) + tuple(fb), tuple(fa) + db, da + tuple(fb), full]
+        for fa, fb in zip(fold_bests[a.name], fold_bests[b.name], strict=True)
+    ]
+    result, _, _ = _evaluate(pair, cfg, mset, num, meas, sigma, nominal, folds, settings, starts, [full])
+    objects[pair.name] = pair
+    if progress:
+        progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
+    if result.heldout_shrink >= max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin:
+        results = sorted(results + [result], key=lambda r: -r.score)
+    return results
+
+
 def diagnose(
     mset: MeasurementSet, effects: list[Effect] | None = None, settings: Settings = Settings(), progress=None
 ) -> dict:
@@ -211,41 +277,25 @@ def diagnose(
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     significant = p_value < settings.alpha
     folds = _folds(mset)
+    objects: dict[str, Effect] = {e.name: e for e in effects}
     results: list[EffectResult] = []
-    threshold = 3.84
+    fold_bests: dict[str, list] = {}
+    fitted: dict[str, np.ndarray] = {}
     for k, effect in enumerate(effects):
         if progress:
             progress(f"effect {k + 1}/{len(effects)}: {effect.name}")
-        problem = _Problem(cfg, mset, num, effect)
-        budget = 8 + 4 * len(effect.params)
-        before_sq, after_sq, fold_shrinks = 0.0, 0.0, []
-        for _, held in folds:
-            best, _, _ = _fit(problem, meas, sigma, ~held, budget)
-            b = float(np.sum((meas[held] - nominal[held]) ** 2))
-            a = float(np.sum((meas[held] - problem.speeds(best, held)) ** 2))
-            before_sq, after_sq = before_sq + b, after_sq + a
-            fold_shrinks.append(1 - np.sqrt(a / b) if b > 0 else 0.0)
-        n_held = sum(int(m.sum()) for _, m in folds) or 1
-        rb, ra = np.sqrt(before_sq / n_held), np.sqrt(after_sq / n_held)
-        shrink = float(1 - ra / rb) if rb > 0 else 0.0
-        best, _, evaluated = _fit(problem, meas, sigma, np.ones(len(conds), bool), budget)
-        intervals, ident = _intervals(effect, best, evaluated, threshold)
-        results.append(
-            EffectResult(
-                name=effect.name,
-                spec=effect.spec,
-                params=dict(zip(problem.names, map(float, best), strict=True)),
-                intervals=intervals,
-                identifiable=ident,
-                heldout_rmse_before_mm_s=float(rb),
-                heldout_rmse_after_mm_s=float(ra),
-                heldout_shrink=shrink,
-                score=shrink - settings.param_penalty * len(effect.params),
-                n_params=len(effect.params),
-                fold_shrinks=[float(f) for f in fold_shrinks],
-            )
+        result, fold_bests[effect.name], fitted[effect.name] = _evaluate(
+            effect, cfg, mset, num, meas, sigma, nominal, folds, settings
         )
+        results.append(result)
     results.sort(key=lambda r: -r.score)
+    if significant and len(results) >= 2:
+        # a pair only where the best effect alone leaves a significant gap on all conditions
+        left = float(np.sum(((meas - fitted[results[0].name]) / sigma) ** 2))
+        if chi2_dist.sf(left, len(conds)) < settings.alpha:
+            results = _try_pair(
+                results, objects, fold_bests, cfg, mset, num, meas, sigma, nominal, folds, settings, progress
+            )
     if not significant:
         verdict = {
             "effect": "none",
@@ -254,11 +304,14 @@ def diagnose(
         }
     elif results and results[0].heldout_shrink >= settings.min_shrink:
         best = results[0]
+        chosen = objects[best.name]
+        parts = chosen.parts(best.params) if isinstance(chosen, Combination) else [(chosen, best.params)]
         verdict = {
             "effect": best.name,
             "spec": best.spec,
             "heldout_shrink": best.heldout_shrink,
             "params": best.params,
+            "effects": [{"name": e.spec, "params": v} for e, v in parts],
             "reason": f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} %",
         }
     else:

@@ -17,8 +17,10 @@ def write(report: dict, out: Path) -> None:
     (out / "report.md").write_text(markdown(report))
     verdict = report["verdict"]
     effects = []
-    if verdict["effect"] not in ("none", "unexplained"):
-        effects.append({"name": verdict.get("spec", verdict["effect"]), "params": verdict["params"]})
+    if verdict["effect"] not in ("none", "unexplained"):  # one entry per effect (two for a pair)
+        effects = verdict.get("effects") or [
+            {"name": verdict.get("spec", verdict["effect"]), "params": verdict["params"]}
+        ]
     (out / "model.yaml").write_text(
         yaml.safe_dump(
             {

@@ -162,6 +162,28 @@ class TetherDrag(Effect):
         return replace(exp, run=replace(exp.run, body_force_n=(fwd - 1e-3 * values["force_mn"], vert)))
 
 
+class Combination(Effect):
+    """Two (or more) effects at once; parameter ``"effect.param"`` belongs to that effect.
+
+    Diagnosis tries a pair when it may explain a gap clearly better than either alone;
+    ``parts`` splits fitted values back into the single effects (for model.yaml).
+    """
+
+    def __init__(self, effects: list[Effect]) -> None:
+        if len(effects) < 2 or len({e.name for e in effects}) < len(effects):
+            raise ValueError("a combination needs two or more different effects")
+        self.effects = list(effects)
+        self.name = "+".join(e.name for e in effects)
+        self.params = {f"{e.name}.{k}": v for e in effects for k, v in e.params.items()}
+        self._spec = "+".join(e.spec for e in effects)
+
+    def parts(self, values: dict[str, float]) -> list[tuple[Effect, dict[str, float]]]:
+        return [(e, {k: values[f"{e.name}.{k}"] for k in e.params}) for e in self.effects]
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        return apply_all(exp, self.parts(values))
+
+
 BUILTIN: dict[str, type[Effect]] = {
     cls.name: cls for cls in (ChassisMode, PiezoNonlinearity, FootAdhesion, GroundCompliance, UnevenLoading, TetherDrag)
 }
