@@ -233,3 +233,38 @@ def test_a_hidden_pair_is_named_and_its_model_predicts(tmp_path):
     report.write(rep, tmp_path / "out")
     robot, effects = report.load_model(tmp_path / "out" / "model.yaml")
     assert robot == "proto_80mm" and [e.name for e, _ in effects] == ["piezo_nonlinearity", "tether_drag"]
+
+
+def test_traces_give_spectra_and_the_corrected_model_matches_them_better(tmp_path):
+    """A set with a vibrometer-like trace (a bag of a robot with a hidden chassis mode): the
+    report sets its spectrum against the nominal and the corrected model's, and the corrected
+    foot amplitude is closer to the measured one; a broken trace fails at once, naming it."""
+    from microwalk_ros.diagnosis.diagnose import diagnose
+    from microwalk_ros.studies.effects import resolve
+
+    hidden = "chassis_mode:frequency_hz=160,gain=2,damping_ratio=0.1"
+    (answer,) = benchmark.generate(tmp_path, 1, 2, 12, labels=["chassis_mode"])
+    set_dir = tmp_path / answer["set"]
+    argv = ["simulate", "--frequency", "130", "--amplitude", "30", "--duration", "1", "--sample-rate", "2000"]
+    assert main(argv + ["--effect", hidden, "--out", str(set_dir / "trace130")]) == 0
+    rows = list(csv.DictReader(open(set_dir / "conditions.csv")))
+    for r in rows:
+        r["trace"] = "trace130" if (float(r["frequency_hz"]), float(r["amplitude_v"])) == (130.0, 30.0) else ""
+    with open(set_dir / "conditions.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    rep = diagnose(measurements.load(set_dir), [resolve("chassis_mode"), resolve("tether_drag")])
+    assert rep["verdict"]["effect"] == "chassis_mode"
+    foot = next(t for t in rep["traces"] if t["signal"] == "foot_z")
+    assert foot["measured"]["peak_hz"] == pytest.approx(130.0, abs=2.0)  # the legs follow the drive
+    m, n, c = (foot[k]["rms_um"] for k in ("measured", "nominal", "corrected"))
+    assert abs(c - m) < abs(n - m)
+    from microwalk_ros.diagnosis import report
+
+    report.write(rep, tmp_path / "out")
+    assert (tmp_path / "out" / "spectra.png").stat().st_size > 0
+    assert all("spectra" not in t for t in json.loads((tmp_path / "out" / "report.json").read_text())["traces"])
+    assert all(r["corrected_mm_s"] is not None for r in rep["gap"]["per_condition"])
+    (set_dir / "trace130" / "trace130_0.mcap").write_bytes(b"not an mcap file")
+    assert main(["diagnose", str(set_dir), "--out", str(tmp_path / "bad")]) == 2

@@ -31,6 +31,7 @@ from scipy.stats import chi2 as chi2_dist
 from ..io.config import load_robot
 from ..studies.conditions import Numerics, batch_speeds, variants
 from ..studies.effects import BUILTIN, Combination, Effect
+from . import traces
 from .measurements import MeasurementSet
 
 REPORT_FORMAT = "microwalk-diagnosis/1"
@@ -228,7 +229,7 @@ def _evaluate(effect, cfg, mset, num, meas, sigma, nominal, folds, settings, fol
     return result, bests, problem.speeds(best)
 
 
-def _try_pair(results, objects, fold_bests, cfg, mset, num, meas, sigma, nominal, folds, settings, progress):
+def _try_pair(results, objects, fold_bests, fitted, cfg, mset, num, meas, sigma, nominal, folds, settings, progress):
     """Fit the best two effects together; rank the pair if clearly better than either alone."""
     ra, rb = results[0], results[1]
     a, b = objects[ra.name], objects[rb.name]
@@ -241,7 +242,9 @@ def _try_pair(results, objects, fold_bests, cfg, mset, num, meas, sigma, nominal
         [tuple(fa) + tuple(fb), tuple(fa) + db, da + tuple(fb), full]
         for fa, fb in zip(fold_bests[a.name], fold_bests[b.name], strict=True)
     ]
-    result, _, _ = _evaluate(pair, cfg, mset, num, meas, sigma, nominal, folds, settings, starts, [full])
+    result, _, fitted[pair.name] = _evaluate(
+        pair, cfg, mset, num, meas, sigma, nominal, folds, settings, starts, [full]
+    )
     objects[pair.name] = pair
     if progress:
         progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
@@ -257,6 +260,7 @@ def diagnose(
     t0 = time.perf_counter()
     settings = settings or Settings()
     cfg = load_robot(mset.robot)
+    measured_traces = traces.load_all(mset.rows)  # a bad bag fails now, not after the fits
     effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
     num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s)
     conds = [r.condition for r in mset.rows]
@@ -294,8 +298,9 @@ def diagnose(
         left = float(np.sum(((meas - fitted[results[0].name]) / sigma) ** 2))
         if chi2_dist.sf(left, len(conds)) < settings.alpha:
             results = _try_pair(
-                results, objects, fold_bests, cfg, mset, num, meas, sigma, nominal, folds, settings, progress
+                results, objects, fold_bests, fitted, cfg, mset, num, meas, sigma, nominal, folds, settings, progress
             )
+    parts: list = []
     if not significant:
         verdict = {
             "effect": "none",
@@ -322,6 +327,11 @@ def diagnose(
             "reason": f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % "
             f"(best {100 * top:.0f} %)",
         }
+    corrected = fitted[verdict["effect"]] if parts else None
+    if progress and (measured_traces or any(r.foot_z_amplitude_um or r.body_z_peak_hz for r in mset.rows)):
+        progress("traces and observables")
+    trace_report = traces.compare(cfg, mset.rows, parts, measured_traces)
+    observed = traces.observables(cfg, mset.rows, parts, num)
     return {
         "format": REPORT_FORMAT,
         "set": str(mset.path),
@@ -345,13 +355,18 @@ def diagnose(
                     "simulated_std_mm_s": float(ss),
                     "residual_mm_s": float(m - s),
                     "z": float((m - s) / sg),
+                    "corrected_mm_s": None if corrected is None else float(corrected[i]),
                 }
-                for r, m, ms, s, ss, sg in zip(mset.rows, meas, meas_std, sim_mean, sim_std, sigma, strict=True)
+                for i, (r, m, ms, s, ss, sg) in enumerate(
+                    zip(mset.rows, meas, meas_std, sim_mean, sim_std, sigma, strict=True)
+                )
             ],
         },
         "where": _where(mset, resid),
         "heldout_regions": [label for label, _ in folds],
         "effects": [asdict(r) for r in results],
         "verdict": verdict,
+        "traces": trace_report,
+        "observables": observed,
         "seconds": time.perf_counter() - t0,
     }

@@ -13,7 +13,9 @@ MODEL_FORMAT = "microwalk-model/1"
 
 def write(report: dict, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(report, indent=2))
+    spectra = [t.get("spectra") for t in report.get("traces", [])]
+    slim = dict(report, traces=[{k: v for k, v in t.items() if k != "spectra"} for t in report.get("traces", [])])
+    (out / "report.json").write_text(json.dumps(slim, indent=2))  # spectra go to spectra.png
     (out / "report.md").write_text(markdown(report))
     verdict = report["verdict"]
     effects = []
@@ -33,6 +35,32 @@ def write(report: dict, out: Path) -> None:
         )
     )
     plots(report, out)
+    if any(spectra):
+        spectra_plot(report["traces"], spectra, out / "spectra.png")
+
+
+def spectra_plot(entries: list[dict], spectra: list[dict], path: Path) -> None:
+    """One panel per trace and signal: measured, nominal and corrected power spectra."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(entries)
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.6 * n), squeeze=False)
+    for ax, entry, sp in zip(axes[:, 0], entries, spectra, strict=True):
+        for key, style in (("measured", "k-"), ("nominal", "r--"), ("corrected", "b:")):
+            f, p = (np.asarray(a) for a in sp[key])
+            ax.semilogy(
+                f[1:], np.maximum(p[1:], 1e-30), style, lw=1, label=f"{key} (peak {entry[key]['peak_hz']:.0f} Hz)"
+            )
+        ax.set_title(f"{entry['condition']}: {entry['signal']}", fontsize=9)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("PSD (m^2/Hz)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def markdown(report: dict) -> str:
@@ -75,6 +103,29 @@ def markdown(report: dict) -> str:
             f"| {e['name']} | {e['heldout_rmse_before_mm_s']:.3f} -> {e['heldout_rmse_after_mm_s']:.3f} | "
             f"{100 * e['heldout_shrink']:.0f} % | {params} |"
         )
+    if report.get("traces"):
+        lines += [
+            "",
+            "## Traces (spectra.png)",
+            "",
+            "| condition | signal | peak meas. / nominal / corrected (Hz) | RMS meas. / nominal / corrected (um) |",
+            "| --- | --- | --- | --- |",
+        ]
+        for t in report["traces"]:
+            m, n, c = t["measured"], t["nominal"], t["corrected"]
+            lines.append(
+                f"| {t['condition']} | {t['signal']} | {m['peak_hz']:.0f} / {n['peak_hz']:.0f} / {c['peak_hz']:.0f} | "
+                f"{m['rms_um']:.2f} / {n['rms_um']:.2f} / {c['rms_um']:.2f} |"
+            )
+    if report.get("observables"):
+        lines += ["", "## Other measured quantities", "", "| condition | quantity | measured | nominal | corrected |"]
+        lines.append("| --- | --- | --- | --- | --- |")
+        for o in report["observables"]:
+            for key in ("foot_z_amplitude_um", "body_z_peak_hz"):
+                if key in o:
+                    v = o[key]
+                    values = " | ".join(f"{v[k]:.4g}" for k in ("measured", "nominal", "corrected"))
+                    lines.append(f"| {o['condition']} | {key} | {values} |")
     return "\n".join(lines) + "\n"
 
 
@@ -106,6 +157,8 @@ def plots(report: dict, out: Path) -> None:
             capsize=2,
             label="nominal model",
         )
+        if rows and rows[0].get("corrected_mm_s") is not None:
+            ax.plot(x - 0.3, [r["corrected_mm_s"] for r in rows], "bs", ms=4, label="corrected model")
         ax.set_xlabel(var)
         ax.set_ylabel("forward velocity (mm/s)")
         ax.legend(fontsize=8)
