@@ -164,43 +164,18 @@ def _solve_small(a, b, out):
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
-def _free_motion(
-    tau,
-    full_step,
-    compose,
-    prop,
-    t,
-    x,
-    v,
-    mode_par,
-    mode_leg,
-    mode_jac,
-    a_eff_inv,
-    body_mass,
-    qb_grav,
-    scalars,
-    wave_kind,
-    wave_par,
-    table_t,
-    table_v,
-    table_n,
-    wave_state,
-    u_old,
-    n_edge,
-    edges,
-    edge_du,
-    xs,
-    vs,
-    rhs,
-    acc,
-):
+def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratch):
     """Motion without contact over ``tau`` seconds from ``t`` (Eqs. 4-6 and 9-12).
 
     ``full_step``: ``tau`` is the configured time step, whose propagators and body matrix
     are cached in ``mode_par`` and ``a_eff_inv``. Otherwise the propagators for ``tau`` are
     computed and stored in ``prop``, or, with ``compose``, derived from ``prop`` as the rest
     of a step whose first part ``prop`` holds (no transcendental function evaluated).
+    ``dynamics``, ``drive`` and ``scratch`` are the tuples :func:`advance` bundles.
     """
+    mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars = dynamics
+    wave_kind, wave_par, table_t, table_v, table_n, wave_state = drive
+    u_old, n_edge, edges, edge_du, xs, vs, rhs, acc = scratch
     n_body = a_eff_inv.shape[0]
     n_cols = mode_par.shape[1]
     n_legs = wave_kind.shape[0]
@@ -332,37 +307,7 @@ def _free_motion(
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
-def _resolve_contacts(
-    t_now,
-    dt,
-    late,
-    touch_leg,
-    x,
-    v,
-    foot_jz,
-    foot_jy,
-    clearance,
-    contact_response,
-    delassus,
-    scalars,
-    n_modes,
-    contact_state,
-    in_contact,
-    imp_acc,
-    events,
-    event_count,
-    lam,
-    vfeet,
-    target,
-    v_before,
-    tau,
-    active,
-    active_list,
-    lam_warm,
-    foot_h,
-    foot_vy,
-    foot_vz,
-):
+def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     """Contact impulses at ``t_now`` (Eqs. 7-8); ``late``: penetrations happened inside the step.
 
     ``dt`` is the interval the impulses act over (for the adhesion bound and late timing).
@@ -372,7 +317,11 @@ def _resolve_contacts(
 
     With ``late``, a foot found below ground is taken to have touched down ``h / v_z``
     ago, and moves on with its new velocity for that time (first-order impact timing).
+    ``geometry``, ``record`` and ``work`` are the tuples :func:`advance` bundles.
     """
+    foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes = geometry
+    contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
+    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz = work
     n_legs = foot_jz.shape[0]
     n_body = foot_jz.shape[1]
     n_gen = x.shape[0]
@@ -574,6 +523,12 @@ def advance(
     v0 = np.zeros(n_gen)
     ws0 = np.zeros(wave_state.shape)
     n_rec = 0
+    dynamics = (mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars)
+    drive = (wave_kind, wave_par, table_t, table_v, table_n, wave_state)
+    scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc)
+    geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
+    record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
+    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz)
 
     for step in range(n_steps):
         t = t_state[0]
@@ -589,36 +544,7 @@ def advance(
                 x0[:] = x
                 v0[:] = v
                 ws0[:, :] = wave_state
-            _free_motion(
-                remaining,
-                full,
-                prop_from_start,
-                prop,
-                t,
-                x,
-                v,
-                mode_par,
-                mode_leg,
-                mode_jac,
-                a_eff_inv,
-                body_mass,
-                qb_grav,
-                scalars,
-                wave_kind,
-                wave_par,
-                table_t,
-                table_v,
-                table_n,
-                wave_state,
-                u_old,
-                n_edge,
-                edges,
-                edge_du,
-                xs,
-                vs,
-                rhs,
-                acc,
-            )
+            _free_motion(remaining, full, prop_from_start, prop, t, x, v, dynamics, drive, scratch)
             if not ground:
                 break
             # earliest touchdown of a foot that was in the air
@@ -639,36 +565,7 @@ def advance(
                 x[:] = x0
                 v[:] = v0
                 wave_state[:, :] = ws0
-                _free_motion(
-                    first,
-                    False,
-                    False,
-                    prop,
-                    t,
-                    x,
-                    v,
-                    mode_par,
-                    mode_leg,
-                    mode_jac,
-                    a_eff_inv,
-                    body_mass,
-                    qb_grav,
-                    scalars,
-                    wave_kind,
-                    wave_par,
-                    table_t,
-                    table_v,
-                    table_n,
-                    wave_state,
-                    u_old,
-                    n_edge,
-                    edges,
-                    edge_du,
-                    xs,
-                    vs,
-                    rhs,
-                    acc,
-                )
+                _free_motion(first, False, False, prop, t, x, v, dynamics, drive, scratch)
                 prop_from_start = splits == 0
                 t += first
                 remaining -= first
@@ -678,69 +575,9 @@ def advance(
                     foot_h[j] = h
                     foot_vy[j] = vy
                     foot_vz[j] = vz
-                _resolve_contacts(
-                    t,
-                    first,
-                    False,
-                    touch,
-                    x,
-                    v,
-                    foot_jz,
-                    foot_jy,
-                    clearance,
-                    contact_response,
-                    delassus,
-                    scalars,
-                    n_modes,
-                    contact_state,
-                    in_contact,
-                    imp_acc,
-                    events,
-                    event_count,
-                    lam,
-                    vfeet,
-                    target,
-                    v_before,
-                    tau,
-                    active,
-                    active_list,
-                    lam_warm,
-                    foot_h,
-                    foot_vy,
-                    foot_vz,
-                )
+                _resolve_contacts(t, first, False, touch, x, v, geometry, record, work)
                 continue
-            _resolve_contacts(
-                t_end,
-                remaining,
-                True,
-                -1,
-                x,
-                v,
-                foot_jz,
-                foot_jy,
-                clearance,
-                contact_response,
-                delassus,
-                scalars,
-                n_modes,
-                contact_state,
-                in_contact,
-                imp_acc,
-                events,
-                event_count,
-                lam,
-                vfeet,
-                target,
-                v_before,
-                tau,
-                active,
-                active_list,
-                lam_warm,
-                foot_h,
-                foot_vy,
-                foot_vz,
-            )
+            _resolve_contacts(t_end, remaining, True, -1, x, v, geometry, record, work)
             break
         for j in range(n_legs):
             contact_state[j] = 1 if in_contact[j] else 0
