@@ -1,8 +1,11 @@
 """Sim-to-real gap diagnosis: measure the gap, locate it, attribute it, check on held-out data.
 
-1. **Gap.** Every measured condition is simulated on Monte Carlo leg variants; residuals
-   are weighed by the measurement spread and the simulated spread together, and a
-   chi-square test over all conditions says whether the gap is significant at all.
+1. **Gap.** Every measured condition is simulated on Monte Carlo leg variants. The real
+   robot is one such variant for *all* its conditions, so leg variation moves its speeds
+   together: the residual covariance is the measurement variance plus the variants'
+   covariance across conditions (not just their spread), and the chi-square
+   ``r^T C^-1 r`` says whether the gap is significant at all. Treating the conditions as
+   independent instead calls a robot with slightly stiffer legs a gap.
 2. **Where.** The squared residual is split by region of each swept variable (thirds of
    its range, or surfaces), each with its share of the total.
 3. **Which effect.** Each candidate effect is fitted (bounded grid and coordinate search)
@@ -26,6 +29,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.stats import chi2 as chi2_dist
 
 from ..io.config import load_robot
@@ -135,7 +139,12 @@ class _Problem:
         return v if mask is None else v[mask]
 
 
-def _fit(problem: _Problem, meas: np.ndarray, sigma: np.ndarray, train: np.ndarray, budget: int, starts=None):
+def _chi2(resid: np.ndarray, cov: np.ndarray) -> float:
+    """``r^T C^-1 r``: the squared gap weighed by the residual covariance."""
+    return float(resid @ np.linalg.solve(cov, resid))
+
+
+def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray, budget: int, starts=None):
     """Bounded search: a coarse grid (or Latin sample, or the given starts), then coordinate refinement."""
     effect = problem.effect
     bounds = np.array(effect.bounds())
@@ -151,9 +160,11 @@ def _fit(problem: _Problem, meas: np.ndarray, sigma: np.ndarray, train: np.ndarr
         u = (rng.permutation(7)[:, None] + rng.random((7, d))) / 7
         starts = [tuple(bounds[:, 0] + u[i] * (bounds[:, 1] - bounds[:, 0])) for i in range(7)]
     evaluated = []
+    chol = np.linalg.cholesky(cov[np.ix_(train, train)])
 
     def cost(theta):
-        c = float(np.sum(((meas[train] - problem.speeds(theta, train)) / sigma[train]) ** 2))
+        r = solve_triangular(chol, meas[train] - problem.speeds(theta, train), lower=True)
+        c = float(r @ r)
         evaluated.append((tuple(theta), c))
         return c
 
@@ -191,7 +202,7 @@ def _intervals(effect: Effect, best, evaluated, threshold: float):
     return intervals, ident
 
 
-def _evaluate(effect, cfg, mset, num, meas, sigma, nominal, folds, settings, fold_starts=None, full_starts=None):
+def _evaluate(effect, cfg, mset, num, meas, cov, nominal, folds, settings, fold_starts=None, full_starts=None):
     """Fit ``effect`` outside each held-out region, judge it inside; then fit it on everything.
 
     Returns the result, the best parameters of each fold (warm starts for pairs) and the
@@ -202,7 +213,7 @@ def _evaluate(effect, cfg, mset, num, meas, sigma, nominal, folds, settings, fol
     budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
     for i, (_, held) in enumerate(folds):
-        best, _, _ = _fit(problem, meas, sigma, ~held, budget, None if fold_starts is None else fold_starts[i])
+        best, _, _ = _fit(problem, meas, cov, ~held, budget, None if fold_starts is None else fold_starts[i])
         bests.append(best)
         b = float(np.sum((meas[held] - nominal[held]) ** 2))
         a = float(np.sum((meas[held] - problem.speeds(best, held)) ** 2))
@@ -211,7 +222,7 @@ def _evaluate(effect, cfg, mset, num, meas, sigma, nominal, folds, settings, fol
     n_held = sum(int(m.sum()) for _, m in folds) or 1
     rb, ra = np.sqrt(before_sq / n_held), np.sqrt(after_sq / n_held)
     shrink = float(1 - ra / rb) if rb > 0 else 0.0
-    best, _, evaluated = _fit(problem, meas, sigma, np.ones(len(meas), bool), budget, full_starts)
+    best, _, evaluated = _fit(problem, meas, cov, np.ones(len(meas), bool), budget, full_starts)
     intervals, ident = _intervals(effect, best, evaluated, 3.84)
     result = EffectResult(
         name=effect.name,
@@ -229,7 +240,7 @@ def _evaluate(effect, cfg, mset, num, meas, sigma, nominal, folds, settings, fol
     return result, bests, problem.speeds(best)
 
 
-def _try_pair(results, objects, fold_bests, fitted, cfg, mset, num, meas, sigma, nominal, folds, settings, progress):
+def _try_pair(results, objects, fold_bests, fitted, cfg, mset, num, meas, cov, nominal, folds, settings, progress):
     """Fit the best two effects together; rank the pair if clearly better than either alone."""
     ra, rb = results[0], results[1]
     a, b = objects[ra.name], objects[rb.name]
@@ -242,9 +253,7 @@ def _try_pair(results, objects, fold_bests, fitted, cfg, mset, num, meas, sigma,
         [tuple(fa) + tuple(fb), tuple(fa) + db, da + tuple(fb), full]
         for fa, fb in zip(fold_bests[a.name], fold_bests[b.name], strict=True)
     ]
-    result, _, fitted[pair.name] = _evaluate(
-        pair, cfg, mset, num, meas, sigma, nominal, folds, settings, starts, [full]
-    )
+    result, _, fitted[pair.name] = _evaluate(pair, cfg, mset, num, meas, cov, nominal, folds, settings, starts, [full])
     objects[pair.name] = pair
     if progress:
         progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
@@ -275,9 +284,13 @@ def diagnose(
     speeds = batch_speeds(cfg, conds, num, robots)
     nominal, mc = speeds[:, 0], speeds[:, 1:]
     sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1) if mc.shape[1] > 1 else np.zeros(len(conds))
-    sigma = np.sqrt(meas_std**2 + sim_std**2 + settings.floor_mm_s**2)
+    deviation = mc - sim_mean[:, None]
+    variant_cov = deviation @ deviation.T / max(mc.shape[1] - 1, 1)
+    # measurement noise, the variants' covariance, and the uncertainty of their mean
+    cov = np.diag(meas_std**2 + settings.floor_mm_s**2) + variant_cov * (1 + 1 / mc.shape[1])
+    sigma = np.sqrt(np.diag(cov))
     resid = meas - sim_mean
-    chi2 = float(np.sum((resid / sigma) ** 2))
+    chi2 = _chi2(resid, cov)
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     significant = p_value < settings.alpha
     folds = _folds(mset)
@@ -289,16 +302,16 @@ def diagnose(
         if progress:
             progress(f"effect {k + 1}/{len(effects)}: {effect.name}")
         result, fold_bests[effect.name], fitted[effect.name] = _evaluate(
-            effect, cfg, mset, num, meas, sigma, nominal, folds, settings
+            effect, cfg, mset, num, meas, cov, nominal, folds, settings
         )
         results.append(result)
     results.sort(key=lambda r: -r.score)
     if significant and len(results) >= 2:
         # a pair only where the best effect alone leaves a significant gap on all conditions
-        left = float(np.sum(((meas - fitted[results[0].name]) / sigma) ** 2))
+        left = _chi2(meas - fitted[results[0].name], cov)
         if chi2_dist.sf(left, len(conds)) < settings.alpha:
             results = _try_pair(
-                results, objects, fold_bests, fitted, cfg, mset, num, meas, sigma, nominal, folds, settings, progress
+                results, objects, fold_bests, fitted, cfg, mset, num, meas, cov, nominal, folds, settings, progress
             )
     parts: list = []
     if not significant:
