@@ -251,8 +251,9 @@ def test_topics_rates_and_real_time():
 
 
 @pytest.mark.xfail(
-    reason="measured on this 2-core machine: the drift is mostly under 1 ms, but single reports show spikes of "
-    "up to ~7 ms (a late tick, caught up at once) in some runs; the 1 ms bound is not held every second",
+    reason="measured on this 2-core VM with the tick thread under SCHED_FIFO: 11 of 12 runs of this test and "
+    "the 60 s bench held 1 ms; one run had a ~2 ms stall (a late tick, caught up at once), so the bound is not "
+    "guaranteed every second on a shared machine",
     strict=False,
     raises=AssertionError,
 )
