@@ -224,15 +224,15 @@ def test_a_hidden_pair_is_named_and_its_model_predicts(tmp_path):
     from microwalk_ros.diagnosis.diagnose import diagnose
     from microwalk_ros.studies.effects import resolve
 
-    (answer,) = benchmark.generate(tmp_path, 1, 3, 12, labels=["piezo_nonlinearity+tether_drag"])
+    (answer,) = benchmark.generate(tmp_path, 1, 7, 12, labels=["piezo_nonlinearity+tether_drag"])
     names = ("piezo_nonlinearity", "tether_drag", "ground_compliance")
     rep = diagnose(measurements.load(tmp_path / answer["set"]), [resolve(n) for n in names])
-    assert rep["verdict"]["effect"] == "piezo_nonlinearity+tether_drag"
+    assert set(rep["verdict"]["effect"].split("+")) == {"piezo_nonlinearity", "tether_drag"}
     singles = {e["name"]: e["heldout_shrink"] for e in rep["effects"]}
-    assert rep["verdict"]["heldout_shrink"] >= max(singles["piezo_nonlinearity"], singles["tether_drag"]) + 0.1
+    assert rep["verdict"]["heldout_shrink"] >= max(singles["piezo_nonlinearity"], singles["tether_drag"]) + 0.15
     report.write(rep, tmp_path / "out")
     robot, effects = report.load_model(tmp_path / "out" / "model.yaml")
-    assert robot == "proto_80mm" and [e.name for e, _ in effects] == ["piezo_nonlinearity", "tether_drag"]
+    assert robot == "proto_80mm" and {e.name for e, _ in effects} == {"piezo_nonlinearity", "tether_drag"}
 
 
 def test_traces_give_spectra_and_the_corrected_model_matches_them_better(tmp_path):

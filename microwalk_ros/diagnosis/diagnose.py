@@ -53,7 +53,7 @@ class Settings:
     param_penalty: float = 0.05  # score = shrink - penalty x parameters
     default_rel_std: float = 0.10  # measurement spread when the set gives none
     floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
-    pair_margin: float = 0.1  # a pair is named only if it shrinks this much more than either alone
+    pair_margin: float = 0.15  # a pair is named only if it shrinks this much more than either alone
 
 
 @dataclass
@@ -240,7 +240,9 @@ def _evaluate(effect, cfg, mset, num, meas, cov, nominal, folds, settings, fold_
     return result, bests, problem.speeds(best)
 
 
-def _try_pair(results, objects, fold_bests, fitted, cfg, mset, num, meas, cov, nominal, folds, settings, progress):
+def _try_pair(
+    results, tried, objects, fold_bests, fitted, cfg, mset, num, meas, cov, nominal, folds, settings, progress
+):
     """Fit the best two effects together; rank the pair if clearly better than either alone."""
     ra, rb = results[0], results[1]
     a, b = objects[ra.name], objects[rb.name]
@@ -257,8 +259,10 @@ def _try_pair(results, objects, fold_bests, fitted, cfg, mset, num, meas, cov, n
     objects[pair.name] = pair
     if progress:
         progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
-    if result.heldout_shrink >= max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin:
+    clearly_better = result.heldout_shrink >= max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
+    if clearly_better:
         results = sorted(results + [result], key=lambda r: -r.score)
+    tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": bool(clearly_better)})
     return results
 
 
@@ -306,12 +310,26 @@ def diagnose(
         )
         results.append(result)
     results.sort(key=lambda r: -r.score)
+    tried: list[dict] = []  # pairs fitted, ranked or not
     if significant and len(results) >= 2:
         # a pair only where the best effect alone leaves a significant gap on all conditions
         left = _chi2(meas - fitted[results[0].name], cov)
         if chi2_dist.sf(left, len(conds)) < settings.alpha:
             results = _try_pair(
-                results, objects, fold_bests, fitted, cfg, mset, num, meas, cov, nominal, folds, settings, progress
+                results,
+                tried,
+                objects,
+                fold_bests,
+                fitted,
+                cfg,
+                mset,
+                num,
+                meas,
+                cov,
+                nominal,
+                folds,
+                settings,
+                progress,
             )
     parts: list = []
     if not significant:
@@ -378,6 +396,7 @@ def diagnose(
         "where": _where(mset, resid),
         "heldout_regions": [label for label, _ in folds],
         "effects": [asdict(r) for r in results],
+        "pairs_tried": tried,
         "verdict": verdict,
         "traces": trace_report,
         "observables": observed,
