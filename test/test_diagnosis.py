@@ -249,7 +249,9 @@ def test_traces_give_spectra_and_the_corrected_model_matches_them_better(tmp_pat
     assert main(argv + ["--effect", hidden, "--out", str(set_dir / "trace130")]) == 0
     rows = list(csv.DictReader(open(set_dir / "conditions.csv")))
     for r in rows:
-        r["trace"] = "trace130" if (float(r["frequency_hz"]), float(r["amplitude_v"])) == (130.0, 30.0) else ""
+        traced = (float(r["frequency_hz"]), float(r["amplitude_v"])) == (130.0, 30.0)
+        r["trace"] = "trace130" if traced else ""
+        r["foot_z_amplitude_um"] = "120" if traced else ""  # a measured amplitude, another quantity
     with open(set_dir / "conditions.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -260,6 +262,16 @@ def test_traces_give_spectra_and_the_corrected_model_matches_them_better(tmp_pat
     assert foot["measured"]["peak_hz"] == pytest.approx(130.0, abs=2.0)  # the legs follow the drive
     m, n, c = (foot[k]["rms_um"] for k in ("measured", "nominal", "corrected"))
     assert abs(c - m) < abs(n - m)
+    shares = {b["band"].split(" (")[0]: b["share"] for b in foot["bands"]}
+    assert sum(shares.values()) == pytest.approx(1.0)
+    assert max(shares, key=shares.get) == "drive"  # a stronger response at the drive frequency
+    assert foot["gait_phase"]["contact"] + foot["gait_phase"]["flight"] == pytest.approx(1.0)
+    assert 0.0 <= foot["gait_phase"]["contact"] <= 1.0
+    (obs,) = rep["observables"]
+    assert obs["foot_z_amplitude_um"]["measured"] == 120.0 and obs["foot_z_amplitude_um"]["nominal"] > 0
+    quantities = {q["quantity"]: q for q in rep["where_quantity"]}
+    assert quantities["foot_z_amplitude_um"]["conditions"] == 1
+    assert sum(q["share"] for q in quantities.values()) == pytest.approx(1.0)
     from microwalk_ros.diagnosis import report
 
     report.write(rep, tmp_path / "out")

@@ -121,6 +121,22 @@ def _where(mset: MeasurementSet, resid: np.ndarray) -> list[dict]:
     return out
 
 
+def _where_quantity(meas: np.ndarray, sim: np.ndarray, observed: list[dict]) -> list[dict]:
+    """Which measured quantity the gap is in: RMS relative gap of each, and its share."""
+    rel = {"velocity_mm_s": (meas - sim) / np.maximum(np.abs(meas), 0.1)}
+    for key in ("foot_z_amplitude_um", "body_z_peak_hz"):
+        pairs = [(o[key]["measured"], o[key]["nominal"]) for o in observed if key in o]
+        if pairs:
+            m, n = np.array(pairs).T
+            rel[key] = (m - n) / np.maximum(np.abs(m), 1e-12)
+    ms = {k: float(np.mean(v**2)) for k, v in rel.items()}
+    total = sum(ms.values()) or 1.0
+    return [
+        {"quantity": k, "conditions": len(rel[k]), "rms_relative_gap": float(np.sqrt(v)), "share": v / total}
+        for k, v in sorted(ms.items(), key=lambda kv: -kv[1])
+    ]
+
+
 class _Problem:
     """Simulated speeds of the nominal robot with an effect, memoised per parameter vector."""
 
@@ -363,6 +379,7 @@ def diagnose(
         progress("traces and observables")
     trace_report = traces.compare(cfg, mset.rows, parts, measured_traces)
     observed = traces.observables(cfg, mset.rows, parts, num)
+    by_quantity = _where_quantity(meas, sim_mean, observed)
     return {
         "format": REPORT_FORMAT,
         "set": str(mset.path),
@@ -394,6 +411,7 @@ def diagnose(
             ],
         },
         "where": _where(mset, resid),
+        "where_quantity": by_quantity,
         "heldout_regions": [label for label, _ in folds],
         "effects": [asdict(r) for r in results],
         "pairs_tried": tried,

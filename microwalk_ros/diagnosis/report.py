@@ -86,6 +86,11 @@ def markdown(report: dict) -> str:
         lines.append(
             f"| {w['region']} | {w['conditions']} | {100 * w['share']:.0f} % | {w['mean_residual_mm_s']:+.3f} |"
         )
+    if len(report.get("where_quantity", [])) > 1:
+        lines += ["", "| measured quantity | conditions | RMS relative gap | share |", "| --- | --- | --- | --- |"]
+        for q in report["where_quantity"]:
+            gap, share = 100 * q["rms_relative_gap"], 100 * q["share"]
+            lines.append(f"| {q['quantity']} | {q['conditions']} | {gap:.0f} % | {share:.0f} % |")
     lines += [
         "",
         "## Candidate effects (held out: " + "; ".join(report["heldout_regions"]) + ")",
@@ -116,6 +121,14 @@ def markdown(report: dict) -> str:
             lines.append(
                 f"| {t['condition']} | {t['signal']} | {m['peak_hz']:.0f} / {n['peak_hz']:.0f} / {c['peak_hz']:.0f} | "
                 f"{m['rms_um']:.2f} / {n['rms_um']:.2f} / {c['rms_um']:.2f} |"
+            )
+        lines.append("")
+        for t in report["traces"]:
+            top = max(t["bands"], key=lambda b: b["share"])
+            g = t["gait_phase"]
+            lines.append(
+                f"- {t['condition']} {t['signal']}: {100 * top['share']:.0f} % of the spectral gap {top['band']}; "
+                f"{100 * g['contact']:.0f} % of the waveform gap in contact, {100 * g['flight']:.0f} % in flight"
             )
     if report.get("observables"):
         lines += ["", "## Other measured quantities", "", "| condition | quantity | measured | nominal | corrected |"]

@@ -12,7 +12,10 @@ the simulator itself). Two signals are read when present:
 For each, the measured power spectrum (Welch) is set against the nominal model's and the
 corrected model's at the same condition, sample rate and duration; the report gives the
 peak frequency and the RMS amplitude of each, so a resonance the model lacks (the
-paper's chassis mode) shows as a peak the nominal spectrum has not. Messages are
+paper's chassis mode) shows as a peak the nominal spectrum has not. The gap is located
+in frequency (share of the spectral difference below the drive, at it, at its low
+harmonics, above) and in the gait (share of the drive-phase-averaged waveform difference
+falling in the model's contact and flight phases). Messages are
 decoded with ``rosbags`` (pure Python), so diagnosis needs no ROS installation.
 """
 
@@ -89,15 +92,63 @@ def features(sig: Signal) -> dict:
     return {"peak_hz": peak, "rms_um": 1e6 * rms}
 
 
-def _simulated(cfg, cond, sig: Signal, effects) -> dict[str, Signal]:
+def _simulated(cfg, cond, sig: Signal, effects) -> tuple[dict[str, Signal], Signal]:
+    """The model's signals at the trace's rate and duration, and its feet's contact flags."""
     duration = float(sig.t[-1] - sig.t[0])
     num = Numerics(duration_s=duration + 0.5, transient_s=0.5)
     _, traj = simulate(cfg, cond, num, sample_rate_hz=sig.sample_rate_hz, effects=effects)
     keep = traj.t >= traj.t[-1] - duration
-    return {
+    signals = {
         "foot_z": Signal(traj.t[keep], traj.feet[keep][:, :, kernel.F_Z_REL]),
         "body_z": Signal(traj.t[keep], traj.body_pose[keep][:, 1:2]),
     }
+    return signals, Signal(traj.t[keep], traj.contact[keep].astype(float))
+
+
+def bands(frequency_hz: float) -> list[tuple[str, float, float]]:
+    """Spectral bands relative to the drive: below it, at it, its low harmonics, above."""
+    f = frequency_hz
+    return [
+        (f"below drive (< {0.5 * f:g} Hz)", 0.0, 0.5 * f),
+        (f"drive ({0.5 * f:g}-{1.5 * f:g} Hz)", 0.5 * f, 1.5 * f),
+        (f"harmonics 2-3 ({1.5 * f:g}-{3.5 * f:g} Hz)", 1.5 * f, 3.5 * f),
+        (f"above (> {3.5 * f:g} Hz)", 3.5 * f, np.inf),
+    ]
+
+
+def band_shares(spec_measured, spec_model, frequency_hz: float) -> list[dict]:
+    """Where in the spectrum the measured and model spectra differ: share of |dPSD| per band."""
+    f, pm = spec_measured
+    fs, ps = spec_model
+    gap = np.abs(pm - np.interp(f, fs, ps))
+    total = float(np.sum(gap)) or 1.0
+    return [
+        {"band": label, "share": float(np.sum(gap[(f >= lo) & (f < hi)]) / total)}
+        for label, lo, hi in bands(frequency_hz)
+    ]
+
+
+def phase_shares(measured: Signal, model: Signal, contact: Signal, frequency_hz: float, n_bins: int = 40) -> dict:
+    """Which phase of the gait the gap sits in: the squared difference of the drive-phase
+    averaged waveforms, split by the model's contact fraction at each phase.
+
+    Phase is the drive phase of the trace's time stamps (simulated time runs on the drive's
+    clock, as a measurement synchronised to the drive does).
+    """
+
+    def folded(sig: Signal) -> np.ndarray:
+        phase = np.mod(sig.t * frequency_hz, 1.0)
+        idx = np.minimum((phase * n_bins).astype(int), n_bins - 1)
+        y = sig.values.mean(axis=1) - sig.values.mean()
+        sums = np.bincount(idx, weights=y, minlength=n_bins)
+        counts = np.maximum(np.bincount(idx, minlength=n_bins), 1)
+        return sums / counts
+
+    gap2 = (folded(measured) - folded(model)) ** 2
+    in_contact = np.clip(folded(Signal(contact.t, contact.values)) + contact.values.mean(), 0.0, 1.0)
+    total = float(np.sum(gap2)) or 1.0
+    share = float(np.sum(gap2 * in_contact) / total)
+    return {"contact": share, "flight": 1.0 - share}
 
 
 def load_all(rows) -> dict[str, dict[str, Signal]]:
@@ -109,9 +160,11 @@ def compare(cfg, rows, effects, measured: dict[str, dict[str, Signal]]) -> list[
     """Per trace and signal: measured, nominal and corrected features and spectra."""
     out = []
     for row in rows:
+        f_drive = row.condition.frequency_hz
         for name, sig in measured.get(row.id, {}).items():
-            nominal = _simulated(cfg, row.condition, sig, [])[name]
-            corrected = _simulated(cfg, row.condition, sig, effects)[name] if effects else nominal
+            nominal_runs, contact = _simulated(cfg, row.condition, sig, [])
+            nominal = nominal_runs[name]
+            corrected = _simulated(cfg, row.condition, sig, effects)[0][name] if effects else nominal
             spectra = {k: spectrum(s) for k, s in (("measured", sig), ("nominal", nominal), ("corrected", corrected))}
             out.append(
                 {
@@ -122,6 +175,8 @@ def compare(cfg, rows, effects, measured: dict[str, dict[str, Signal]]) -> list[
                     "measured": features(sig),
                     "nominal": features(nominal),
                     "corrected": features(corrected),
+                    "bands": band_shares(spectra["measured"], spectra["nominal"], f_drive),
+                    "gait_phase": phase_shares(sig, nominal, contact, f_drive),
                     "spectra": {k: [f.tolist(), p.tolist()] for k, (f, p) in spectra.items()},
                 }
             )
