@@ -188,8 +188,9 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
 
 
 @pytest.mark.xfail(
-    reason="measured: the full 21-set benchmark names 76 % of the effects (foot adhesion looks like tether drag "
-    "or no effect at all) with a median held-out shrink of 61 % (noise and leg-variation floor); targets 90 % and 70 %",
+    reason="measured: the full 21-set benchmark names 90 % of the effects but its median held-out shrink is 68 % "
+    "(target 70 %: measurement noise and the real robot's leg variation set a floor the nominal-robot fit keeps); "
+    "on these 12-condition sets single draws can miss either threshold",
     strict=False,
     raises=AssertionError,
 )
