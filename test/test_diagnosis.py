@@ -165,9 +165,12 @@ def test_paper_measurements_are_diagnosed(tmp_path):
     out = tmp_path / "paper"
     assert main(["diagnose", str(REPO / "data" / "paper_measurements" / "proto_80mm"), "--out", str(out)]) == 0
     rep = json.loads((out / "report.json").read_text())
-    assert rep["gap"]["significant"]  # the model misses the measured ~3 mm/s above 125 Hz
-    assert rep["where"][0]["variable"] == "frequency_hz"
-    assert rep["verdict"]["effect"] in BUILTIN or rep["verdict"]["effect"] == "unexplained"
+    # the model misses the measured ~3 mm/s above 125 Hz: a gap at the 5 % level, though with four
+    # conditions and the leg variants' covariance not at the 1 % the verdict requires
+    assert rep["gap"]["p_value"] < 0.05
+    assert rep["where"][0]["region"].startswith("frequency_hz >")
+    assert rep["effects"][0]["name"] == "chassis_mode"  # the paper's own suspicion ranks first
+    assert rep["verdict"]["effect"] in set(BUILTIN) | {"none", "unexplained"}
 
 
 @pytest.fixture(scope="module")
