@@ -34,12 +34,13 @@ def odometry_speed(bag: Path, skip_s: float = 0.5) -> tuple[float, int]:
     from rclpy.serialization import deserialize_message
 
     from ..io.bag import read_messages
+    from .messages import seconds
 
     t, s = [], []
     for topic, _, _, data in read_messages(bag):
         if topic == "/microwalk/odom":
             m = deserialize_message(data, Odometry)
-            t.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+            t.append(seconds(m.header.stamp))
             s.append((m.pose.pose.position.x, m.pose.pose.position.y))
     if len(t) < 2:
         return float("nan"), len(t)

@@ -91,6 +91,11 @@ def stamp(t: float) -> Time:
     return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
 
 
+def seconds(time_or_duration) -> float:
+    """Seconds of a builtin_interfaces Time or Duration (the inverse of :func:`stamp`)."""
+    return time_or_duration.sec + 1e-9 * time_or_duration.nanosec
+
+
 def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of the ZYX Euler angles, REP 103 axes."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)

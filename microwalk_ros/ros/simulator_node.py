@@ -257,10 +257,8 @@ class SimulatorNode(Node):
         try:
             with self._lock:
                 now = self.sim.t
-                start = check_start(
-                    msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, now, self.limits(), "segments"
-                )
-                offsets = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
+                start = check_start(messages.seconds(msg.header.stamp), now, self.limits(), "segments")
+                offsets = [messages.seconds(p.time_from_start) for p in msg.points]
                 per_leg = parse_segments(
                     msg.joint_names, start, offsets, [p.positions for p in msg.points], self.legs, self.limits()
                 )
@@ -275,9 +273,7 @@ class SimulatorNode(Node):
         try:
             with self._lock:
                 now = self.sim.t
-                start = check_start(
-                    msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, now, self.limits(), "voltage"
-                )
+                start = check_start(messages.seconds(msg.header.stamp), now, self.limits(), "voltage")
                 volts = parse_voltage(msg.name, msg.position, self.legs, self.limits())
                 tables = self._ensure_tables()
                 for leg, v in volts.items():
