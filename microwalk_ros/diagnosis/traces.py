@@ -161,10 +161,18 @@ def compare(cfg, rows, effects, measured: dict[str, dict[str, Signal]]) -> list[
     out = []
     for row in rows:
         f_drive = row.condition.frequency_hz
+        runs: dict[tuple, tuple] = {}  # one run per model, rate and duration: both signals come from it
+
+        def run(sig: Signal, corrected: bool, row=row, runs=runs) -> tuple[dict[str, Signal], Signal]:
+            key = (corrected, round(sig.sample_rate_hz, 6), round(float(sig.t[-1] - sig.t[0]), 6))
+            if key not in runs:
+                runs[key] = _simulated(cfg, row.condition, sig, effects if corrected else [])
+            return runs[key]
+
         for name, sig in measured.get(row.id, {}).items():
-            nominal_runs, contact = _simulated(cfg, row.condition, sig, [])
+            nominal_runs, contact = run(sig, False)
             nominal = nominal_runs[name]
-            corrected = _simulated(cfg, row.condition, sig, effects)[0][name] if effects else nominal
+            corrected = run(sig, True)[0][name] if effects else nominal
             spectra = {k: spectrum(s) for k, s in (("measured", sig), ("nominal", nominal), ("corrected", corrected))}
             out.append(
                 {
