@@ -218,13 +218,28 @@ def _intervals(effect: Effect, best, evaluated, threshold: float):
     return intervals, ident
 
 
-def _evaluate(effect, cfg, mset, num, meas, cov, nominal, folds, settings, fold_starts=None, full_starts=None):
+@dataclass(frozen=True)
+class _Data:
+    """What every fit of one diagnosis shares."""
+
+    cfg: object  # the robot config
+    mset: MeasurementSet
+    num: Numerics
+    meas: np.ndarray  # measured speeds (mm/s)
+    cov: np.ndarray  # residual covariance (mm/s)^2
+    nominal: np.ndarray  # the nominal robot's speeds
+    folds: list  # (label, held-out mask)
+    settings: Settings
+
+
+def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
     """Fit ``effect`` outside each held-out region, judge it inside; then fit it on everything.
 
     Returns the result, the best parameters of each fold (warm starts for pairs) and the
     speeds of the fit on all conditions.
     """
-    problem = _Problem(cfg, mset, num, effect)
+    meas, cov, nominal, folds = data.meas, data.cov, data.nominal, data.folds
+    problem = _Problem(data.cfg, data.mset, data.num, effect)
     d = len(effect.params)
     budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
@@ -249,37 +264,25 @@ def _evaluate(effect, cfg, mset, num, meas, cov, nominal, folds, settings, fold_
         heldout_rmse_before_mm_s=float(rb),
         heldout_rmse_after_mm_s=float(ra),
         heldout_shrink=shrink,
-        score=shrink - settings.param_penalty * d,
+        score=shrink - data.settings.param_penalty * d,
         n_params=d,
         fold_shrinks=[float(f) for f in fold_shrinks],
     )
     return result, bests, problem.speeds(best)
 
 
-def _try_pair(
-    results, tried, objects, fold_bests, fitted, cfg, mset, num, meas, cov, nominal, folds, settings, progress
-):
-    """Fit the best two effects together; rank the pair if clearly better than either alone."""
-    ra, rb = results[0], results[1]
+def _fit_pair(ra: EffectResult, rb: EffectResult, objects: dict, fold_bests: dict, data: _Data):
+    """Fit the best two effects together, warm-started from their single fits."""
     a, b = objects[ra.name], objects[rb.name]
     pair = Combination([a, b])
-    if progress:
-        progress(f"pair: {pair.name}")
     da, db = tuple(a.defaults().values()), tuple(b.defaults().values())
     full = tuple(ra.params.values()) + tuple(rb.params.values())
     starts = [
         [tuple(fa) + tuple(fb), tuple(fa) + db, da + tuple(fb), full]
         for fa, fb in zip(fold_bests[a.name], fold_bests[b.name], strict=True)
     ]
-    result, _, fitted[pair.name] = _evaluate(pair, cfg, mset, num, meas, cov, nominal, folds, settings, starts, [full])
-    objects[pair.name] = pair
-    if progress:
-        progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
-    clearly_better = result.heldout_shrink >= max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
-    if clearly_better:
-        results = sorted(results + [result], key=lambda r: -r.score)
-    tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": bool(clearly_better)})
-    return results
+    result, _, speeds = _evaluate(pair, data, starts, [full])
+    return pair, result, speeds
 
 
 def diagnose(
@@ -314,6 +317,7 @@ def diagnose(
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     significant = p_value < settings.alpha
     folds = _folds(mset)
+    data = _Data(cfg, mset, num, meas, cov, nominal, folds, settings)
     objects: dict[str, Effect] = {e.name: e for e in effects}
     results: list[EffectResult] = []
     fold_bests: dict[str, list] = {}
@@ -321,32 +325,27 @@ def diagnose(
     for k, effect in enumerate(effects):
         if progress:
             progress(f"effect {k + 1}/{len(effects)}: {effect.name}")
-        result, fold_bests[effect.name], fitted[effect.name] = _evaluate(
-            effect, cfg, mset, num, meas, cov, nominal, folds, settings
-        )
+        result, fold_bests[effect.name], fitted[effect.name] = _evaluate(effect, data)
         results.append(result)
     results.sort(key=lambda r: -r.score)
     tried: list[dict] = []  # pairs fitted, ranked or not
-    if significant and len(results) >= 2:
-        # a pair only where the best effect alone leaves a significant gap on all conditions
-        left = _chi2(meas - fitted[results[0].name], cov)
-        if chi2_dist.sf(left, len(conds)) < settings.alpha:
-            results = _try_pair(
-                results,
-                tried,
-                objects,
-                fold_bests,
-                fitted,
-                cfg,
-                mset,
-                num,
-                meas,
-                cov,
-                nominal,
-                folds,
-                settings,
-                progress,
-            )
+    # a pair only where the best effect alone leaves a significant gap on all conditions
+    if (
+        significant
+        and len(results) >= 2
+        and chi2_dist.sf(_chi2(meas - fitted[results[0].name], cov), len(conds)) < settings.alpha
+    ):
+        ra, rb = results[0], results[1]
+        if progress:
+            progress(f"pair: {ra.name}+{rb.name}")
+        pair, result, fitted[f"{ra.name}+{rb.name}"] = _fit_pair(ra, rb, objects, fold_bests, data)
+        objects[pair.name] = pair
+        if progress:
+            progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
+        clearly_better = result.heldout_shrink >= max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
+        if clearly_better:
+            results = sorted(results + [result], key=lambda r: -r.score)
+        tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": clearly_better})
     parts: list = []
     if not significant:
         verdict = {

@@ -152,24 +152,10 @@ def plots(report: dict, out: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, var in zip(axes, ("frequency_hz", "amplitude_v"), strict=True):
         x = np.array([r[var] for r in rows])
-        ax.errorbar(
-            x,
-            [r["measured_mm_s"] for r in rows],
-            yerr=[r["measured_std_mm_s"] for r in rows],
-            fmt="ko",
-            ms=4,
-            capsize=2,
-            label="measured",
-        )
-        ax.errorbar(
-            x + 0.3,
-            [r["simulated_mm_s"] for r in rows],
-            yerr=[r["simulated_std_mm_s"] for r in rows],
-            fmt="r^",
-            ms=4,
-            capsize=2,
-            label="nominal model",
-        )
+        for key, shift, fmt, label in (("measured", 0.0, "ko", "measured"), ("simulated", 0.3, "r^", "nominal model")):
+            y = [r[f"{key}_mm_s"] for r in rows]
+            err = [r[f"{key}_std_mm_s"] for r in rows]
+            ax.errorbar(x + shift, y, yerr=err, fmt=fmt, ms=4, capsize=2, label=label)
         if rows and rows[0].get("corrected_mm_s") is not None:
             ax.plot(x - 0.3, [r["corrected_mm_s"] for r in rows], "bs", ms=4, label="corrected model")
         ax.set_xlabel(var)
