@@ -1,6 +1,6 @@
 """Speed benchmark: simulated seconds per wall-clock second at the configs' converged time steps.
 
-    python bench/speed.py [--seconds 10] [--batch 256]
+    python bench/speed.py [--seconds 10] [--batch 256] [--repeat 5]
 
 * one robot, 2 modes, 5DOF, one thread, recording at 1 kHz (what the ROS simulator
   publishes): the real-time factor;
@@ -8,14 +8,19 @@
 
 The time steps are the robot configs' (chosen by bench/convergence.py: the forward speed
 stays within 2 % of a 1 us run). The first call of each kernel compiles it (numba,
-cached on disk); compile time is excluded by a warm-up run.
+cached on disk); compile time is excluded by a warm-up run. Each figure is measured
+``--repeat`` times and the best and the median are printed: on a shared virtual machine
+other tenants only ever slow a run down, so the best is the machine's speed (as
+``timeit`` reports) and the median what a user typically sees.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import time
+from collections.abc import Callable
 
 import numba
 
@@ -50,19 +55,26 @@ def batch(n_robots: int, seconds: float) -> float:
     return n_robots * seconds / (time.perf_counter() - t0)
 
 
+def repeated(measure: Callable[[], float], repeat: int) -> str:
+    rates = [measure() for _ in range(repeat)]
+    return f"best {max(rates):6.1f}, median {statistics.median(rates):6.1f}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per robot")
     ap.add_argument("--batch", type=int, default=256, help="Monte Carlo variants in the batch")
+    ap.add_argument("--repeat", type=int, default=5, help="measurements per figure (best and median)")
     args = ap.parse_args()
     print(f"cores: {os.cpu_count()}, numba threads: {numba.get_num_threads()}")
     numba.set_num_threads(1)
     for name in ("proto_80mm", "proto_30mm"):
         dt = load_robot(name).time_step_s
-        print(f"{name}: real-time factor {single(name, args.seconds):6.1f}  (dt {dt * 1e6:g} us, one thread)")
+        figure = repeated(lambda name=name: single(name, args.seconds), args.repeat)
+        print(f"{name}: real-time factor {figure}  (dt {dt * 1e6:g} us, one thread)", flush=True)
     numba.set_num_threads(os.cpu_count() or 1)
-    rate = batch(args.batch, args.seconds)
-    print(f"proto_80mm batch of {args.batch}: {rate:6.1f} robot-seconds per second ({numba.get_num_threads()} threads)")
+    figure = repeated(lambda: batch(args.batch, args.seconds), args.repeat)
+    print(f"proto_80mm batch of {args.batch}: robot-seconds per second {figure} ({numba.get_num_threads()} threads)")
 
 
 if __name__ == "__main__":

@@ -136,6 +136,33 @@ def _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance):
 
 
 @nb.njit(cache=True, inline="always")
+def _greater(a, b):
+    """``max(a, b)`` for floats, inlined (numba compiles the builtin to a function call)."""
+    return a if a > b else b
+
+
+@nb.njit(cache=True, inline="always")
+def _lesser(a, b):
+    """``min(a, b)`` for floats, inlined."""
+    return a if a < b else b
+
+
+@nb.njit(cache=True, inline="always")
+def _copy(src, dst):
+    """``dst[:] = src`` as a loop (a slice assignment needs numba's reference counting)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@nb.njit(cache=True, inline="always")
+def _copy_rows(src, dst):
+    """``dst[:, :] = src`` as a loop, for the same reason as :func:`_copy`."""
+    for i in range(src.shape[0]):
+        for k in range(src.shape[1]):
+            dst[i, k] = src[i, k]
+
+
+@nb.njit(cache=True, inline="always")
 def n_modes_of(mode_leg, n_legs):
     """Modes per leg and axis: columns are grouped (leg, axis) with the modes innermost."""
     return mode_leg.shape[0] // (2 * n_legs)
@@ -164,8 +191,11 @@ def _solve_small(a, b, out):
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
-def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratch):
+def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics, drive, scratch):
     """Motion without contact over ``tau`` seconds from ``t`` (Eqs. 4-6 and 9-12).
+
+    Reads the state ``x``, ``v`` and writes the state at ``t + tau`` to ``x_out``, ``v_out``,
+    so that a step found to contain a touchdown is recomputed from an untouched start.
 
     ``full_step``: ``tau`` is the configured time step, whose propagators and body matrix
     are cached in ``mode_par`` and ``a_eff_inv``. Otherwise the propagators for ``tau`` are
@@ -175,7 +205,7 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratc
     """
     mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars = dynamics
     wave_kind, wave_par, table_t, table_v, table_n, wave_state = drive
-    u_old, n_edge, edges, edge_du, xs, vs, rhs, acc = scratch
+    u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff = scratch
     n_body = a_eff_inv.shape[0]
     n_cols = mode_par.shape[1]
     n_legs = wave_kind.shape[0]
@@ -255,8 +285,8 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratc
     # body: generalized momentum changes by external forces only (Eqs. 9-12)
     if n_body == 0:
         for c in range(n_cols):
-            x[c] = xs[c]
-            v[c] = vs[c]
+            x_out[c] = xs[c]
+            v_out[c] = vs[c]
         return
     for d in range(n_body):
         rhs[d] = tau * qb_grav[d]
@@ -279,7 +309,9 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratc
                 s += a_eff_inv[d, e] * rhs[e]
             acc[d] = s
     else:
-        a_eff = body_mass * tau
+        for d in range(n_body):
+            for e in range(n_body):
+                a_eff[d, e] = body_mass[d, e] * tau
         for c in range(n_cols):
             w = mode_par[MP_P, c] * mode_par[MP_P_OVER_M, c] * vs[c + n_cols]
             for d in range(n_body):
@@ -287,8 +319,8 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratc
                     a_eff[d, e] -= w * mode_jac[c, d] * mode_jac[c, e]
         _solve_small(a_eff, rhs, acc)
     for d in range(n_body):  # exact for the acceleration held over the interval
-        x[d] += tau * (v[d] + 0.5 * tau * acc[d])
-        v[d] += tau * acc[d]
+        x_out[d] = x[d] + tau * (v[d] + 0.5 * tau * acc[d])
+        v_out[d] = v[d] + tau * acc[d]
     for grp in range(n_groups):
         c0 = grp * per
         ja0 = 0.0
@@ -302,8 +334,8 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, dynamics, drive, scratc
             else:
                 g1 = xs[c + n_cols]
                 g2 = vs[c + n_cols]
-            x[n_body + c] = xs[c] - g1 * ja
-            v[n_body + c] = vs[c] - g2 * ja
+            x_out[n_body + c] = xs[c] - g1 * ja
+            v_out[n_body + c] = vs[c] - g2 * ja
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
@@ -321,8 +353,9 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     """
     foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes = geometry
     contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
-    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz = work
+    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag = work
     n_legs = foot_jz.shape[0]
+    n_rows = 2 * n_legs
     n_body = foot_jz.shape[1]
     n_gen = x.shape[0]
     cr = scalars[S_CR]
@@ -348,9 +381,11 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             n_active += 1
             vfeet[2 * j] = vz
             vfeet[2 * j + 1] = vy
+            inv_diag[2 * j] = 1.0 / delassus[2 * j, 2 * j]  # one division per row, not per sweep
+            inv_diag[2 * j + 1] = 1.0 / delassus[2 * j + 1, 2 * j + 1]
             v_before[j] = vz
             target[j] = -cr * vz if vz < -v_rest else 0.0
-            tau[j] = min(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
+            tau[j] = _lesser(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
     if n_active == 0:
         return
     # warm start: a foot resting since the last solve needs about the impulse it had then
@@ -361,37 +396,34 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
                 lk = lam_warm[k]
                 if lk != 0.0:
                     lam[k] = lk
-                    for b in range(n_active):
-                        m = active_list[b]
-                        vfeet[2 * m] += delassus[k, 2 * m] * lk  # symmetric: row access
-                        vfeet[2 * m + 1] += delassus[k, 2 * m + 1] * lk
+                    row = delassus[k]  # symmetric: row access
+                    for i in range(n_rows):  # all rows (contiguous); inactive rows go unread
+                        vfeet[i] += row[i] * lk
     for _ in range(PGS_ITERATIONS):
         change = 0.0
         for a in range(n_active):
             j = active_list[a]
             kn = 2 * j
             kt = kn + 1
-            dl = (target[j] - vfeet[kn]) / delassus[kn, kn]
-            new = max(-pull_off, lam[kn] + dl)
+            dl = (target[j] - vfeet[kn]) * inv_diag[kn]
+            new = _greater(-pull_off, lam[kn] + dl)
             dl = new - lam[kn]
             lam[kn] = new
             if dl != 0.0:
-                for b in range(n_active):
-                    m = active_list[b]
-                    vfeet[2 * m] += delassus[kn, 2 * m] * dl
-                    vfeet[2 * m + 1] += delassus[kn, 2 * m + 1] * dl
-                change = max(change, abs(dl * delassus[kn, kn]))
-            dl = -vfeet[kt] / delassus[kt, kt]
+                row = delassus[kn]
+                for i in range(n_rows):
+                    vfeet[i] += row[i] * dl
+                change = _greater(change, abs(dl * row[kn]))
+            dl = -vfeet[kt] * inv_diag[kt]
             bound = cf * (lam[kn] + pull_off)
-            new = min(bound, max(-bound, lam[kt] + dl))
+            new = _lesser(bound, _greater(-bound, lam[kt] + dl))
             dl = new - lam[kt]
             lam[kt] = new
             if dl != 0.0:
-                for b in range(n_active):
-                    m = active_list[b]
-                    vfeet[2 * m] += delassus[kt, 2 * m] * dl
-                    vfeet[2 * m + 1] += delassus[kt, 2 * m + 1] * dl
-                change = max(change, abs(dl * delassus[kt, kt]))
+                row = delassus[kt]
+                for i in range(n_rows):
+                    vfeet[i] += row[i] * dl
+                change = _greater(change, abs(dl * row[kt]))
         if change < PGS_TOLERANCE:
             break
     for a in range(n_active):
@@ -418,7 +450,7 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
                 row = contact_response[2 * j]
                 for g in range(n_gen):
                     x[g] += row[g] * mu
-                worst = max(worst, -slop - h)
+                worst = _greater(worst, -slop - h)
         if worst < 0.01 * slop:
             break
     for a in range(n_active):
@@ -487,17 +519,11 @@ def advance(
     time, voltage after it; a next time of -inf forces a re-read) and ``contact_state``
     are updated in place.
     """
-    dt = scalars[S_DT]
     n_body = a_eff_inv.shape[0]
     n_cols = mode_par.shape[1]
     n_legs = foot_jz.shape[0]
     n_modes = n_cols // (2 * n_legs)
     n_gen = x.shape[0]
-    yaw = int(scalars[S_YAW])
-    fwd = int(scalars[S_FWD])
-    ground = scalars[S_GROUND] > 0.5
-    v_rest = scalars[S_VREST]
-
     u_old = np.zeros(n_legs)
     n_edge = np.zeros(n_legs, dtype=np.int64)
     edges = np.zeros((n_legs, 8))
@@ -519,17 +545,53 @@ def advance(
     foot_vy = np.zeros(n_legs)
     foot_vz = np.zeros(n_legs)
     prop = np.zeros((6, n_cols))
-    x0 = np.zeros(n_gen)
-    v0 = np.zeros(n_gen)
+    a_eff = np.zeros((n_body, n_body))
+    x_buf = np.zeros(n_gen)
+    v_buf = np.zeros(n_gen)
     ws0 = np.zeros(wave_state.shape)
-    n_rec = 0
     dynamics = (mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars)
     drive = (wave_kind, wave_par, table_t, table_v, table_n, wave_state)
-    scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc)
+    scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff)
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
-    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz)
+    inv_diag = np.zeros(2 * n_legs)
+    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag)
+    recording = (rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map)
+    buffers = (x_buf, v_buf, ws0, prop)
+    return _steps(
+        n_steps, record_every, t_state, x, v, path, buffers, dynamics, drive, scratch, geometry, record, work, recording
+    )
 
+
+@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+def _steps(
+    n_steps, record_every, t_state, x, v, path, buffers, dynamics, drive, scratch, geometry, record, work, recording
+):
+    """The step loop of :func:`advance`, which allocates its work arrays and bundles them.
+
+    Compiled without numba's reference counting (nothing is allocated here): with it,
+    the array views and tuples of the inlined helpers cost an atomic increment and
+    decrement each, about half the step time.
+    """
+    x_buf, v_buf, ws0, prop = buffers
+    mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars = dynamics
+    wave_kind, wave_par, table_t, table_v, table_n, wave_state = drive
+    foot_jz, foot_jy, clearance, contact_response, delassus, _, n_modes = geometry
+    contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
+    foot_h, foot_vy, foot_vz = work[7], work[8], work[9]
+    rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map = recording
+    dt = scalars[S_DT]
+    n_body = a_eff_inv.shape[0]
+    n_legs = foot_jz.shape[0]
+    yaw = int(scalars[S_YAW])
+    fwd = int(scalars[S_FWD])
+    ground = scalars[S_GROUND] > 0.5
+    v_rest = scalars[S_VREST]
+    heading_cos = math.cos(path[P_HEADING])
+    heading_sin = math.sin(path[P_HEADING])
+    n_rec = 0
+    cur_x, cur_v, nxt_x, nxt_v = x, v, x_buf, v_buf  # the state now; the end of a (sub)step
+    swapped = False
     for step in range(n_steps):
         t = t_state[0]
         t_end = t + dt
@@ -541,17 +603,20 @@ def advance(
         while True:
             full = remaining == dt
             if ground and splits < n_legs:
-                x0[:] = x
-                v0[:] = v
-                ws0[:, :] = wave_state
-            _free_motion(remaining, full, prop_from_start, prop, t, x, v, dynamics, drive, scratch)
+                for j in range(n_legs):  # the waveforms' state moves only at an edge
+                    if not (wave_state[j, 1] > t and wave_state[j, 1] >= t + remaining):
+                        _copy_rows(wave_state, ws0)
+                        break
+            _free_motion(
+                remaining, full, prop_from_start, prop, t, cur_x, cur_v, nxt_x, nxt_v, dynamics, drive, scratch
+            )
             if not ground:
                 break
             # earliest touchdown of a foot that was in the air
             first = remaining
             touch = -1
             for j in range(n_legs):
-                h, _, _, _, _, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                h, _, _, _, _, vy, vz = _foot_state(nxt_x, nxt_v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
                 foot_h[j] = h
                 foot_vy[j] = vy
                 foot_vz[j] = vz
@@ -562,35 +627,51 @@ def advance(
                         touch = j
             prop_from_start = False
             if first < remaining - 1e-3 * dt and first > 1e-3 * dt:
-                x[:] = x0
-                v[:] = v0
-                wave_state[:, :] = ws0
-                _free_motion(first, False, False, prop, t, x, v, dynamics, drive, scratch)
+                _copy_rows(ws0, wave_state)
+                _free_motion(first, False, False, prop, t, cur_x, cur_v, nxt_x, nxt_v, dynamics, drive, scratch)
                 prop_from_start = splits == 0
                 t += first
                 remaining -= first
                 splits += 1
                 for j in range(n_legs):
-                    h, _, _, _, _, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                    h, _, _, _, _, vy, vz = _foot_state(nxt_x, nxt_v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
                     foot_h[j] = h
                     foot_vy[j] = vy
                     foot_vz[j] = vz
-                _resolve_contacts(t, first, False, touch, x, v, geometry, record, work)
+                _resolve_contacts(t, first, False, touch, nxt_x, nxt_v, geometry, record, work)
+                cur_x, cur_v, nxt_x, nxt_v = nxt_x, nxt_v, cur_x, cur_v
+                swapped = not swapped
                 continue
-            _resolve_contacts(t_end, remaining, True, -1, x, v, geometry, record, work)
+            _resolve_contacts(t_end, remaining, True, -1, nxt_x, nxt_v, geometry, record, work)
             break
+        cur_x, cur_v, nxt_x, nxt_v = nxt_x, nxt_v, cur_x, cur_v
+        swapped = not swapped
         for j in range(n_legs):
             contact_state[j] = 1 if in_contact[j] else 0
         # ---- world path (x, y, heading) from forward speed and yaw rate
-        vf = v[fwd] if fwd >= 0 else 0.0
-        wz = v[yaw] if yaw >= 0 else 0.0
-        path[P_HEADING] += dt * wz
-        path[P_X] += dt * vf * math.cos(path[P_HEADING])
-        path[P_Y] += dt * vf * math.sin(path[P_HEADING])
+        vf = cur_v[fwd] if fwd >= 0 else 0.0
+        wz = cur_v[yaw] if yaw >= 0 else 0.0
+        if wz != 0.0:  # rotate the heading's cosine and sine by the step's small angle
+            turn = dt * wz
+            path[P_HEADING] += turn
+            if abs(turn) < 1e-3:
+                c_turn = 1.0 - 0.5 * turn * turn
+                s_turn = turn * (1.0 - turn * turn / 6.0)
+                heading_cos, heading_sin = (
+                    heading_cos * c_turn - heading_sin * s_turn,
+                    heading_sin * c_turn + heading_cos * s_turn,
+                )
+            else:
+                heading_cos = math.cos(path[P_HEADING])
+                heading_sin = math.sin(path[P_HEADING])
+        path[P_X] += dt * vf * heading_cos
+        path[P_Y] += dt * vf * heading_sin
         path[P_ODOM] += dt * vf
         t_state[0] = t_end
         # ---- record
         if record_every > 0 and (step + 1) % record_every == 0:
+            heading_cos = math.cos(path[P_HEADING])  # re-anchored: no drift from the rotations
+            heading_sin = math.sin(path[P_HEADING])
             r = n_rec
             if r < rec_t.shape[0]:
                 rec_t[r] = t_end
@@ -598,12 +679,14 @@ def advance(
                     rec_body_x[r, d] = 0.0
                     rec_body_v[r, d] = 0.0
                 for d in range(n_body):
-                    rec_body_x[r, dof_map[d]] = x[d]
-                    rec_body_v[r, dof_map[d]] = v[d]
+                    rec_body_x[r, dof_map[d]] = cur_x[d]
+                    rec_body_v[r, dof_map[d]] = cur_v[d]
                 for k in range(4):
                     rec_path[r, k] = path[k]
                 for j in range(n_legs):
-                    h, yr, zr, vyr, vzr, vy, vz = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                    h, yr, zr, vyr, vzr, vy, vz = _foot_state(
+                        cur_x, cur_v, j, n_body, n_modes, foot_jz, foot_jy, clearance
+                    )
                     rec_foot[r, j, F_Y_REL] = yr
                     rec_foot[r, j, F_Z_REL] = zr
                     rec_foot[r, j, F_VY_REL] = vyr
@@ -618,6 +701,9 @@ def advance(
                     imp_acc[j, 1] = 0.0
                     rec_voltage[r, j] = voltage(wave_kind[j], wave_par[j], table_t[j], table_v[j], table_n[j], t_end)
                 n_rec += 1
+    if swapped:  # the last state is in the scratch buffers
+        _copy(cur_x, x)
+        _copy(cur_v, v)
     return n_rec
 
 
