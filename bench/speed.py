@@ -1,17 +1,21 @@
-"""Speed benchmark: simulated seconds per wall-clock second at the configs' converged time steps.
+"""Speed benchmark: simulated seconds per wall-clock second at converged time steps.
 
     python bench/speed.py [--seconds 10] [--batch 256] [--repeat 5]
 
 * one robot, 2 modes, 5DOF, one thread, recording at 1 kHz (what the ROS simulator
-  publishes): the real-time factor;
+  publishes): the real-time factor, for each case in ``CASES``;
 * a batch of Monte Carlo variants of proto_80mm on all cores: robot-seconds per second.
 
-The time steps are the robot configs' (chosen by bench/convergence.py: the forward speed
-stays within 2 % of a 1 us run). The first call of each kernel compiles it (numba,
-cached on disk); compile time is excluded by a warm-up run. Each figure is measured
-``--repeat`` times and the best and the median are printed: on a shared virtual machine
-other tenants only ever slow a run down, so the best is the machine's speed (as
-``timeit`` reports) and the median what a user typically sees.
+Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
+condition (``python bench/convergence.py``, figures in ``CASES``). The 80 mm robot's
+nominal 130 Hz / 30 V drive sits on the model's gait transition (the speed falls from
+2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges slowly
+(-4.4 % at the config's 40 us): it is benchmarked at the 10 us it needs, beside the
+110 Hz gait at 40 us. The first call of each kernel compiles it (numba, cached on disk);
+compile time is excluded by a warm-up run. Each figure is measured ``--repeat`` times and
+the best and the median are printed: on a shared virtual machine other tenants only
+ever slow a run down, so the best is the machine's speed (as ``timeit`` reports) and
+the median what a user typically sees.
 """
 
 from __future__ import annotations
@@ -31,14 +35,22 @@ from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import load_robot, surface
 from microwalk_ros.studies.conditions import variants
 
+# robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
+CASES = [
+    ("proto_80mm", (110.0, 30.0), 40e-6, "-0.8 %"),
+    ("proto_80mm", (130.0, 30.0), 10e-6, "-1.1 %"),
+    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.5 %"),
+]
+BATCH_DRIVE = (110.0, 30.0)  # the 40 us case above
 
-def single(name: str, seconds: float) -> float:
+
+def single(name: str, drive: tuple[float, float], time_step_s: float, seconds: float) -> float:
     cfg = load_robot(name)
-    run = RunParams(surface("wood"), time_step_s=cfg.time_step_s)
-    sim = Simulation(cfg.params, run, tripod(cfg.nominal_amplitude_v, cfg.nominal_frequency_hz))
-    every = max(1, round(1e-3 / cfg.time_step_s))
+    run = RunParams(surface("wood"), time_step_s=time_step_s)
+    sim = Simulation(cfg.params, run, tripod(drive[1], drive[0]))
+    every = max(1, round(1e-3 / time_step_s))
     sim.step(every, every)  # compile / warm up
-    n = int(round(seconds / cfg.time_step_s))
+    n = int(round(seconds / time_step_s))
     t0 = time.perf_counter()
     sim.step(n, every)
     return seconds / (time.perf_counter() - t0)
@@ -48,7 +60,7 @@ def batch(n_robots: int, seconds: float) -> float:
     cfg = load_robot("proto_80mm")
     run = RunParams(surface("wood"), time_step_s=cfg.time_step_s)
     robots = variants(cfg, n_robots, seed=0)
-    waves = [tripod(30, 130)] * n_robots
+    waves = [tripod(BATCH_DRIVE[1], BATCH_DRIVE[0])] * n_robots
     forward_speeds(robots[:2], run, waves[:2], 0.01, 0.0)  # compile / warm up
     t0 = time.perf_counter()
     forward_speeds(robots, run, waves, seconds, 0.5)
@@ -68,13 +80,19 @@ def main() -> None:
     args = ap.parse_args()
     print(f"cores: {os.cpu_count()}, numba threads: {numba.get_num_threads()}")
     numba.set_num_threads(1)
-    for name in ("proto_80mm", "proto_30mm"):
-        dt = load_robot(name).time_step_s
-        figure = repeated(lambda name=name: single(name, args.seconds), args.repeat)
-        print(f"{name}: real-time factor {figure}  (dt {dt * 1e6:g} us, one thread)", flush=True)
+    for name, drive, dt, error in CASES:
+        figure = repeated(lambda a=(name, drive, dt): single(*a, args.seconds), args.repeat)
+        print(
+            f"{name} {drive[0]:g} Hz {drive[1]:g} V, dt {dt * 1e6:g} us ({error} vs 1 us): "
+            f"real-time factor {figure} (one thread)",
+            flush=True,
+        )
     numba.set_num_threads(os.cpu_count() or 1)
     figure = repeated(lambda: batch(args.batch, args.seconds), args.repeat)
-    print(f"proto_80mm batch of {args.batch}: robot-seconds per second {figure} ({numba.get_num_threads()} threads)")
+    print(
+        f"proto_80mm batch of {args.batch} variants, {BATCH_DRIVE[0]:g} Hz {BATCH_DRIVE[1]:g} V, dt 40 us: "
+        f"robot-seconds per second {figure} ({numba.get_num_threads()} threads)"
+    )
 
 
 if __name__ == "__main__":

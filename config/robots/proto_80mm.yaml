@@ -43,4 +43,4 @@ variation:
 nominal_drive:
   frequency:   {value: 130, unit: Hz, source: "Robot Velocity: 110-140 Hz studied; 130 Hz in Fig. 11"}
   amplitude:   {value: 30, unit: V, source: "Detailed Prototype Design"}
-time_step:     {value: 40, unit: us, source: "derived: forward speed within 1.2 % of a 1 us run in four conditions (python bench/convergence.py)"}
+time_step:     {value: 40, unit: us, source: "derived: forward speed within 0.8 % of a 1 us run at 110 Hz / 30 V and 140 Hz / 45 V on metal (python bench/convergence.py); at the 130 Hz / 30 V gait transition (0.9 mm/s, four feet sliding) it is 4.4 % (0.04 mm/s) slow, and 10 us is needed for 2 %"}
