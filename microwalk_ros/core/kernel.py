@@ -376,6 +376,8 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         if not active[j]:
             lam_warm[2 * j] = 0.0
             lam_warm[2 * j + 1] = 0.0
+            vfeet[2 * j] = 0.0  # the dense row updates below touch it; keep it bounded
+            vfeet[2 * j + 1] = 0.0
         if active[j]:
             active_list[n_active] = j
             n_active += 1
