@@ -190,6 +190,23 @@ def _solve_small(a, b, out):
         out[i] = s / a[i, i]
 
 
+@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+def _modes_full_step(mode_par, mode_leg, u_old, x, v, xs, vs, n_body):
+    """Every mode over one configured step for the held force (Eqs. 4-6), from the cached propagators.
+
+    Its own function (not inlined): in the large step loop the array pointers spill to
+    the stack; here they stay in registers and the loop vectorises.
+    """
+    phi11, phi12, phi21, phi22 = mode_par[MP_PHI11], mode_par[MP_PHI12], mode_par[MP_PHI21], mode_par[MP_PHI22]
+    gam1, gam2, gain, grav = mode_par[MP_G1], mode_par[MP_G2], mode_par[MP_GAIN], mode_par[MP_GRAV]
+    for c in range(mode_par.shape[1]):
+        f = gain[c] * u_old[mode_leg[c]] + grav[c]
+        q = x[n_body + c]
+        qd = v[n_body + c]
+        xs[c] = phi11[c] * q + phi12[c] * qd + gam1[c] * f
+        vs[c] = phi21[c] * q + phi22[c] * qd + gam2[c] * f
+
+
 @nb.njit(cache=True, fastmath=True, inline="always")
 def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics, drive, scratch):
     """Motion without contact over ``tau`` seconds from ``t`` (Eqs. 4-6 and 9-12).
@@ -239,13 +256,7 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics,
             wave_state[j, 2] = after_next
     # leg modes, exact over the interval for the held force (Eqs. 4-6)
     if full_step:
-        for c in range(n_cols):  # contiguous per parameter: vectorises
-            g = n_body + c
-            f = mode_par[MP_GAIN, c] * u_old[mode_leg[c]] + mode_par[MP_GRAV, c]
-            q = x[g]
-            qd = v[g]
-            xs[c] = mode_par[MP_PHI11, c] * q + mode_par[MP_PHI12, c] * qd + mode_par[MP_G1, c] * f
-            vs[c] = mode_par[MP_PHI21, c] * q + mode_par[MP_PHI22, c] * qd + mode_par[MP_G2, c] * f
+        _modes_full_step(mode_par, mode_leg, u_old, x, v, xs, vs, n_body)
     else:
         for c in range(n_cols):
             g = n_body + c
