@@ -41,7 +41,7 @@ CASES = [
     ("proto_80mm", (130.0, 30.0), 10e-6, "-1.1 %"),
     ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.5 %"),
 ]
-BATCH_DRIVE = (110.0, 30.0)  # the 40 us case above
+BATCH_CASE = CASES[0]  # the batch runs proto_80mm variants at the first case's drive and step
 
 
 def single(name: str, drive: tuple[float, float], time_step_s: float, seconds: float) -> float:
@@ -57,10 +57,11 @@ def single(name: str, drive: tuple[float, float], time_step_s: float, seconds: f
 
 
 def batch(n_robots: int, seconds: float) -> float:
-    cfg = load_robot("proto_80mm")
-    run = RunParams(surface("wood"), time_step_s=cfg.time_step_s)
+    name, (frequency_hz, amplitude_v), time_step_s, _ = BATCH_CASE
+    cfg = load_robot(name)
+    run = RunParams(surface("wood"), time_step_s=time_step_s)
     robots = variants(cfg, n_robots, seed=0)
-    waves = [tripod(BATCH_DRIVE[1], BATCH_DRIVE[0])] * n_robots
+    waves = [tripod(amplitude_v, frequency_hz)] * n_robots
     forward_speeds(robots[:2], run, waves[:2], 0.01, 0.0)  # compile / warm up
     t0 = time.perf_counter()
     forward_speeds(robots, run, waves, seconds, 0.5)
@@ -89,8 +90,9 @@ def main() -> None:
         )
     numba.set_num_threads(os.cpu_count() or 1)
     figure = repeated(lambda: batch(args.batch, args.seconds), args.repeat)
+    name, drive, dt, _ = BATCH_CASE
     print(
-        f"proto_80mm batch of {args.batch} variants, {BATCH_DRIVE[0]:g} Hz {BATCH_DRIVE[1]:g} V, dt 40 us: "
+        f"{name} batch of {args.batch} variants, {drive[0]:g} Hz {drive[1]:g} V, dt {dt * 1e6:g} us: "
         f"robot-seconds per second {figure} ({numba.get_num_threads()} threads)"
     )
 

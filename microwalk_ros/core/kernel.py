@@ -616,8 +616,8 @@ def _steps(
         while True:
             full = remaining == dt
             if ground and splits < n_legs:
-                for j in range(n_legs):  # the waveforms' state moves only at an edge
-                    if not (wave_state[j, 1] > t and wave_state[j, 1] >= t + remaining):
+                for j in range(n_legs):  # the waveforms' state moves only at an edge (never for a sine)
+                    if wave_kind[j] != WAVE_SINE and not (wave_state[j, 1] > t and wave_state[j, 1] >= t + remaining):
                         _copy_rows(wave_state, ws0)
                         break
             _free_motion(
