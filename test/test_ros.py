@@ -13,6 +13,7 @@ import time
 
 import pytest
 import rclpy
+import rclpy.node
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
@@ -376,3 +377,34 @@ def test_bringup_runs_the_system_and_reports_the_speed(tmp_path):
         recorded[topic] = recorded.get(topic, 0) + 1
     assert published["/microwalk/odom"] >= 2500
     assert recorded["/microwalk/odom"] == published["/microwalk/odom"]
+
+
+class _ContextGoneInCallback(rclpy.node.Node):
+    """A node whose timer callback is running when the context shuts down — what SIGINT or
+    SIGTERM does from rclpy's signal thread while the executor is inside a callback."""
+
+    def __init__(self, shut_down: bool = True) -> None:
+        super().__init__("microwalk_race")
+        self.shut_down = shut_down
+        self.create_timer(0.01, self._tick)
+
+    def _tick(self) -> None:
+        if self.shut_down:
+            self.context.shutdown()
+            self.get_topic_names_and_types()  # fails: the context is gone
+        else:
+            from rclpy._rclpy_pybind11 import RCLError
+
+            raise RCLError("a real rcl failure")
+
+
+def test_a_shutdown_racing_a_callback_is_a_clean_exit():
+    """A node's main exits 0 when the signal lands inside a callback, but an rcl failure
+    while the context is alive still surfaces."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from microwalk_ros.ros.runtime import ros_main
+
+    assert ros_main(_ContextGoneInCallback, ["test"]) == 0
+    with pytest.raises(RCLError, match="a real rcl failure"):
+        ros_main(_ContextGoneInCallback, ["test"], shut_down=False)

@@ -56,7 +56,9 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
     """Init rclpy, build the node (config errors: one line, exit 2), spin until SIGINT/SIGTERM."""
     local_dds_defaults()
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError  # rcl failures; exported nowhere public
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import uninstall_signal_handlers
 
     from ..io.bag import BagError
     from ..io.config import ConfigError
@@ -81,11 +83,17 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
             executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except RCLError:
+            # A SIGINT/SIGTERM shuts the context down while a callback already taken by
+            # the executor still runs; its rcl call then fails. That is the shutdown, not
+            # an error — anything else is.
+            if node.context.ok():
+                raise
         return int(getattr(node, "exit_code", 0))
     finally:
         if node is not None:
             if hasattr(node, "stop"):
                 node.stop()
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        rclpy.try_shutdown()  # the signal may have shut the context down already
+        uninstall_signal_handlers()
