@@ -15,6 +15,7 @@ import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -98,6 +99,14 @@ class PlayerNode(Node):
             time.sleep(0.05)
 
     def _play(self) -> None:
+        try:
+            self._replay()
+        except RCLError:
+            if self.context.ok():
+                raise
+            # else a signal shut the context down between our check and a publish
+
+    def _replay(self) -> None:
         self._wait_for_subscribers()
         loop = bool(self.get_parameter("loop").value)
         clock_period = 1e9 / float(self.get_parameter("clock_rate").value)
