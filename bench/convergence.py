@@ -17,7 +17,9 @@ CASES = {
     "proto_80mm": (
         [
             Condition(110, 30),
+            Condition(120, 30),
             Condition(130, 30),
+            Condition(140, 30),
             Condition(140, 45, surface="metal"),
             Condition(130, 30, payload_ratio=1.5),
         ],

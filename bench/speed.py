@@ -9,9 +9,9 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition (``python bench/convergence.py``, figures in ``CASES``). The 80 mm robot's
 nominal 130 Hz / 30 V drive sits on the model's gait transition (the speed falls from
-2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges slowly
-(-4.4 % at the config's 40 us): it is benchmarked at the 10 us it needs, beside the
-110 Hz gait at 40 us. The first call of each kernel compiles it (numba, cached on disk);
+2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more
+slowly (-2.8 % at 40 us): it is benchmarked at the config's 20 us, beside the 110 Hz
+gait at 40 us. The first call of each kernel compiles it (numba, cached on disk);
 compile time is excluded by a warm-up run. Each figure is measured ``--repeat`` times and
 the best and the median are printed: on a shared virtual machine other tenants only
 ever slow a run down, so the best is the machine's speed (as ``timeit`` reports) and
@@ -37,9 +37,9 @@ from microwalk_ros.studies.conditions import variants
 
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
-    ("proto_80mm", (110.0, 30.0), 40e-6, "-0.8 %"),
-    ("proto_80mm", (130.0, 30.0), 10e-6, "-1.1 %"),
-    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.5 %"),
+    ("proto_80mm", (110.0, 30.0), 40e-6, "-0.9 %"),
+    ("proto_80mm", (130.0, 30.0), 20e-6, "-0.5 %"),
+    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.7 %"),
 ]
 BATCH_CASE = CASES[0]  # the batch runs proto_80mm variants at the first case's drive and step
 

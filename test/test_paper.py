@@ -135,7 +135,7 @@ def test_friction_above_0p3_has_little_influence(proto_80mm):
 
 
 @pytest.mark.xfail(
-    reason="the model's speed rises slightly with CoR (2.37, 2.48, 2.56, 2.57 mm/s at 0.2, 0.4, 0.6, 0.9): "
+    reason="the model's speed rises slightly with CoR (2.41, 2.50, 2.57, 2.58 mm/s at 0.2, 0.4, 0.6, 0.9): "
     "feet come to rest by repeated bounces within each stance whatever CoR",
     strict=True,
     raises=AssertionError,
@@ -172,7 +172,7 @@ def test_payload_slows_the_robot(proto_80mm):
 @pytest.mark.xfail(
     reason="static sag of the four loaded legs at mass ratio 2 (188 um with the beam-theory stiffness m_eff k) "
     "exceeds the 166 um free amplitude, so feet stay in contact and speed falls to ~1 % of unloaded "
-    "(0.008 against 0.85 mm/s); the paper's robot carries more than its own mass at a useful speed",
+    "(0.009 against 0.89 mm/s); the paper's robot carries more than its own mass at a useful speed",
     strict=True,
     raises=AssertionError,
 )
@@ -203,8 +203,9 @@ def test_uneven_loading_only_four_feet_carry_unloaded(proto_80mm):
 
 
 @pytest.mark.xfail(
-    reason="reverse walking only at stall level (-0.01 to -0.02 mm/s at 15-25 V, 140 Hz, metal); none over "
-    "60-1200 Hz at 15-45 V on wood: with one forward/vertical ratio shared by both modes the foot moves on a line",
+    reason="no reverse walking: the robot stalls at 15-25 V, 140 Hz, metal (0.00-0.05 mm/s), and none of 78 "
+    "drives over 60-1200 Hz at 15-45 V on wood walks backwards faster than 0.0001 mm/s: with one "
+    "forward/vertical ratio shared by both modes the foot moves on a line",
     strict=True,
     raises=AssertionError,
 )

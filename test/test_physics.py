@@ -132,15 +132,18 @@ def test_ten_seconds_without_nan_or_penetration(name):
 
 
 @pytest.mark.parametrize(
-    "robot,cond,dt", [("proto_80mm", Condition(130, 30), 40e-6), ("proto_30mm", Condition(1400, 15), 5e-6)]
+    "robot,cond,dt", [("proto_80mm", Condition(130, 30), None), ("proto_30mm", Condition(1400, 15), 5e-6)]
 )
 def test_speed_converges_in_the_time_step(robot, cond, dt):
-    """Halving the time step changes the speed by less than 2 %.
+    """Halving the time step (the config's, if none is given) changes the speed by less than 2 %.
 
-    The 30 mm robot's flight is chaotic, so a 10 s mean speed carries about 1 % of
-    sampling noise; its config step (10 us) is checked against 1 us by bench/convergence.py.
+    The 80 mm robot at its nominal 130 Hz is the hard case: four feet slide in contact
+    almost all the cycle. The 30 mm robot's flight is chaotic, so a 10 s mean speed
+    carries about 1 % of sampling noise; its config step (10 us) is checked against 1 us
+    by bench/convergence.py.
     """
     cfg = load_robot(robot)
+    dt = dt or cfg.time_step_s
     v1 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt))
     v2 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt / 2))
     assert v1 == pytest.approx(v2, rel=0.02)

@@ -43,4 +43,4 @@ variation:
 nominal_drive:
   frequency:   {value: 130, unit: Hz, source: "Robot Velocity: 110-140 Hz studied; 130 Hz in Fig. 11"}
   amplitude:   {value: 30, unit: V, source: "Detailed Prototype Design"}
-time_step:     {value: 40, unit: us, source: "derived: forward speed within 0.8 % of a 1 us run at 110 Hz / 30 V and 140 Hz / 45 V on metal (python bench/convergence.py); at the 130 Hz / 30 V gait transition (0.9 mm/s, four feet sliding) it is 4.4 % (0.04 mm/s) slow, and 10 us is needed for 2 %"}
+time_step:     {value: 20, unit: us, source: "derived: forward speed within 1.2 % of a 1 us run at 110-130 Hz / 30 V (-0.4, -1.2, -0.5 %) and 140 Hz / 45 V on metal (-0.2 %) (python bench/convergence.py); 40 us is -2.8 % at the nominal 130 Hz. Near-stalled drives (140 Hz / 30 V, 0.22 mm/s; 130 Hz at payload ratio 1.5, 0.06 mm/s) scatter by 0.004-0.008 mm/s at any step"}

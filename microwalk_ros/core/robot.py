@@ -104,7 +104,11 @@ class RobotParams:
 class ContactSettings:
     """Numerical contact settings; both are tolerances, not physics."""
 
-    resting_velocity_m_s: float = 2e-3  # approaches slower than this are plastic (no Zeno)
+    # Approaches slower than this are plastic (no Zeno). At 2 mm/s the 80 mm robot's
+    # nominal gait converged in the time step only at 10 us (-3.3 % at 20 us against a
+    # 1 us run, whose speed is the same at 0.5 or 2 mm/s); at 0.5 mm/s 20 us is -0.5 %
+    # (python bench/convergence.py). Below g dt it could chatter: 0.2 mm/s at 20 us.
+    resting_velocity_m_s: float = 0.5e-3
     penetration_slop_m: float = 0.2e-6  # penetration left uncorrected
 
 
