@@ -3,7 +3,8 @@
     python bench/convergence.py [--duration 5]
 
 The robot configs' time steps are chosen from this table: the largest step whose speed
-stays within 2 % of the 1 us run for every listed condition.
+stays within 2 % of the 1 us run for every listed condition. The Monte Carlo variants
+at the end are what ``bench/speed.py`` steps in its batches.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import argparse
 
 from microwalk_ros.io.config import load_robot
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
 
 CASES = {
     "proto_80mm": (
@@ -29,6 +30,21 @@ CASES = {
 }
 
 
+# Monte Carlo leg variants (as the batch benchmark steps them): drive, time steps
+VARIANT_CASES = [(Condition(110, 30), (1e-6, 40e-6, 50e-6, 60e-6)), (Condition(130, 30), (1e-6, 10e-6, 20e-6))]
+N_VARIANTS = 6
+
+
+def _row(cfg, cond, steps, duration, robot=None) -> str:
+    ref = None
+    row = []
+    for dt in steps:
+        v = simulate(cfg, cond, Numerics(duration_s=duration, time_step_s=dt), robot)[0].forward_velocity_mm_s
+        ref = v if ref is None else ref
+        row.append(f"{dt * 1e6:g}us {v:7.3f} ({100 * (v - ref) / ref:+5.1f}%)")
+    return "  ".join(row)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=5.0)
@@ -36,15 +52,17 @@ def main() -> None:
     for robot, (conds, steps) in CASES.items():
         cfg = load_robot(robot)
         for cond in conds:
-            ref = None
-            row = []
-            for dt in steps:
-                v = simulate(cfg, cond, Numerics(duration_s=args.duration, time_step_s=dt))[0].forward_velocity_mm_s
-                ref = v if ref is None else ref
-                row.append(f"{dt * 1e6:g}us {v:7.3f} ({100 * (v - ref) / ref:+5.1f}%)")
             print(
                 f"{robot:11s} {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V {cond.surface:5s} "
-                f"x{cond.payload_ratio:g}: " + "  ".join(row),
+                f"x{cond.payload_ratio:g}: " + _row(cfg, cond, steps, args.duration),
+                flush=True,
+            )
+    cfg = load_robot("proto_80mm")
+    for cond, steps in VARIANT_CASES:
+        for i, variant in enumerate(variants(cfg, N_VARIANTS, seed=0)):
+            print(
+                f"proto_80mm variant {i} {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V: "
+                + _row(cfg, cond, steps, args.duration, variant),
                 flush=True,
             )
 

@@ -11,7 +11,8 @@ condition (``python bench/convergence.py``, figures in ``CASES``). The 80 mm rob
 nominal 130 Hz / 30 V drive sits on the model's gait transition (the speed falls from
 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more
 slowly (-2.8 % at 40 us): it is benchmarked at the config's 20 us, beside the 110 Hz
-gait at 40 us. The first call of each kernel compiles it (numba, cached on disk);
+gait at 50 us; the batches run both, on variants whose speeds ``bench/convergence.py``
+checks at these steps too. The first call of each kernel compiles it (numba, cached on disk);
 compile time is excluded by a warm-up run. Each figure is measured ``--repeat`` times and
 the best and the median are printed: on a shared virtual machine other tenants only
 ever slow a run down, so the best is the machine's speed (as ``timeit`` reports) and
@@ -37,11 +38,11 @@ from microwalk_ros.studies.conditions import variants
 
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
-    ("proto_80mm", (110.0, 30.0), 40e-6, "-0.9 %"),
-    ("proto_80mm", (130.0, 30.0), 20e-6, "-0.5 %"),
+    ("proto_80mm", (110.0, 30.0), 50e-6, "-1.2 %, variants to -1.7 %"),
+    ("proto_80mm", (130.0, 30.0), 20e-6, "-0.5 %, variants to -1.0 %"),
     ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.7 %"),
 ]
-BATCH_CASE = CASES[0]  # the batch runs proto_80mm variants at the first case's drive and step
+BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps
 
 
 def single(name: str, drive: tuple[float, float], time_step_s: float, seconds: float) -> float:
@@ -56,8 +57,8 @@ def single(name: str, drive: tuple[float, float], time_step_s: float, seconds: f
     return seconds / (time.perf_counter() - t0)
 
 
-def batch(n_robots: int, seconds: float) -> float:
-    name, (frequency_hz, amplitude_v), time_step_s, _ = BATCH_CASE
+def batch(case: tuple, n_robots: int, seconds: float) -> float:
+    name, (frequency_hz, amplitude_v), time_step_s, _ = case
     cfg = load_robot(name)
     run = RunParams(surface("wood"), time_step_s=time_step_s)
     robots = variants(cfg, n_robots, seed=0)
@@ -89,12 +90,14 @@ def main() -> None:
             flush=True,
         )
     numba.set_num_threads(os.cpu_count() or 1)
-    figure = repeated(lambda: batch(args.batch, args.seconds), args.repeat)
-    name, drive, dt, _ = BATCH_CASE
-    print(
-        f"{name} batch of {args.batch} variants, {drive[0]:g} Hz {drive[1]:g} V, dt {dt * 1e6:g} us: "
-        f"robot-seconds per second {figure} ({numba.get_num_threads()} threads)"
-    )
+    for case in BATCH_CASES:
+        figure = repeated(lambda c=case: batch(c, args.batch, args.seconds), args.repeat)
+        name, drive, dt, _ = case
+        print(
+            f"{name} batch of {args.batch} variants, {drive[0]:g} Hz {drive[1]:g} V, dt {dt * 1e6:g} us: "
+            f"robot-seconds per second {figure} ({numba.get_num_threads()} threads)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
