@@ -4,9 +4,9 @@
 
 Starts the three nodes as separate processes (as `bringup` does), lets them run, stops
 them with SIGINT, and reports from the recorded /diagnostics: publish ticks against the
-1 kHz schedule, the drift of simulated time from the wall clock, the achieved real-time
-factor, overruns; the CPU each process used; and the recorder's message counts against
-what the simulator published.
+1 kHz schedule, the drift of simulated time from the wall clock (sampled at each report,
+and its worst at any tick's end), the achieved real-time factor, overruns; the CPU each
+process used; and the recorder's message counts against what the simulator published.
 """
 
 from __future__ import annotations
@@ -85,8 +85,15 @@ def main() -> None:
     print(
         f"publish ticks: {ticks} of {sim_span * 1000:.0f} scheduled at 1 kHz ({100 * ticks / (sim_span * 1000):.2f} %)"
     )
-    print(f"overruns (ticks late by a period or more): {int(steady[-1]['overruns']) - int(steady[0]['overruns'])}")
-    print(f"drift of simulated from wall time: max |{max(abs(float(d['drift_ms'])) for d in steady):.3f}| ms")
+    overruns = int(steady[-1]["overruns"]) - int(steady[0]["overruns"])
+    print(f"overruns (ticks ending a period or more behind the wall clock): {overruns} ({100 * overruns / ticks:.2f}%)")
+    sampled = max(abs(float(d["drift_ms"])) for d in steady)
+    print(f"drift of simulated from wall time, sampled once a report: max |{sampled:.3f}| ms")
+    print(
+        f"drift at every tick's end: worst lag {max(float(d['worst_lag_ms']) for d in steady[1:]):.3f} ms, "
+        f"worst lead {max(float(d['worst_lead_ms']) for d in steady[1:]):.3f} ms; reports whose worst lag stayed "
+        f"within 1 ms: {sum(float(d['worst_lag_ms']) < 1.0 for d in steady[1:])} of {len(steady) - 1}"
+    )
     print(
         f"achieved real-time factor: {min(float(d['achieved_rtf']) for d in steady):.4f} to "
         f"{max(float(d['achieved_rtf']) for d in steady):.4f}"

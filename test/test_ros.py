@@ -252,17 +252,19 @@ def test_topics_rates_and_real_time():
 
 
 @pytest.mark.xfail(
-    reason="measured on this 2-core VM with the tick thread under SCHED_FIFO: 11 of 12 runs of this test and "
-    "the 60 s bench held 1 ms; one run had a ~2 ms stall (a late tick, caught up at once), so the bound is not "
-    "guaranteed every second on a shared machine",
+    reason="measured on this 2-core VM with the tick thread under SCHED_FIFO (python bench/realtime.py): "
+    "0.3-4.4 % of the ticks end more than 1 ms behind the wall clock (caught up at once, none lost), worst lag "
+    "5-40 ms a minute; sampled once a second the drift stays within 1 ms in most runs",
     strict=False,
     raises=AssertionError,
 )
 def test_simulated_time_stays_within_1ms_of_wall_time():
+    """At every tick's end, simulated time is within 1 ms of the wall clock (the worst of each report period)."""
     _, _, _, _, steady = _run_and_count()
     if os.geteuid() == 0:  # root may use SCHED_FIFO: the node must have taken its default priority
         assert all(d["tick_thread_priority"] == "50" for _, d in steady)
-    assert max(abs(float(d["drift_ms"])) for _, d in steady) < 1.0
+    assert max(float(d["worst_lead_ms"]) for _, d in steady) < 1.0  # never ahead by more than a tick
+    assert max(float(d["worst_lag_ms"]) for _, d in steady) < 1.0
 
 
 def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):

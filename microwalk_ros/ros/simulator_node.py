@@ -428,6 +428,7 @@ class SimulatorNode(Node):
         self._restart_clock = True
         ticks = overruns = dropped = 0
         period_ticks = period_overruns = 0
+        worst_lag = worst_lead = 0.0  # over the diagnostics period, at every tick's end (s)
         next_diag = time.monotonic()
         diag_sim0 = self.sim.t
         diag_wall0 = time.monotonic()
@@ -466,6 +467,9 @@ class SimulatorNode(Node):
             now = time.monotonic()
             if rtf > 0:
                 deadline = wall0 + tick * period / rtf
+                lead = rtf * (deadline - now)  # simulated minus wall-clock time now
+                worst_lag = max(worst_lag, -lead)
+                worst_lead = max(worst_lead, lead)
                 if now > deadline + period / rtf:  # a whole tick late: an overrun
                     overruns += 1
                     period_overruns += 1
@@ -490,10 +494,13 @@ class SimulatorNode(Node):
                         "overruns_last_period": period_overruns,
                         "sim_time_s": self.sim.t,
                         "drift_ms": 1e3 * drift,
+                        "worst_lag_ms": 1e3 * worst_lag,
+                        "worst_lead_ms": 1e3 * worst_lead,
                     }
                 )
                 next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
                 diag_sim0, diag_wall0, period_ticks, period_overruns = self.sim.t, now, 0, 0
+                worst_lag = worst_lead = 0.0
 
 
 def main(argv: list[str] | None = None) -> int:
