@@ -191,8 +191,9 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
 
 
 @pytest.mark.xfail(
-    reason="measured: the full 21-set benchmark names 90 % of the effects but its median held-out shrink is 68 % "
-    "(target 70 %: measurement noise and the real robot's leg variation set a floor the nominal-robot fit keeps); "
+    reason="measured: the full 21-set benchmark names 86 % of the effects (target 90 %) and its median held-out "
+    "shrink is 69 % (target 70 %: measurement noise and the real robot's leg variation set a floor the "
+    "nominal-robot fit keeps); "
     "on these 12-condition sets single draws can miss either threshold",
     strict=False,
     raises=AssertionError,
