@@ -15,7 +15,6 @@ import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -23,7 +22,7 @@ from std_srvs.srv import SetBool
 
 from ..io.bag import BagError, read_messages
 from . import messages
-from .runtime import qos_profile, ros_main
+from .runtime import ending_on_shutdown, qos_profile, ros_main
 
 
 class PlayerNode(Node):
@@ -99,12 +98,8 @@ class PlayerNode(Node):
             time.sleep(0.05)
 
     def _play(self) -> None:
-        try:
+        with ending_on_shutdown(self.context):  # a signal between our check and a publish
             self._replay()
-        except RCLError:
-            if self.context.ok():
-                raise
-            # else a signal shut the context down between our check and a publish
 
     def _replay(self) -> None:
         self._wait_for_subscribers()

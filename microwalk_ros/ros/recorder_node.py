@@ -77,8 +77,6 @@ class RecorderNode(Node):
         )
 
     def _discover(self) -> None:
-        if not self.context.ok():
-            return  # shutting down: the graph is gone
         graph = dict(self.get_topic_names_and_types())
         for topic in self.topics:
             if topic in self.subs:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import gc
 import os
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from ..io.bag import Qos
 
@@ -52,11 +54,27 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+@contextmanager
+def ending_on_shutdown(context) -> Iterator[None]:
+    """Treat an rcl failure as the shutdown it is when ``context`` has been shut down.
+
+    SIGINT/SIGTERM shut the context down from rclpy's signal handling while a callback or
+    a node's own thread is inside an rcl call; that call then raises ``RCLError``. Raised
+    while the context is still alive, it is a real failure and propagates.
+    """
+    from rclpy._rclpy_pybind11 import RCLError  # rcl failures; exported nowhere public
+
+    try:
+        yield
+    except RCLError:
+        if context.ok():
+            raise
+
+
 def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
     """Init rclpy, build the node (config errors: one line, exit 2), spin until SIGINT/SIGTERM."""
     local_dds_defaults()
     import rclpy
-    from rclpy._rclpy_pybind11 import RCLError  # rcl failures; exported nowhere public
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import uninstall_signal_handlers
 
@@ -80,15 +98,10 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
         executor = make_executor()
         executor.add_node(node)
         try:
-            executor.spin()
+            with ending_on_shutdown(node.context):  # a signal inside a callback
+                executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
-        except RCLError:
-            # A SIGINT/SIGTERM shuts the context down while a callback already taken by
-            # the executor still runs; its rcl call then fails. That is the shutdown, not
-            # an error — anything else is.
-            if node.context.ok():
-                raise
         return int(getattr(node, "exit_code", 0))
     finally:
         if node is not None:
