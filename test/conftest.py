@@ -30,7 +30,7 @@ def proto_30mm():
     return load_robot("proto_30mm")
 
 
-def speed(cfg, cond: Condition, num: Numerics | None = None) -> float:
+def speed(cfg, cond: Condition, num: Numerics | None = None, effects=()) -> float:
     """Forward speed (mm/s) of one condition."""
-    summary, _ = simulate(cfg, cond, num or Numerics(duration_s=3.0))
+    summary, _ = simulate(cfg, cond, num or Numerics(duration_s=3.0), effects=effects)
     return summary.forward_velocity_mm_s

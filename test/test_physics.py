@@ -132,20 +132,31 @@ def test_ten_seconds_without_nan_or_penetration(name):
 
 
 @pytest.mark.parametrize(
-    "robot,cond,dt", [("proto_80mm", Condition(130, 30), None), ("proto_30mm", Condition(1400, 15), 5e-6)]
+    "robot,cond,dt,pulloff_mn",
+    [
+        ("proto_80mm", Condition(130, 30), None, 0.0),
+        ("proto_30mm", Condition(1400, 15), 5e-6, 0.0),
+        ("proto_80mm", Condition(110, 30), None, 5.0),
+    ],
+    ids=["80mm-nominal", "30mm", "80mm-adhesion"],
 )
-def test_speed_converges_in_the_time_step(robot, cond, dt):
+def test_speed_converges_in_the_time_step(robot, cond, dt, pulloff_mn):
     """Halving the time step (the config's, if none is given) changes the speed by less than 2 %.
 
     The 80 mm robot at its nominal 130 Hz is the hard case: four feet slide in contact
     almost all the cycle. The 30 mm robot's flight is chaotic, so a 10 s mean speed
     carries about 1 % of sampling noise; its config step (10 us) is checked against 1 us
-    by bench/convergence.py.
+    by bench/convergence.py. With foot adhesion a stance foot is held in tension; if the
+    rise it makes within a step (~ dt^2) counted as separation, the robot would walk as if
+    its feet did not stick at 20 us and slow to a third at 2 us.
     """
+    from microwalk_ros.studies.effects import resolve
+
     cfg = load_robot(robot)
     dt = dt or cfg.time_step_s
-    v1 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt))
-    v2 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt / 2))
+    effects = [(resolve("foot_adhesion"), {"pulloff_force_mn": pulloff_mn})] if pulloff_mn else []
+    v1 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt), effects)
+    v2 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt / 2), effects)
     assert v1 == pytest.approx(v2, rel=0.02)
 
 

@@ -380,8 +380,11 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         vy = foot_vy[j]
         vz = foot_vz[j]
         active[j] = h < 0.0 or (h < slop and vz < 0.0) or (j == touch_leg and vz < 0.0)
-        if pull_off > 0.0 and contact_state[j] == 1 and h < slop:
-            active[j] = True  # attached: separating takes the pull-off force
+        if pull_off > 0.0 and contact_state[j] == 1 and h < slop + _greater(vz, 0.0) * dt:
+            # attached: separating takes the pull-off force. The foot rose by about
+            # v_z dt / 2 during the step, before the impulse could hold it; that rise
+            # alone (it grows as dt^2) must not count as separation
+            active[j] = True
         lam[2 * j] = 0.0
         lam[2 * j + 1] = 0.0
         if not active[j]:
@@ -452,18 +455,20 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
                     lt = lk * tau[j]
                     for g in range(n_gen):
                         x[g] += row[g] * lt
-    # position projection (moves no velocity): remove penetration past the slop
+    # position projection (moves no velocity): remove penetration past the slop, and an
+    # attached foot's rise within the step where adhesion holds it
     for _ in range(4):
         worst = 0.0
         for a in range(n_active):
             j = active_list[a]
             h, _, _, _, _, _, _ = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
-            if h < -slop:
-                mu = (-slop - h) / delassus[2 * j, 2 * j]
+            held = pull_off > 0.0 and contact_state[j] == 1 and lam[2 * j] > -pull_off
+            if h < -slop or (held and h > slop):
+                mu = ((-slop if h < 0.0 else slop) - h) / delassus[2 * j, 2 * j]
                 row = contact_response[2 * j]
                 for g in range(n_gen):
                     x[g] += row[g] * mu
-                worst = _greater(worst, -slop - h)
+                worst = _greater(worst, abs(h) - slop)
         if worst < 0.01 * slop:
             break
     for a in range(n_active):
