@@ -171,6 +171,29 @@ def test_paper_measurements_are_diagnosed(tmp_path):
     assert rep["where"][0]["region"].startswith("frequency_hz >")
     assert rep["effects"][0]["name"] == "chassis_mode"  # the paper's own suspicion ranks first
     assert rep["verdict"]["effect"] in set(BUILTIN) | {"none", "unexplained"}
+    numerics = rep["numerics"]  # the fits ran at the coarse step: its correction is small here
+    assert numerics["fit_time_step_s"] == pytest.approx(2 * numerics["gap_time_step_s"])
+
+
+def test_fits_fall_back_to_the_converged_step_when_the_coarse_one_is_not_close_enough():
+    """The coarse fit step is used only where its correction is small against the spread."""
+    import numpy as np
+
+    from microwalk_ros.diagnosis.diagnose import Settings, _fit_step
+    from microwalk_ros.studies.conditions import batch_speeds
+
+    cfg = load_robot("proto_80mm")
+    conds = [Condition(110, 30), Condition(130, 30)]
+    num = Numerics(duration_s=1.5, transient_s=0.4)
+    nominal = batch_speeds(cfg, conds, num, [cfg.params])[:, 0]
+    wide, narrow = np.full(2, 1.0), np.full(2, 1e-6)
+    fit_num, correction, info = _fit_step(cfg, conds, num, nominal, wide, Settings())
+    assert fit_num.time_step_s == pytest.approx(2 * cfg.time_step_s) and "fallback" not in info
+    coarse = batch_speeds(cfg, conds, fit_num, [cfg.params])[:, 0]
+    assert np.allclose(coarse + correction, nominal, atol=1e-6)  # the correction restores the converged speeds
+    fit_num, correction, info = _fit_step(cfg, conds, num, nominal, narrow, Settings())
+    assert (fit_num.time_step_s or cfg.time_step_s) == cfg.time_step_s and "step correction" in info["fallback"]
+    assert not correction.any()
 
 
 @pytest.fixture(scope="module")
@@ -191,10 +214,10 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
 
 
 @pytest.mark.xfail(
-    reason="measured: the full 21-set benchmark names 86 % of the effects (target 90 %) and its median held-out "
-    "shrink is 69 % (target 70 %: measurement noise and the real robot's leg variation set a floor the "
-    "nominal-robot fit keeps); "
-    "on these 12-condition sets single draws can miss either threshold",
+    reason="measured: the full 21-set benchmark (seed 1) meets both, narrowly (90.5 % named, median held-out "
+    "shrink 70.5 %); on these 12-condition sets (seed 5) a 0.83 mN tether is not a significant gap "
+    "(p = 0.33), so 86 % are named and the median shrink is 61 %: 12 conditions over 100-145 Hz and "
+    "three voltages are too few to see a weak drag through 6 % noise and leg variation",
     strict=False,
     raises=AssertionError,
 )

@@ -20,13 +20,19 @@
 
 Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
 parameter whose interval spans most of its bounds is reported as not identifiable.
+
+The gap is measured at the robot's converged time step. The fits, nine tenths of the
+work, run at ``fit_step_factor`` times that step, each speed corrected by the nominal
+robot's difference between the two steps at the same condition (the discretisation error
+depends on the drive, hardly on the effect). Where that correction is not small against
+the measurement spread the fits fall back to the converged step.
 """
 
 from __future__ import annotations
 
 import itertools
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -54,6 +60,8 @@ class Settings:
     default_rel_std: float = 0.10  # measurement spread when the set gives none
     floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
     pair_margin: float = 0.15  # a pair is named only if it shrinks this much more than either alone
+    fit_step_factor: float = 2.0  # fits run at this multiple of the robot's time step (1: the same step)
+    max_step_correction: float = 0.5  # RMS step correction / spread above which fits use the converged step
 
 
 @dataclass
@@ -140,8 +148,9 @@ def _where_quantity(meas: np.ndarray, sim: np.ndarray, observed: list[dict]) -> 
 class _Problem:
     """Simulated speeds of the nominal robot with an effect, memoised per parameter vector."""
 
-    def __init__(self, cfg, mset, num, effect: Effect):
+    def __init__(self, cfg, mset, num, effect: Effect, step_correction: np.ndarray | float = 0.0):
         self.cfg, self.mset, self.num, self.effect = cfg, mset, num, effect
+        self.step_correction = step_correction
         self.names = list(effect.params)
         self.cache: dict[tuple, np.ndarray] = {}
 
@@ -150,7 +159,8 @@ class _Problem:
         if key not in self.cache:
             values = dict(zip(self.names, key, strict=True))
             conds = [r.condition for r in self.mset.rows]
-            self.cache[key] = batch_speeds(self.cfg, conds, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
+            raw = batch_speeds(self.cfg, conds, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
+            self.cache[key] = raw + self.step_correction
         v = self.cache[key]
         return v if mask is None else v[mask]
 
@@ -224,12 +234,13 @@ class _Data:
 
     cfg: object  # the robot config
     mset: MeasurementSet
-    num: Numerics
+    num: Numerics  # the fits' numerics (time step: see ``fit_step``)
     meas: np.ndarray  # measured speeds (mm/s)
     cov: np.ndarray  # residual covariance (mm/s)^2
     nominal: np.ndarray  # the nominal robot's speeds
     folds: list  # (label, held-out mask)
     settings: Settings
+    step_correction: np.ndarray  # converged-step speed minus fit-step speed, nominal robot (mm/s)
 
 
 def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
@@ -239,7 +250,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
     speeds of the fit on all conditions.
     """
     meas, cov, nominal, folds = data.meas, data.cov, data.nominal, data.folds
-    problem = _Problem(data.cfg, data.mset, data.num, effect)
+    problem = _Problem(data.cfg, data.mset, data.num, effect, data.step_correction)
     d = len(effect.params)
     budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
@@ -269,6 +280,28 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
         fold_shrinks=[float(f) for f in fold_shrinks],
     )
     return result, bests, problem.speeds(best)
+
+
+def _fit_step(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray, settings: Settings):
+    """The fits' numerics and per-condition step correction, or the converged step's if too coarse."""
+    base_dt = num.time_step_s or cfg.time_step_s
+    info = {"gap_time_step_s": base_dt, "fit_time_step_s": base_dt, "step_correction_rms_mm_s": 0.0}
+    if settings.fit_step_factor <= 1.0:
+        return num, np.zeros(len(conds)), info
+    coarse = replace(num, time_step_s=base_dt * settings.fit_step_factor)
+    try:
+        correction = nominal - batch_speeds(cfg, conds, coarse, [cfg.params])[:, 0]
+    except ValueError as exc:  # the coarse step cannot resolve a drive
+        info["fallback"] = str(exc)
+        return num, np.zeros(len(conds)), info
+    rms = float(np.sqrt(np.mean(correction**2)))
+    relative = float(np.sqrt(np.mean((correction / sigma) ** 2)))
+    info["step_correction_rms_mm_s"] = rms
+    if relative > settings.max_step_correction:
+        info["fallback"] = f"step correction {relative:.2f} of the spread > {settings.max_step_correction:g}"
+        return num, np.zeros(len(conds)), info
+    info["fit_time_step_s"] = coarse.time_step_s
+    return coarse, correction, info
 
 
 def _fit_pair(ra: EffectResult, rb: EffectResult, objects: dict, fold_bests: dict, data: _Data):
@@ -317,7 +350,8 @@ def diagnose(
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     significant = p_value < settings.alpha
     folds = _folds(mset)
-    data = _Data(cfg, mset, num, meas, cov, nominal, folds, settings)
+    fit_num, step_correction, fit_step = _fit_step(cfg, conds, num, nominal, sigma, settings)
+    data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, step_correction)
     objects: dict[str, Effect] = {e.name: e for e in effects}
     results: list[EffectResult] = []
     fold_bests: dict[str, list] = {}
@@ -384,6 +418,7 @@ def diagnose(
         "set": str(mset.path),
         "robot": mset.robot,
         "settings": asdict(settings),
+        "numerics": fit_step,
         "gap": {
             "significant": significant,
             "chi2": chi2,

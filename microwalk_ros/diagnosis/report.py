@@ -63,12 +63,24 @@ def spectra_plot(entries: list[dict], spectra: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _numerics_line(n: dict | None) -> str:
+    if not n:
+        return ""
+    line = (
+        f"Gap at time step {1e6 * n['gap_time_step_s']:g} us, fits at {1e6 * n['fit_time_step_s']:g} us "
+        f"(step correction RMS {n['step_correction_rms_mm_s']:.3f} mm/s)"
+    )
+    return line + (f"; {n['fallback']}." if n.get("fallback") else ".")
+
+
 def markdown(report: dict) -> str:
     g, v = report["gap"], report["verdict"]
     lines = [
         f"# Sim-to-real diagnosis of `{report['set']}`",
         "",
         f"Robot `{report['robot']}`, {len(g['per_condition'])} conditions, {report['seconds']:.0f} s.",
+        "",
+        _numerics_line(report.get("numerics")),
         "",
         f"**Verdict: {v['effect']}** — {v['reason']}.",
         "",
