@@ -214,10 +214,11 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
 
 
 @pytest.mark.xfail(
-    reason="measured: the full 21-set benchmark (seed 1) meets both, narrowly (90.5 % named, median held-out "
-    "shrink 70.5 %); on these 12-condition sets (seed 5) a 0.83 mN tether is not a significant gap "
-    "(p = 0.33), so 86 % are named and the median shrink is 61 %: 12 conditions over 100-145 Hz and "
-    "three voltages are too few to see a weak drag through 6 % noise and leg variation",
+    reason="measured: the full 21-set benchmark meets both on seed 1, narrowly (90.5 % named, median held-out "
+    "shrink 70.5 %), not on seed 2 (86 %, 63 %: foot adhesion on leg draws whose mean gain is off the "
+    "nominal, which the nominal-robot fit cannot follow); on these 12-condition sets (seed 5) a 0.83 mN "
+    "tether is not a significant gap (p = 0.33), so 86 % are named and the median shrink is 61 %: "
+    "12 conditions over 100-145 Hz and three voltages are too few to see a weak drag through 6 % noise",
     strict=False,
     raises=AssertionError,
 )

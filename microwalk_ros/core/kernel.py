@@ -21,7 +21,9 @@ One step of length ``dt`` does, in order:
    a position projection that moves no velocity removes penetration beyond the slop.
    With a pull-off force ``F_a`` (foot adhesion, 0 in the paper's model) an attached foot
    also resists separation, by a tensile impulse of at most ``F_a dt``, and friction is
-   bounded by ``c_f (N + F_a)`` (adhesion-controlled friction, DMT).
+   bounded by ``c_f (N + F_a)`` (adhesion-controlled friction, DMT). While it holds, the
+   foot's rise within the step is projected back (its height, not its velocity), so
+   that the grip does not depend on the time step.
 
 Coordinates: body DOFs first (a subset of forward, vertical, pitch, roll, yaw; small
 angles, so the mass matrix is constant), then the modes of leg j, axis a (0 = forward y,
