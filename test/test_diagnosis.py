@@ -14,7 +14,7 @@ from microwalk_ros.cli.main import main
 from microwalk_ros.diagnosis import benchmark, measurements
 from microwalk_ros.diagnosis.measurements import MeasurementError
 from microwalk_ros.io.config import load_robot
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+from microwalk_ros.studies.conditions import Condition, Numerics, experiment, simulate
 from microwalk_ros.studies.effects import BUILTIN, parse_effect
 
 PLUGINS = str(Path(__file__).resolve().parent / "plugins")
@@ -214,11 +214,9 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
 
 
 @pytest.mark.xfail(
-    reason="measured: the full 21-set benchmark meets both on seed 1, narrowly (90.5 % named, median held-out "
-    "shrink 70.5 %), not on seed 2 (86 %, 63 %: foot adhesion on leg draws whose mean gain is off the "
-    "nominal, which the nominal-robot fit cannot follow); on these 12-condition sets (seed 5) a 0.83 mN "
-    "tether is not a significant gap (p = 0.33), so 86 % are named and the median shrink is 61 %: "
-    "12 conditions over 100-145 Hz and three voltages are too few to see a weak drag through 6 % noise",
+    reason="measured: the full 21-set benchmark names 100 % on seeds 1 and 2, median held-out shrink 78 % "
+    "and 68 %; on the 12-condition sets here (seed 5) a weak tether can stay below significance (0.83 mN, "
+    "p = 0.33 before the gain nuisance): 12 conditions over 100-145 Hz and three voltages are few",
     strict=False,
     raises=AssertionError,
 )
@@ -226,6 +224,27 @@ def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmar
     _, res = mini_benchmark
     assert res["named_correctly"] >= 0.9, res["per_set"]
     assert res["median_heldout_shrink"] >= 0.7
+
+
+def test_robot_gain_nuisance_scales_every_leg_and_is_found_again_from_its_spec():
+    """The gain nuisance diagnosis fits beside an effect: it scales each leg's actuator gain,
+    checks its bound, changes the gait (not monotonically: 110 Hz / 30 V slows at +10 %), and
+    model.yaml's spec resolves to it."""
+    import numpy as np
+
+    from microwalk_ros.studies.effects import RobotGain, resolve
+
+    cfg, num, cond = load_robot("proto_80mm"), Numerics(duration_s=1.5, transient_s=0.4), Condition(110, 30)
+    gain = resolve(RobotGain(0.12).spec)
+    assert isinstance(gain, RobotGain) and gain.spec == "microwalk_ros.studies.effects:RobotGain"
+    exp = gain.apply(experiment(cfg, cond, num), {"scale": 1.1})
+    assert np.allclose(exp.robot.actuator_gain_m_s2_per_v, 1.1 * cfg.params.actuator_gain_m_s2_per_v)
+    with pytest.raises(ValueError, match="scale"):
+        RobotGain(0.12).check({"scale": 1.2})
+    with pytest.raises(ValueError, match="bound"):
+        RobotGain(1.0)
+    scaled = simulate(cfg, cond, num, effects=[(gain, {"scale": 1.1})])[0].forward_velocity_mm_s
+    assert scaled != pytest.approx(simulate(cfg, cond, num)[0].forward_velocity_mm_s, rel=0.02)
 
 
 def test_combination_splits_its_parameters_and_applies_both():

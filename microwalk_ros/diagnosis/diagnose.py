@@ -12,6 +12,12 @@
    on part of the conditions and judged on conditions held out *by whole regions* (the
    upper and lower thirds of each swept variable in turn), so the test is extrapolation.
    Candidates are ranked by held-out gap shrink minus a penalty per parameter.
+   The real robot is one leg draw whose mean gain is off the nominal; an effect with a
+   stall boundary (adhesion) moves with it. The best-fitting effect (chi-square on all
+   conditions) is refitted with the robot's overall gain as a nuisance
+   (:class:`~microwalk_ros.studies.effects.RobotGain`), and the gain alone is judged as a
+   null: no effect is named where the gain alone does better by ``null_margin`` (a tether
+   and a weaker robot look alike, so the null cannot be required to lose).
 4. **Pairs.** When the best effect alone still leaves a significant gap (chi-square on
    all conditions), the best two are fitted together (warm-started from their single fits); the pair enters the ranking
    only if it shrinks the held-out gap clearly more (``pair_margin``) than either alone.
@@ -40,7 +46,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from ..io.config import load_robot
 from ..studies.conditions import Numerics, batch_speeds, variants
-from ..studies.effects import BUILTIN, Combination, Effect
+from ..studies.effects import BUILTIN, Combination, Effect, RobotGain
 from . import traces
 from .measurements import MeasurementSet
 
@@ -62,6 +68,9 @@ class Settings:
     pair_margin: float = 0.15  # a pair is named only if it shrinks this much more than either alone
     fit_step_factor: float = 2.0  # fits run at this multiple of the robot's time step (1: the same step)
     max_step_correction: float = 0.5  # RMS step correction / spread above which fits use the converged step
+    calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
+    gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
+    null_margin: float = 0.1  # no verdict if the gain alone shrinks the held-out gap this much more than the best
 
 
 @dataclass
@@ -77,6 +86,8 @@ class EffectResult:
     score: float
     n_params: int
     fold_shrinks: list = field(default_factory=list)
+    fit_chi2: float = 0.0  # of the fit on all conditions
+    nuisance: dict = field(default_factory=dict)  # {"robot_gain_scale": s} when fitted beside it
 
 
 def _folds(mset: MeasurementSet) -> list[tuple[str, np.ndarray]]:
@@ -243,7 +254,7 @@ class _Data:
     step_correction: np.ndarray  # converged-step speed minus fit-step speed, nominal robot (mm/s)
 
 
-def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
+def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: int | None = None):
     """Fit ``effect`` outside each held-out region, judge it inside; then fit it on everything.
 
     Returns the result, the best parameters of each fold (warm starts for pairs) and the
@@ -252,7 +263,8 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
     meas, cov, nominal, folds = data.meas, data.cov, data.nominal, data.folds
     problem = _Problem(data.cfg, data.mset, data.num, effect, data.step_correction)
     d = len(effect.params)
-    budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
+    if budget is None:
+        budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
     for i, (_, held) in enumerate(folds):
         best, _, _ = _fit(problem, meas, cov, ~held, budget, None if fold_starts is None else fold_starts[i])
@@ -264,7 +276,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
     n_held = sum(int(m.sum()) for _, m in folds) or 1
     rb, ra = np.sqrt(before_sq / n_held), np.sqrt(after_sq / n_held)
     shrink = float(1 - ra / rb) if rb > 0 else 0.0
-    best, _, evaluated = _fit(problem, meas, cov, np.ones(len(meas), bool), budget, full_starts)
+    best, best_cost, evaluated = _fit(problem, meas, cov, np.ones(len(meas), bool), budget, full_starts)
     intervals, ident = _intervals(effect, best, evaluated, 3.84)
     result = EffectResult(
         name=effect.name,
@@ -278,8 +290,48 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None):
         score=shrink - data.settings.param_penalty * d,
         n_params=d,
         fold_shrinks=[float(f) for f in fold_shrinks],
+        fit_chi2=float(best_cost),
     )
     return result, bests, problem.speeds(best)
+
+
+def _calibrated(single: EffectResult, effect: Effect, gain: RobotGain, fold_bests: list, data: _Data):
+    """Refit ``effect`` with the robot's overall gain beside it, warm-started from its single fit."""
+    lo, hi = gain.bounds()[0]
+    levels = (0.5 * (1.0 + lo), 1.0, 0.5 * (1.0 + hi))
+    full = tuple(single.params.values())
+    # a grid shared by every fold (evaluated once: the speeds are memoised) plus each fold's
+    # own single-fit optimum at each gain level; a local search from the single fit alone
+    # misses the joint optimum when the effect's stall boundary moves with the gain
+    b = np.array(effect.bounds())
+    if len(b) == 1:
+        grid = [(x,) for x in np.linspace(b[0, 0], b[0, 1], 7)]
+    else:
+        grid = [tuple(fb) for fb in fold_bests] + [full]
+    shared = [tuple(x) + (g,) for x in grid for g in levels]
+    starts = [shared + [tuple(fb) + (g,) for g in levels] for fb in fold_bests]
+    full_starts = shared + [full + (g,) for g in levels]
+    budget = len(full_starts) + 4
+    result, _, speeds = _evaluate(Combination([effect, gain]), data, starts, full_starts, budget)
+    prefix = f"{effect.name}."
+    own = {k[len(prefix) :]: v for k, v in result.params.items() if k.startswith(prefix)}
+    key = f"{gain.name}.scale"
+    cal = EffectResult(
+        name=single.name,
+        spec=single.spec,
+        params=own,
+        intervals={k[len(prefix) :]: v for k, v in result.intervals.items() if k.startswith(prefix)},
+        identifiable={k[len(prefix) :]: v for k, v in result.identifiable.items() if k.startswith(prefix)},
+        heldout_rmse_before_mm_s=result.heldout_rmse_before_mm_s,
+        heldout_rmse_after_mm_s=result.heldout_rmse_after_mm_s,
+        heldout_shrink=result.heldout_shrink,
+        score=result.heldout_shrink - data.settings.param_penalty * single.n_params,
+        n_params=single.n_params,
+        fold_shrinks=result.fold_shrinks,
+        fit_chi2=result.fit_chi2,
+        nuisance={"robot_gain_scale": result.params[key], "robot_gain_scale_interval": result.intervals[key]},
+    )
+    return cal, speeds
 
 
 def _fit_step(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray, settings: Settings):
@@ -362,6 +414,25 @@ def diagnose(
         result, fold_bests[effect.name], fitted[effect.name] = _evaluate(effect, data)
         results.append(result)
     results.sort(key=lambda r: -r.score)
+    # the real robot is one leg draw: refit the best-fitting effect with its overall gain as a
+    # nuisance, and measure what the gain alone explains (a verdict must beat that)
+    gain_null = None
+    bound = settings.gain_sigmas * cfg.variation.gain_rel_std / np.sqrt(cfg.params.n_legs)
+    if significant and 0.0 < bound < 1.0 and settings.calibrate_top > 0:
+        gain = RobotGain(min(bound, 0.5))
+        if progress:
+            progress("robot gain alone (nuisance null)")
+        gain_null, _, _ = _evaluate(gain, data)
+        candidates = sorted((r for r in results if r.n_params), key=lambda r: r.fit_chi2)[: settings.calibrate_top]
+        for single in candidates:
+            if progress:
+                progress(f"{single.name} with the robot gain")
+            cal, speeds = _calibrated(single, objects[single.name], gain, fold_bests[single.name], data)
+            if cal.heldout_shrink > single.heldout_shrink:
+                results[results.index(single)] = cal
+                fitted[single.name] = speeds
+                objects[f"{single.name}+{gain.name}"] = gain
+        results.sort(key=lambda r: -r.score)
     tried: list[dict] = []  # pairs fitted, ranked or not
     # a pair only where the best effect alone leaves a significant gap on all conditions
     if (
@@ -387,10 +458,16 @@ def diagnose(
             "heldout_shrink": 0.0,
             "reason": f"no significant gap (chi2 {chi2:.1f} on {len(conds)} conditions, p = {p_value:.3g})",
         }
-    elif results and results[0].heldout_shrink >= settings.min_shrink:
+    elif (
+        results
+        and results[0].heldout_shrink >= settings.min_shrink
+        and (gain_null is None or gain_null.heldout_shrink < results[0].heldout_shrink + settings.null_margin)
+    ):
         best = results[0]
         chosen = objects[best.name]
         parts = chosen.parts(best.params) if isinstance(chosen, Combination) else [(chosen, best.params)]
+        if best.nuisance:
+            parts.append((objects[f"{best.name}+robot_gain"], {"scale": best.nuisance["robot_gain_scale"]}))
         verdict = {
             "effect": best.name,
             "spec": best.spec,
@@ -401,12 +478,13 @@ def diagnose(
         }
     else:
         top = results[0].heldout_shrink if results else 0.0
-        verdict = {
-            "effect": "unexplained",
-            "heldout_shrink": top,
-            "reason": f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % "
-            f"(best {100 * top:.0f} %)",
-        }
+        reason = f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % (best {100 * top:.0f} %)"
+        if top >= settings.min_shrink and gain_null is not None:
+            reason = (
+                f"the robot's gain alone ({100 * gain_null.heldout_shrink:.0f} %) explains more than the best "
+                f"candidate ({100 * top:.0f} %) by {100 * settings.null_margin:.0f} points or more"
+            )
+        verdict = {"effect": "unexplained", "heldout_shrink": top, "reason": reason}
     corrected = fitted[verdict["effect"]] if parts else None
     if progress and (measured_traces or any(r.foot_z_amplitude_um or r.body_z_peak_hz for r in mset.rows)):
         progress("traces and observables")
@@ -448,6 +526,7 @@ def diagnose(
         "where_quantity": by_quantity,
         "heldout_regions": [label for label, _ in folds],
         "effects": [asdict(r) for r in results],
+        "robot_gain_null": None if gain_null is None else asdict(gain_null),
         "pairs_tried": tried,
         "verdict": verdict,
         "traces": trace_report,

@@ -116,10 +116,19 @@ def markdown(report: dict) -> str:
             f"{'' if e['identifiable'][k] else ' (not identifiable)'}"
             for k, val in e["params"].items()
         )
+        if e.get("nuisance"):
+            params += f"; with robot gain x{e['nuisance']['robot_gain_scale']:.3f}"
         lines.append(
             f"| {e['name']} | {e['heldout_rmse_before_mm_s']:.3f} -> {e['heldout_rmse_after_mm_s']:.3f} | "
             f"{100 * e['heldout_shrink']:.0f} % | {params} |"
         )
+    null = report.get("robot_gain_null")
+    if null:
+        lines += [
+            "",
+            f"The robot's overall gain alone (a leg draw, not an effect): held-out shrink "
+            f"{100 * null['heldout_shrink']:.0f} % at x{null['params']['scale']:.3f}.",
+        ]
     if report.get("traces"):
         lines += [
             "",

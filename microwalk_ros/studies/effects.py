@@ -184,6 +184,27 @@ class Combination(Effect):
         return apply_all(exp, self.parts(values))
 
 
+class RobotGain(Effect):
+    """Not an unmodelled effect: the real robot's overall actuator gain over the nominal one.
+
+    The real robot is one leg draw, and its mean gain is off the nominal by about
+    ``gain_rel_std / sqrt(n_legs)``. Effects with a stall boundary (adhesion) move with it,
+    so diagnosis fits it beside the leading effect as a nuisance (``bound`` from the
+    config's variation) and reports it with the corrected model; never a verdict.
+    """
+
+    name = "robot_gain"
+
+    def __init__(self, bound: float = 0.5) -> None:
+        if not 0.0 < bound < 1.0:
+            raise ValueError(f"robot_gain bound must be in (0, 1), got {bound}")
+        self.params = {"scale": (1.0 - bound, 1.0 + bound, 1.0, "1", "overall actuator gain over the nominal")}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        scale = np.full(exp.robot.n_legs, values["scale"])
+        return replace(exp, robot=exp.robot.with_legs(gain_scale=scale))
+
+
 BUILTIN: dict[str, type[Effect]] = {
     cls.name: cls for cls in (ChassisMode, PiezoNonlinearity, FootAdhesion, GroundCompliance, UnevenLoading, TetherDrag)
 }
