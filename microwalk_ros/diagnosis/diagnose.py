@@ -312,16 +312,17 @@ def _calibrated(single: EffectResult, effect: Effect, gain: RobotGain, fold_best
     starts = [shared + [tuple(fb) + (g,) for g in levels] for fb in fold_bests]
     full_starts = shared + [full + (g,) for g in levels]
     budget = len(full_starts) + 4
-    result, _, speeds = _evaluate(Combination([effect, gain]), data, starts, full_starts, budget)
-    prefix = f"{effect.name}."
-    own = {k[len(prefix) :]: v for k, v in result.params.items() if k.startswith(prefix)}
-    key = f"{gain.name}.scale"
+    pair = Combination([effect, gain])
+    result, _, speeds = _evaluate(pair, data, starts, full_starts, budget)
+    (_, own), (_, scale) = pair.parts(result.params)
+    (_, own_intervals), (_, scale_interval) = pair.parts(result.intervals)
+    (_, own_identifiable), _ = pair.parts(result.identifiable)
     cal = EffectResult(
         name=single.name,
         spec=single.spec,
         params=own,
-        intervals={k[len(prefix) :]: v for k, v in result.intervals.items() if k.startswith(prefix)},
-        identifiable={k[len(prefix) :]: v for k, v in result.identifiable.items() if k.startswith(prefix)},
+        intervals=own_intervals,
+        identifiable=own_identifiable,
         heldout_rmse_before_mm_s=result.heldout_rmse_before_mm_s,
         heldout_rmse_after_mm_s=result.heldout_rmse_after_mm_s,
         heldout_shrink=result.heldout_shrink,
@@ -329,7 +330,7 @@ def _calibrated(single: EffectResult, effect: Effect, gain: RobotGain, fold_best
         n_params=single.n_params,
         fold_shrinks=result.fold_shrinks,
         fit_chi2=result.fit_chi2,
-        nuisance={"robot_gain_scale": result.params[key], "robot_gain_scale_interval": result.intervals[key]},
+        nuisance={"robot_gain_scale": scale["scale"], "robot_gain_scale_interval": scale_interval["scale"]},
     )
     return cal, speeds
 
@@ -416,7 +417,7 @@ def diagnose(
     results.sort(key=lambda r: -r.score)
     # the real robot is one leg draw: refit the best-fitting effect with its overall gain as a
     # nuisance, and measure what the gain alone explains (a verdict must beat that)
-    gain_null = None
+    gain_null = gain = None
     bound = settings.gain_sigmas * cfg.variation.gain_rel_std / np.sqrt(cfg.params.n_legs)
     if significant and 0.0 < bound < 1.0 and settings.calibrate_top > 0:
         gain = RobotGain(min(bound, 0.5))
@@ -431,7 +432,6 @@ def diagnose(
             if cal.heldout_shrink > single.heldout_shrink:
                 results[results.index(single)] = cal
                 fitted[single.name] = speeds
-                objects[f"{single.name}+{gain.name}"] = gain
         results.sort(key=lambda r: -r.score)
     tried: list[dict] = []  # pairs fitted, ranked or not
     # a pair only where the best effect alone leaves a significant gap on all conditions
@@ -466,8 +466,8 @@ def diagnose(
         best = results[0]
         chosen = objects[best.name]
         parts = chosen.parts(best.params) if isinstance(chosen, Combination) else [(chosen, best.params)]
-        if best.nuisance:
-            parts.append((objects[f"{best.name}+robot_gain"], {"scale": best.nuisance["robot_gain_scale"]}))
+        if best.nuisance:  # fitted beside the gain nuisance: the corrected model carries it too
+            parts.append((gain, {"scale": best.nuisance["robot_gain_scale"]}))
         verdict = {
             "effect": best.name,
             "spec": best.spec,
