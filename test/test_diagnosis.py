@@ -265,6 +265,107 @@ def test_combination_splits_its_parameters_and_applies_both():
         Combination([resolve("tether_drag"), resolve("tether_drag")])
 
 
+def test_fits_search_a_stiffness_ratio_on_a_log_scale_and_find_it():
+    """A ratio spanning decades is searched evenly in its logarithm: on [0.3, 50], a ground of
+    2 leg stiffnesses (which softens the legs by a third) is found within 10 % with the default
+    budget of a single fit; searched linearly, the first grid step alone is 12.4."""
+    import math
+
+    import numpy as np
+
+    from microwalk_ros.diagnosis.diagnose import _fit
+    from microwalk_ros.studies.effects import Combination, Effect, GroundCompliance, resolve
+
+    effect = GroundCompliance()
+    assert effect.from_unit([0.5])[0] == pytest.approx(math.sqrt(0.3 * 50.0))
+    assert effect.to_unit(effect.from_unit([0.3]))[0] == pytest.approx(0.3)
+    pair = Combination([effect, resolve("tether_drag")])
+    assert pair.from_unit([0.5, 0.5]) == pytest.approx((math.sqrt(15.0), 1.0))
+
+    class Softened:  # the speeds a ground stiffness ratio gives: the legs' stiffness scale r / (1 + r)
+        def __init__(self):
+            self.effect = effect
+
+        def speeds(self, theta, mask=None):
+            v = np.full(6, 3.0 * theta[0] / (1.0 + theta[0]))
+            return v if mask is None else v[mask]
+
+        def dense(self):  # changes the legs, not the amplitude: no amplitude table
+            return None
+
+    meas = Softened().speeds((2.0,))
+    best, _, evaluated = _fit(Softened(), meas, np.eye(6) * 0.01, np.ones(6, bool), budget=12)
+    assert best[0] == pytest.approx(2.0, rel=0.1)
+    assert len(evaluated) <= 12
+
+    class Bad(Effect):
+        name = "bad"
+        params = {"ratio": (0.0, 10.0, 1.0, "1", "")}
+        log_scale = frozenset({"ratio"})
+
+    with pytest.raises(ValueError, match="ratio is fitted on a log scale and needs a lower bound > 0"):
+        Bad().to_unit([1.0])
+
+
+def test_amplitude_only_effects_are_searched_on_a_table_of_speeds_over_amplitude():
+    """Chassis mode and piezo nonlinearity only rescale the drive amplitude, so diagnosis finds
+    their starts on a table of the nominal robot's speeds over amplitude: exact at its levels,
+    interpolated between them; an effect that changes anything else has no such scale."""
+    import numpy as np
+
+    from microwalk_ros.diagnosis.diagnose import AMPLITUDE_RATIO, _AmplitudeTable
+    from microwalk_ros.studies.conditions import batch_speeds
+    from microwalk_ros.studies.effects import Combination, resolve
+
+    cfg, cond = load_robot("proto_80mm"), Condition(120, 40)
+    chassis, piezo = resolve("chassis_mode"), resolve("piezo_nonlinearity")
+    cv = chassis.check({"frequency_hz": 150.0, "gain": 2.0, "damping_ratio": 0.1})
+    pv = piezo.check({"alpha_per_v": -0.02})
+    num = Numerics(duration_s=0.6, transient_s=0.2)
+    applied = experiment(cfg, cond, num, effects=[(chassis, cv)]).condition.amplitude_v
+    assert applied == pytest.approx(40.0 * chassis.amplitude_scale(cond, cv))
+    pair = Combination([chassis, piezo])
+    both = {f"chassis_mode.{k}": v for k, v in cv.items()} | {"piezo_nonlinearity.alpha_per_v": -0.02}
+    assert 40.0 * pair.amplitude_scale(cond, both) == pytest.approx(
+        experiment(cfg, cond, num, effects=[(chassis, cv), (piezo, pv)]).condition.amplitude_v
+    )
+    with_tether = Combination([chassis, resolve("tether_drag")])
+    assert with_tether.amplitude_scale(cond, with_tether.defaults()) is None
+    assert resolve("foot_adhesion").amplitude_scale(cond, {"pulloff_force_mn": 1.0}) is None
+
+    conds = [Condition(110, 30), Condition(130, 20)]
+    table = _AmplitudeTable(cfg, conds, num, 0.0)
+    level = AMPLITUDE_RATIO**2
+    at_level = table.speeds(np.full((1, 2), level))[0]
+    simulated = batch_speeds(cfg, [Condition(110, 30 * level), Condition(130, 20 * level)], num, [cfg.params])[:, 0]
+    assert at_level == pytest.approx(simulated, rel=1e-9)
+    lo, hi = table.speeds(np.array([[AMPLITUDE_RATIO] * 2, [AMPLITUDE_RATIO**3] * 2]))
+    between = table.speeds(np.full((1, 2), AMPLITUDE_RATIO**2.5))[0]
+    assert np.all((between - at_level) * (between - hi) <= 1e-12)
+    assert set(table.levels) <= {0, 1, 2, 3, 4}  # simulated only where a query needs them
+
+
+def test_intervals_reach_to_the_nearest_rejected_values():
+    """An optimum whose neighbours were never tried is not reported as pinned down: the interval
+    reaches out to the nearest evaluated value the likelihood ratio rejects, or to the bound."""
+    from microwalk_ros.diagnosis.diagnose import _intervals
+    from microwalk_ros.studies.effects import resolve
+
+    tether = resolve("tether_drag")  # 0 to 2 mN, linear
+    lone_optimum = [((1.0,), 0.0), ((0.5,), 50.0), ((1.5,), 60.0)]
+    intervals, ident = _intervals(tether, (1.0,), lone_optimum, 3.84)
+    assert intervals["force_mn"] == pytest.approx([0.5, 1.5]) and ident["force_mn"]
+    flat = [((1.0,), 0.0), ((0.5,), 1.0), ((1.5,), 2.0)]
+    intervals, ident = _intervals(tether, (1.0,), flat, 3.84)
+    assert intervals["force_mn"] == pytest.approx([0.0, 2.0]) and not ident["force_mn"]
+    chassis = resolve("chassis_mode")  # a point rejected for another parameter brackets nothing
+    b = chassis.bounds()
+    mid = tuple(0.5 * (lo + hi) for lo, hi in b)
+    other = (b[0][0], b[1][1], mid[2])
+    intervals, _ = _intervals(chassis, mid, [(mid, 0.0), (other, 40.0)], 3.84)
+    assert intervals["frequency_hz"] == pytest.approx(list(b[0]))
+
+
 def test_a_hidden_pair_is_named_and_its_model_predicts(tmp_path):
     """Gain nonlinearity and a tether together: the pair beats either alone on held-out regions,
     the verdict names it, and model.yaml carries both effects for predict."""

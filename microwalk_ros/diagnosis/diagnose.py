@@ -51,6 +51,9 @@ from . import traces
 from .measurements import MeasurementSet
 
 REPORT_FORMAT = "microwalk-diagnosis/1"
+AMPLITUDE_RATIO = 1.15  # the amplitude table's level spacing (speeds between levels interpolated)
+DENSE_POINTS = {1: 41, 2: 21, 3: 12}  # points per axis of the interpolated grid, by dimension
+SURROGATE_STARTS = 2  # distinct best grid points simulated as starts
 NUMERIC_VARIABLES = ("frequency_hz", "amplitude_v", "payload_ratio")
 
 
@@ -156,14 +159,46 @@ def _where_quantity(meas: np.ndarray, sim: np.ndarray, observed: list[dict]) -> 
     ]
 
 
+class _AmplitudeTable:
+    """Speeds of the nominal robot at every condition with its drive amplitude scaled by
+    ``AMPLITUDE_RATIO ** k``: one simulation of all conditions per level ``k``, made when a
+    query first needs it and shared by every effect that only rescales the amplitude."""
+
+    def __init__(self, cfg, conds, num, step_correction: np.ndarray | float):
+        self.cfg, self.conds, self.num, self.step_correction = cfg, conds, num, step_correction
+        self.levels: dict[int, np.ndarray] = {}
+
+    def speeds(self, scale: np.ndarray) -> np.ndarray:
+        """Speeds for amplitude factors ``scale`` (queries x conditions), linear in log amplitude."""
+        x = np.log(scale) / np.log(AMPLITUDE_RATIO)
+        k0 = np.floor(x).astype(int)
+        missing = sorted(set(np.unique(k0).tolist()) | set((np.unique(k0) + 1).tolist()) - set(self.levels))
+        if missing:
+            scaled = [replace(c, amplitude_v=c.amplitude_v * AMPLITUDE_RATIO**k) for k in missing for c in self.conds]
+            raw = batch_speeds(self.cfg, scaled, self.num, [self.cfg.params])[:, 0].reshape(len(missing), -1)
+            for k, row in zip(missing, raw, strict=True):
+                self.levels[k] = row + self.step_correction
+        first = min(self.levels)
+        table = np.array(
+            [self.levels.get(k, np.full(len(self.conds), np.nan)) for k in range(first, max(self.levels) + 1)]
+        )
+        cols = np.arange(len(self.conds))[None, :]
+        w = x - k0
+        return (1 - w) * table[k0 - first, cols] + w * table[k0 + 1 - first, cols]
+
+
 class _Problem:
     """Simulated speeds of the nominal robot with an effect, memoised per parameter vector."""
 
-    def __init__(self, cfg, mset, num, effect: Effect, step_correction: np.ndarray | float = 0.0):
+    def __init__(self, cfg, mset, num, effect: Effect, step_correction=0.0, table: _AmplitudeTable | None = None):
         self.cfg, self.mset, self.num, self.effect = cfg, mset, num, effect
         self.step_correction = step_correction
         self.names = list(effect.params)
         self.cache: dict[tuple, np.ndarray] = {}
+        conds = [r.condition for r in mset.rows]
+        amplitude_only = conds and effect.amplitude_scale(conds[0], effect.defaults()) is not None
+        self.table = table if amplitude_only else None
+        self._dense: tuple[np.ndarray, np.ndarray] | None = None
 
     def speeds(self, theta: tuple, mask: np.ndarray | None = None) -> np.ndarray:
         key = tuple(round(float(t), 9) for t in theta)
@@ -175,6 +210,30 @@ class _Problem:
         v = self.cache[key]
         return v if mask is None else v[mask]
 
+    def dense(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A dense sample of the unit cube and its interpolated speeds (amplitude-only effects)."""
+        if self.table is None:
+            return None
+        if self._dense is None:
+            d = len(self.names)
+            if d <= 3:
+                axis = np.linspace(0.0, 1.0, DENSE_POINTS[d])
+                units = np.array(list(itertools.product(axis, repeat=d)))
+            else:
+                units = np.random.default_rng(2).random((2000, d))
+            conds = [r.condition for r in self.mset.rows]
+            scale = np.array(
+                [
+                    [
+                        self.effect.amplitude_scale(c, dict(zip(self.names, self.effect.from_unit(u), strict=True)))
+                        for c in conds
+                    ]
+                    for u in units
+                ]
+            )
+            self._dense = units, self.table.speeds(scale)
+        return self._dense
+
 
 def _chi2(resid: np.ndarray, cov: np.ndarray) -> float:
     """``r^T C^-1 r``: the squared gap weighed by the residual covariance."""
@@ -182,60 +241,105 @@ def _chi2(resid: np.ndarray, cov: np.ndarray) -> float:
 
 
 def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray, budget: int, starts=None):
-    """Bounded search: a coarse grid (or Latin sample, or the given starts), then coordinate refinement."""
+    """Bounded search: a coarse grid (or Latin sample, or the given starts), then coordinate refinement.
+
+    It searches the effect's unit cube (:meth:`Effect.to_unit`: linear, or logarithmic for
+    parameters spanning decades); ``budget`` counts the starts and the trials. An effect that
+    only rescales the drive amplitude starts instead from the best distinct points of a dense
+    grid evaluated on the amplitude table (no simulation per point), with a grid-sized step.
+    """
     effect = problem.effect
-    bounds = np.array(effect.bounds())
-    d = len(bounds)
+    d = len(effect.params)
     rng = np.random.default_rng(1)
-    if starts is not None:
-        starts = [tuple(np.clip(st, bounds[:, 0], bounds[:, 1])) for st in starts]
-    elif d == 1:
-        starts = [(x,) for x in np.linspace(bounds[0, 0], bounds[0, 1], 5)]
-    elif d == 2:
-        starts = list(itertools.product(*[np.linspace(lo, hi, 3) for lo, hi in bounds]))
-    else:
-        u = (rng.permutation(7)[:, None] + rng.random((7, d))) / 7
-        starts = [tuple(bounds[:, 0] + u[i] * (bounds[:, 1] - bounds[:, 0])) for i in range(7)]
-    evaluated = []
     chol = np.linalg.cholesky(cov[np.ix_(train, train)])
+    step = np.full(d, 0.25)
+    dense = problem.dense() if starts is None else None
+    if starts is not None:
+        units = [effect.to_unit(st) for st in starts]
+    elif dense is not None:  # the best distinct points of the interpolated landscape
+        grid, predicted = dense
+        r = solve_triangular(chol, (meas[train] - predicted[:, train]).T, lower=True)
+        units = []
+        for q in np.argsort(np.sum(r * r, axis=0)):
+            if all(np.max(np.abs(grid[q] - u)) >= 0.25 for u in units):
+                units.append(grid[q])
+            if len(units) == SURROGATE_STARTS:
+                break
+        step = np.full(d, 1.0 / (DENSE_POINTS.get(d, 12) - 1))
+    elif d == 1:
+        units = [np.array([x]) for x in np.linspace(0.0, 1.0, 5)]
+    elif d == 2:
+        units = [np.array(p) for p in itertools.product(np.linspace(0.0, 1.0, 3), repeat=2)]
+    else:
+        units = list((rng.permutation(7)[:, None] + rng.random((7, d))) / 7)
+    evaluated = []
+    costs: dict[tuple, float] = {}
 
-    def cost(theta):
-        r = solve_triangular(chol, meas[train] - problem.speeds(theta, train), lower=True)
-        c = float(r @ r)
-        evaluated.append((tuple(theta), c))
-        return c
+    def cost(u) -> float:
+        key = tuple(np.round(u, 12))
+        if key not in costs:
+            theta = effect.from_unit(u)
+            r = solve_triangular(chol, meas[train] - problem.speeds(theta, train), lower=True)
+            costs[key] = float(r @ r)
+            evaluated.append((theta, costs[key]))
+        return costs[key]
 
-    best = min(starts, key=cost)
+    best = min(units, key=cost)
     best_cost = cost(best)
-    step = (bounds[:, 1] - bounds[:, 0]) / 4
-    left = max(0, budget - len(starts))
-    while left > 0 and np.any(step > 1e-3 * (bounds[:, 1] - bounds[:, 0])):
+    left = max(0, budget - len(units))
+    while left > 0 and np.any(step > 1e-3):
         improved = False
         for i in range(d):
             for sgn in (1, -1):
                 if left <= 0:
                     break
                 trial = np.array(best, float)
-                trial[i] = np.clip(trial[i] + sgn * step[i], bounds[i, 0], bounds[i, 1])
+                trial[i] = np.clip(trial[i] + sgn * step[i], 0.0, 1.0)
                 left -= 1
-                c = cost(tuple(trial))
+                c = cost(trial)
                 if c < best_cost:
-                    best, best_cost, improved = tuple(trial), c, True
+                    best, best_cost, improved = trial, c, True
         if not improved:
             step = step / 2
-    return best, best_cost, evaluated
+    return effect.from_unit(best), best_cost, evaluated
 
 
 def _intervals(effect: Effect, best, evaluated, threshold: float):
-    """Likelihood-ratio intervals from the evaluated points (chi^2 within ``threshold`` of best)."""
+    """Likelihood-ratio intervals: the evaluated points with chi^2 within ``threshold`` of the best,
+    widened to the nearest point outside that bracket them (or to the bound).
+
+    The search samples a parameter only so finely, so the interval reaches out to the
+    nearest rejected point along the parameter (one differing from an accepted point in that
+    parameter alone, as the coordinate search makes them): an optimum surrounded by untried
+    values is not reported as pinned down. Widths are judged in the unit cube the search uses.
+    """
     names = list(effect.params)
-    bounds = np.array(effect.bounds())
-    good = np.array([t for t, c in evaluated if c <= min(c for _, c in evaluated) + threshold])
+    units = np.array([effect.to_unit(t) for t, _ in evaluated])
+    cost = np.array([c for _, c in evaluated])
+    good = cost <= cost.min() + threshold
+    anchor = effect.to_unit(best)
     intervals, ident = {}, {}
     for i, n in enumerate(names):
-        lo, hi = float(good[:, i].min()), float(good[:, i].max())
-        intervals[n] = [lo, hi]
-        ident[n] = bool((hi - lo) < 0.7 * (bounds[i, 1] - bounds[i, 0]))
+        others = np.delete(np.arange(len(names)), i)
+        lo, hi = units[good, i].min(), units[good, i].max()
+        aligned = np.array(
+            [
+                np.any(np.all(np.abs(units[good][:, others] - u[others]) < 1e-9, axis=1)) if len(others) else True
+                for u in units
+            ],
+            dtype=bool,
+        )
+        below = units[~good & aligned & (units[:, i] < lo), i]
+        above = units[~good & aligned & (units[:, i] > hi), i]
+        lo = below.max() if below.size else 0.0
+        hi = above.min() if above.size else 1.0
+        ends = []
+        for end in (lo, hi):
+            u = anchor.copy()
+            u[i] = end
+            ends.append(effect.from_unit(u)[i])
+        intervals[n] = ends
+        ident[n] = bool(hi - lo < 0.7)
     return intervals, ident
 
 
@@ -252,6 +356,7 @@ class _Data:
     folds: list  # (label, held-out mask)
     settings: Settings
     step_correction: np.ndarray  # converged-step speed minus fit-step speed, nominal robot (mm/s)
+    table: _AmplitudeTable  # speeds over drive amplitude, for amplitude-only effects
 
 
 def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: int | None = None):
@@ -261,10 +366,13 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
     speeds of the fit on all conditions.
     """
     meas, cov, nominal, folds = data.meas, data.cov, data.nominal, data.folds
-    problem = _Problem(data.cfg, data.mset, data.num, effect, data.step_correction)
+    problem = _Problem(data.cfg, data.mset, data.num, effect, data.step_correction, data.table)
     d = len(effect.params)
-    if budget is None:
-        budget = (4 + 2 * d) if fold_starts is not None else (8 + 4 * d)
+    if budget is None:  # a search from the amplitude table's best points needs fewer simulations
+        if fold_starts is not None:
+            budget = 4 + 2 * d
+        else:
+            budget = (SURROGATE_STARTS + 4 * d) if problem.table is not None else (8 + 4 * d)
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
     for i, (_, held) in enumerate(folds):
         best, _, _ = _fit(problem, meas, cov, ~held, budget, None if fold_starts is None else fold_starts[i])
@@ -303,9 +411,8 @@ def _calibrated(single: EffectResult, effect: Effect, gain: RobotGain, fold_best
     # a grid shared by every fold (evaluated once: the speeds are memoised) plus each fold's
     # own single-fit optimum at each gain level; a local search from the single fit alone
     # misses the joint optimum when the effect's stall boundary moves with the gain
-    b = np.array(effect.bounds())
-    if len(b) == 1:
-        grid = [(x,) for x in np.linspace(b[0, 0], b[0, 1], 7)]
+    if len(effect.params) == 1:
+        grid = [effect.from_unit([u]) for u in np.linspace(0.0, 1.0, 7)]
     else:
         grid = [tuple(fb) for fb in fold_bests] + [full]
     shared = [tuple(x) + (g,) for x in grid for g in levels]
@@ -404,7 +511,8 @@ def diagnose(
     significant = p_value < settings.alpha
     folds = _folds(mset)
     fit_num, step_correction, fit_step = _fit_step(cfg, conds, num, nominal, sigma, settings)
-    data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, step_correction)
+    table = _AmplitudeTable(cfg, conds, fit_num, step_correction)
+    data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, step_correction, table)
     objects: dict[str, Effect] = {e.name: e for e in effects}
     results: list[EffectResult] = []
     fold_bests: dict[str, list] = {}

@@ -14,6 +14,7 @@ The built-ins are the effects the paper names as missing from its model.
 from __future__ import annotations
 
 import importlib
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -36,6 +37,7 @@ class Effect:
 
     name = "effect"
     params: dict[str, tuple[float, float, float, str, str]] = {}
+    log_scale: frozenset[str] = frozenset()  # parameters whose bounds span decades: fitted in log space
 
     @property
     def spec(self) -> str:
@@ -51,11 +53,50 @@ class Effect:
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:  # pragma: no cover - interface
         raise NotImplementedError
 
+    def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float | None:
+        """The factor on the drive amplitude if that is all the effect changes, else ``None``.
+
+        An effect that only rescales the amplitude is, at each condition, the nominal model
+        at another amplitude: diagnosis then searches its parameters on a table of speeds
+        over amplitude instead of a simulation per trial.
+        """
+        return None
+
     def defaults(self) -> dict[str, float]:
         return {k: v[2] for k, v in self.params.items()}
 
     def bounds(self) -> list[tuple[float, float]]:
         return [(v[0], v[1]) for v in self.params.values()]
+
+    def to_unit(self, theta) -> np.ndarray:
+        """A parameter vector (``params`` order) in the unit cube the fits search.
+
+        Linear in each parameter, or in its logarithm for those in ``log_scale``, so that
+        a grid or a step in the cube is as fine at a ratio of 1 as at a ratio of 30.
+        """
+        out = np.empty(len(self.params))
+        for i, (k, (lo, hi, *_)) in enumerate(self.params.items()):
+            x = float(theta[i])
+            if self._logarithmic(k):
+                out[i] = np.log(x / lo) / np.log(hi / lo)
+            else:
+                out[i] = (x - lo) / (hi - lo)
+        return np.clip(out, 0.0, 1.0)
+
+    def from_unit(self, u) -> tuple[float, ...]:
+        """The inverse of :meth:`to_unit`, clipped to the bounds."""
+        out = []
+        for i, (k, (lo, hi, *_)) in enumerate(self.params.items()):
+            ui = min(1.0, max(0.0, float(u[i])))
+            out.append(float(lo * (hi / lo) ** ui) if self._logarithmic(k) else float(lo + ui * (hi - lo)))
+        return tuple(out)
+
+    def _logarithmic(self, key: str) -> bool:
+        if key not in self.log_scale:
+            return False
+        if not self.params[key][0] > 0:
+            raise ValueError(f"effect {self.name}: {key} is fitted on a log scale and needs a lower bound > 0")
+        return True
 
     def check(self, values: dict[str, float]) -> dict[str, float]:
         """Complete ``values`` with defaults and check the bounds; ValueError names the parameter."""
@@ -79,12 +120,16 @@ class ChassisMode(Effect):
         "gain": (0.0, 3.0, 0.0, "1", "added amplitude at the mode's peak, relative to the drive"),
         "damping_ratio": (0.03, 0.3, 0.1, "1", "chassis mode damping ratio"),
     }
+    log_scale = frozenset({"damping_ratio"})  # a decade: the peak's width and height go as 1 / ratio
+
+    def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float:
+        r = condition.frequency_hz / values["frequency_hz"]
+        z = values["damping_ratio"]
+        h = 2 * z / math.sqrt((1 - r * r) ** 2 + (2 * z * r) ** 2)  # 1 at resonance
+        return 1.0 + values["gain"] * h
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        r = exp.condition.frequency_hz / values["frequency_hz"]
-        z = values["damping_ratio"]
-        h = 2 * z / np.sqrt((1 - r * r) ** 2 + (2 * z * r) ** 2)  # 1 at resonance
-        scale = 1.0 + values["gain"] * h
+        scale = self.amplitude_scale(exp.condition, values)
         return replace(exp, condition=replace(exp.condition, amplitude_v=exp.condition.amplitude_v * scale))
 
 
@@ -99,10 +144,12 @@ class PiezoNonlinearity(Effect):
     reference_v = 30.0
     params = {"alpha_per_v": (-0.025, 0.025, 0.0, "1/V", "relative gain change per volt from the calibration voltage")}
 
+    def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float:
+        return max(0.05, 1.0 + values["alpha_per_v"] * (condition.amplitude_v - self.reference_v))
+
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        a = exp.condition.amplitude_v
-        scale = max(0.05, 1.0 + values["alpha_per_v"] * (a - self.reference_v))
-        return replace(exp, condition=replace(exp.condition, amplitude_v=a * scale))
+        scale = self.amplitude_scale(exp.condition, values)
+        return replace(exp, condition=replace(exp.condition, amplitude_v=exp.condition.amplitude_v * scale))
 
 
 class FootAdhesion(Effect):
@@ -130,6 +177,7 @@ class GroundCompliance(Effect):
 
     name = "ground_compliance"
     params = {"stiffness_ratio": (0.3, 50.0, 50.0, "1", "ground stiffness over leg stiffness")}
+    log_scale = frozenset({"stiffness_ratio"})  # the legs soften as r / (1 + r): 0.3 to 3 matters most
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
         r = values["stiffness_ratio"]
@@ -175,10 +223,20 @@ class Combination(Effect):
         self.effects = list(effects)
         self.name = "+".join(e.name for e in effects)
         self.params = {f"{e.name}.{k}": v for e in effects for k, v in e.params.items()}
+        self.log_scale = frozenset(f"{e.name}.{k}" for e in effects for k in e.log_scale)
         self._spec = "+".join(e.spec for e in effects)
 
     def parts(self, values: dict[str, float]) -> list[tuple[Effect, dict[str, float]]]:
         return [(e, {k: values[f"{e.name}.{k}"] for k in e.params}) for e in self.effects]
+
+    def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float | None:
+        scale = 1.0
+        for effect, own in self.parts(values):  # applied in turn: each sees the amplitude the last left
+            s = effect.amplitude_scale(replace(condition, amplitude_v=condition.amplitude_v * scale), own)
+            if s is None:
+                return None
+            scale *= s
+        return scale
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
         return apply_all(exp, self.parts(values))
