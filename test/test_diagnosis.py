@@ -315,7 +315,7 @@ def test_amplitude_only_effects_are_searched_on_a_table_of_speeds_over_amplitude
 
     from microwalk_ros.diagnosis.diagnose import AMPLITUDE_RATIO, _AmplitudeTable
     from microwalk_ros.studies.conditions import batch_speeds
-    from microwalk_ros.studies.effects import Combination, resolve
+    from microwalk_ros.studies.effects import Combination, RobotGain, resolve
 
     cfg, cond = load_robot("proto_80mm"), Condition(120, 40)
     chassis, piezo = resolve("chassis_mode"), resolve("piezo_nonlinearity")
@@ -332,6 +332,12 @@ def test_amplitude_only_effects_are_searched_on_a_table_of_speeds_over_amplitude
     with_tether = Combination([chassis, resolve("tether_drag")])
     assert with_tether.amplitude_scale(cond, with_tether.defaults()) is None
     assert resolve("foot_adhesion").amplitude_scale(cond, {"pulloff_force_mn": 1.0}) is None
+    gain = RobotGain(0.1)  # force = gain x voltage: with no offset, a gain scale is an amplitude scale
+    assert gain.amplitude_scale(cond, {"scale": 1.05}) == 1.05
+    assert gain.amplitude_scale(Condition(120, 40, offset_v=5.0), {"scale": 1.05}) is None
+    scaled_gain = simulate(cfg, cond, num, effects=[(gain, {"scale": 1.05})])[0].forward_velocity_mm_s
+    scaled_drive = simulate(cfg, Condition(120, 42), num)[0].forward_velocity_mm_s
+    assert scaled_gain == pytest.approx(scaled_drive, rel=1e-6)
 
     conds = [Condition(110, 30), Condition(130, 20)]
     table = _AmplitudeTable(cfg, conds, num, 0.0)

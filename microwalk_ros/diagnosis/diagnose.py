@@ -53,7 +53,7 @@ from .measurements import MeasurementSet
 REPORT_FORMAT = "microwalk-diagnosis/1"
 AMPLITUDE_RATIO = 1.15  # the amplitude table's level spacing (speeds between levels interpolated)
 DENSE_POINTS = {1: 41, 2: 21, 3: 12}  # points per axis of the interpolated grid, by dimension
-SURROGATE_STARTS = 2  # distinct best grid points simulated as starts
+SURROGATE_STARTS = 2  # distinct grid points (chi-square within 3.84 of the best) simulated as starts
 NUMERIC_VARIABLES = ("frequency_hz", "amplitude_v", "payload_ratio")
 
 
@@ -196,7 +196,8 @@ class _Problem:
         self.names = list(effect.params)
         self.cache: dict[tuple, np.ndarray] = {}
         conds = [r.condition for r in mset.rows]
-        amplitude_only = conds and effect.amplitude_scale(conds[0], effect.defaults()) is not None
+        defaults = effect.defaults()
+        amplitude_only = bool(conds) and all(effect.amplitude_scale(c, defaults) is not None for c in conds)
         self.table = table if amplitude_only else None
         self._dense: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -245,8 +246,9 @@ def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray
 
     It searches the effect's unit cube (:meth:`Effect.to_unit`: linear, or logarithmic for
     parameters spanning decades); ``budget`` counts the starts and the trials. An effect that
-    only rescales the drive amplitude starts instead from the best distinct points of a dense
-    grid evaluated on the amplitude table (no simulation per point), with a grid-sized step.
+    only rescales the drive amplitude starts instead from the best point of a dense grid
+    evaluated on the amplitude table (no simulation per point), and from a second, distant
+    one if that is about as good, with a grid-sized step.
     """
     effect = problem.effect
     d = len(effect.params)
@@ -259,12 +261,13 @@ def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray
     elif dense is not None:  # the best distinct points of the interpolated landscape
         grid, predicted = dense
         r = solve_triangular(chol, (meas[train] - predicted[:, train]).T, lower=True)
+        interpolated = np.sum(r * r, axis=0)
         units = []
-        for q in np.argsort(np.sum(r * r, axis=0)):
+        for q in np.argsort(interpolated):  # a second basin only if it is about as good
+            if interpolated[q] > interpolated.min() + 3.84 or len(units) == SURROGATE_STARTS:
+                break
             if all(np.max(np.abs(grid[q] - u)) >= 0.25 for u in units):
                 units.append(grid[q])
-            if len(units) == SURROGATE_STARTS:
-                break
         step = np.full(d, 1.0 / (DENSE_POINTS.get(d, 12) - 1))
     elif d == 1:
         units = [np.array([x]) for x in np.linspace(0.0, 1.0, 5)]
@@ -372,7 +375,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
         if fold_starts is not None:
             budget = 4 + 2 * d
         else:
-            budget = (SURROGATE_STARTS + 4 * d) if problem.table is not None else (8 + 4 * d)
+            budget = (SURROGATE_STARTS + 2 * d) if problem.table is not None else (8 + 4 * d)
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
     for i, (_, held) in enumerate(folds):
         best, _, _ = _fit(problem, meas, cov, ~held, budget, None if fold_starts is None else fold_starts[i])

@@ -258,6 +258,10 @@ class RobotGain(Effect):
             raise ValueError(f"robot_gain bound must be in (0, 1), got {bound}")
         self.params = {"scale": (1.0 - bound, 1.0 + bound, 1.0, "1", "overall actuator gain over the nominal")}
 
+    def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float | None:
+        # the piezo force is gain x voltage: with no offset, a gain scale is an amplitude scale
+        return values["scale"] if condition.offset_v == 0.0 else None
+
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
         scale = np.full(exp.robot.n_legs, values["scale"])
         return replace(exp, robot=exp.robot.with_legs(gain_scale=scale))
