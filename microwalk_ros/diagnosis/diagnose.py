@@ -170,7 +170,7 @@ class _AmplitudeTable:
 
     def speeds(self, scale: np.ndarray) -> np.ndarray:
         """Speeds for amplitude factors ``scale`` (queries x conditions), linear in log amplitude."""
-        x = np.log(scale) / np.log(AMPLITUDE_RATIO)
+        x = np.log(np.maximum(scale, 1e-3)) / np.log(AMPLITUDE_RATIO)  # a drive switched off: nearly so
         k0 = np.floor(x).astype(int)
         missing = sorted(set(np.unique(k0).tolist()) | set((np.unique(k0) + 1).tolist()) - set(self.levels))
         if missing:
