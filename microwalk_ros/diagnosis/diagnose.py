@@ -53,7 +53,8 @@ from .measurements import MeasurementSet
 REPORT_FORMAT = "microwalk-diagnosis/1"
 AMPLITUDE_RATIO = 1.15  # the amplitude table's level spacing (speeds between levels interpolated)
 DENSE_POINTS = {1: 41, 2: 21, 3: 12}  # points per axis of the interpolated grid, by dimension
-SURROGATE_STARTS = 2  # distinct grid points (chi-square within 3.84 of the best) simulated as starts
+SURROGATE_STARTS = 2  # distinct grid points (chi-square within LIKELIHOOD_RATIO_95 of the best) simulated
+LIKELIHOOD_RATIO_95 = 3.84  # chi-square rise that rejects one parameter's value at 95 %
 NUMERIC_VARIABLES = ("frequency_hz", "amplitude_v", "payload_ratio")
 
 
@@ -172,7 +173,8 @@ class _AmplitudeTable:
         """Speeds for amplitude factors ``scale`` (queries x conditions), linear in log amplitude."""
         x = np.log(np.maximum(scale, 1e-3)) / np.log(AMPLITUDE_RATIO)  # a drive switched off: nearly so
         k0 = np.floor(x).astype(int)
-        missing = sorted(set(np.unique(k0).tolist()) | set((np.unique(k0) + 1).tolist()) - set(self.levels))
+        below = set(np.unique(k0).tolist())  # each query reads its level and the next
+        missing = sorted((below | {k + 1 for k in below}) - set(self.levels))
         if missing:
             scaled = [replace(c, amplitude_v=c.amplitude_v * AMPLITUDE_RATIO**k) for k in missing for c in self.conds]
             raw = batch_speeds(self.cfg, scaled, self.num, [self.cfg.params])[:, 0].reshape(len(missing), -1)
@@ -195,9 +197,9 @@ class _Problem:
         self.step_correction = step_correction
         self.names = list(effect.params)
         self.cache: dict[tuple, np.ndarray] = {}
-        conds = [r.condition for r in mset.rows]
+        self.conds = [r.condition for r in mset.rows]
         defaults = effect.defaults()
-        amplitude_only = bool(conds) and all(effect.amplitude_scale(c, defaults) is not None for c in conds)
+        amplitude_only = bool(self.conds) and all(effect.amplitude_scale(c, defaults) is not None for c in self.conds)
         self.table = table if amplitude_only else None
         self._dense: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -205,8 +207,7 @@ class _Problem:
         key = tuple(round(float(t), 9) for t in theta)
         if key not in self.cache:
             values = dict(zip(self.names, key, strict=True))
-            conds = [r.condition for r in self.mset.rows]
-            raw = batch_speeds(self.cfg, conds, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
+            raw = batch_speeds(self.cfg, self.conds, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
             self.cache[key] = raw + self.step_correction
         v = self.cache[key]
         return v if mask is None else v[mask]
@@ -222,12 +223,11 @@ class _Problem:
                 units = np.array(list(itertools.product(axis, repeat=d)))
             else:
                 units = np.random.default_rng(2).random((2000, d))
-            conds = [r.condition for r in self.mset.rows]
             scale = np.array(
                 [
                     [
                         self.effect.amplitude_scale(c, dict(zip(self.names, self.effect.from_unit(u), strict=True)))
-                        for c in conds
+                        for c in self.conds
                     ]
                     for u in units
                 ]
@@ -264,7 +264,7 @@ def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray
         interpolated = np.sum(r * r, axis=0)
         units = []
         for q in np.argsort(interpolated):  # a second basin only if it is about as good
-            if interpolated[q] > interpolated.min() + 3.84 or len(units) == SURROGATE_STARTS:
+            if interpolated[q] > interpolated.min() + LIKELIHOOD_RATIO_95 or len(units) == SURROGATE_STARTS:
                 break
             if all(np.max(np.abs(grid[q] - u)) >= 0.25 for u in units):
                 units.append(grid[q])
@@ -388,7 +388,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
     rb, ra = np.sqrt(before_sq / n_held), np.sqrt(after_sq / n_held)
     shrink = float(1 - ra / rb) if rb > 0 else 0.0
     best, best_cost, evaluated = _fit(problem, meas, cov, np.ones(len(meas), bool), budget, full_starts)
-    intervals, ident = _intervals(effect, best, evaluated, 3.84)
+    intervals, ident = _intervals(effect, best, evaluated, LIKELIHOOD_RATIO_95)
     result = EffectResult(
         name=effect.name,
         spec=effect.spec,

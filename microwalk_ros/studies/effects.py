@@ -50,15 +50,19 @@ class Effect:
     def spec(self, value: str) -> None:
         self._spec = value
 
-    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:  # pragma: no cover - interface
-        raise NotImplementedError
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        """The experiment as the effect changes it; by default, the amplitude times :meth:`amplitude_scale`."""
+        scale = self.amplitude_scale(exp.condition, values)
+        if scale is None:  # pragma: no cover - interface
+            raise NotImplementedError(f"effect {self.name} defines neither apply nor amplitude_scale")
+        return replace(exp, condition=replace(exp.condition, amplitude_v=exp.condition.amplitude_v * scale))
 
     def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float | None:
         """The factor on the drive amplitude if that is all the effect changes, else ``None``.
 
         An effect that only rescales the amplitude is, at each condition, the nominal model
         at another amplitude: diagnosis then searches its parameters on a table of speeds
-        over amplitude instead of a simulation per trial.
+        over amplitude instead of a simulation per trial. Such an effect needs no ``apply``.
         """
         return None
 
@@ -128,10 +132,6 @@ class ChassisMode(Effect):
         h = 2 * z / math.sqrt((1 - r * r) ** 2 + (2 * z * r) ** 2)  # 1 at resonance
         return 1.0 + values["gain"] * h
 
-    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        scale = self.amplitude_scale(exp.condition, values)
-        return replace(exp, condition=replace(exp.condition, amplitude_v=exp.condition.amplitude_v * scale))
-
 
 class PiezoNonlinearity(Effect):
     """Voltage-dependent actuator gain: g(V) = g0 (1 + alpha (V - V_cal)).
@@ -146,10 +146,6 @@ class PiezoNonlinearity(Effect):
 
     def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float:
         return max(0.05, 1.0 + values["alpha_per_v"] * (condition.amplitude_v - self.reference_v))
-
-    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        scale = self.amplitude_scale(exp.condition, values)
-        return replace(exp, condition=replace(exp.condition, amplitude_v=exp.condition.amplitude_v * scale))
 
 
 class FootAdhesion(Effect):
