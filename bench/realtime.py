@@ -2,11 +2,13 @@
 
     python bench/realtime.py [--seconds 60]
 
-Starts the three nodes as separate processes (as `bringup` does), lets them run, stops
-them with SIGINT, and reports from the recorded /diagnostics: publish ticks against the
-1 kHz schedule, the drift of simulated time from the wall clock (sampled at each report,
-and its worst at any tick's end), the achieved real-time factor, overruns; the CPU each
-process used; and the recorder's message counts against what the simulator published.
+Starts the three nodes as separate processes as `bringup` does (the simulator paused
+until the recorder has subscribed, and paused again a second before the stop, so the bag
+can hold everything it published), lets them run, stops them with SIGINT, and reports
+from the recorded /diagnostics: publish ticks against the 1 kHz schedule, the drift of
+simulated time from the wall clock (sampled at each report, and its worst at any tick's
+end), the achieved real-time factor, overruns; the CPU each process used; and the
+recorder's message counts against what the simulator published.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 from rclpy.serialization import deserialize_message
 
 from microwalk_ros.io.bag import read_messages
+from microwalk_ros.ros.bringup import pause_before_stop, start_when_recorded
 
 
 def cpu_seconds(pid: int) -> float:
@@ -52,17 +55,24 @@ def main() -> None:
     }
     time.sleep(1.0)
     procs["simulator"] = subprocess.Popen(
-        py + ["microwalk_ros.ros.simulator_node"], env=env, stderr=subprocess.PIPE, text=True
+        py + ["microwalk_ros.ros.simulator_node", "--ros-args", "-p", "start_paused:=true"],
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     procs["driver"] = subprocess.Popen(
         py + ["microwalk_ros.ros.driver_node"], env=env, stderr=subprocess.PIPE, text=True
     )
-    time.sleep(5.0)  # start-up: model build, compiled-kernel load, discovery
+    os.environ.update(env)  # the start and stop helpers' own nodes join the same domain
+    if not start_when_recorded(procs, timeout_s=120.0):
+        raise SystemExit("the recorder did not subscribe to the simulator")
+    time.sleep(5.0)  # settle: the first diagnostics reports are skipped anyway
     cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
     t0 = time.monotonic()
     time.sleep(args.seconds)
     wall = time.monotonic() - t0
     cpu = {n: (cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in procs.items()}
+    pause_before_stop()
     errs = {}
     for name in ("driver", "simulator", "recorder"):
         procs[name].send_signal(signal.SIGINT)

@@ -11,6 +11,7 @@ import os
 import signal
 import time
 
+import numpy as np
 import pytest
 import rclpy
 import rclpy.node
@@ -56,6 +57,21 @@ def _spin(ex, predicate, timeout):
             return True
         ex.spin_once(timeout_sec=0.02)
     return predicate()
+
+
+def test_stamps_of_accumulated_simulated_time_never_go_back():
+    """Simulated time is a sum of float steps, often a hair below a whole second: its stamp
+    must carry the rounded nanoseconds into the seconds (1.9999999999 s is 2 s, not 1 s)."""
+    assert (messages.stamp(1.9999999999).sec, messages.stamp(1.9999999999).nanosec) == (2, 0)
+    assert (messages.duration(0.9999999996).sec, messages.duration(0.9999999996).nanosec) == (1, 0)
+    t, previous = 0.0, -1.0
+    for _ in range(150_000):  # 3 s in the 80 mm robot's 20 us steps
+        t += 20e-6
+        st = messages.stamp(t)
+        assert 0 <= st.nanosec < 1_000_000_000
+        s = messages.seconds(st)
+        assert abs(s - t) <= 1e-9 and s > previous
+        previous = s
 
 
 def test_driven_simulator_walks_at_the_library_speed(context):
@@ -308,6 +324,8 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
         odom = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic == "/microwalk/odom"]
     xs = [m.pose.pose.position.x for m in odom]
     assert xs[-1] > xs[0]
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom]
+    assert min(np.diff(stamps)) > 0, "simulated time went backwards"
     # replay: a subscriber receives the same messages in the same order
     received = []
     with client(domain) as (node, ctx):

@@ -65,7 +65,7 @@ def _set_paused(node, paused: bool) -> bool:
     return bool(fut.done() and fut.result().success)
 
 
-def _pause_before_stop(timeout_s: float = 10.0) -> None:
+def pause_before_stop() -> None:
     """Pause the simulator and give the recorder time to write what is in flight."""
     import rclpy
 
@@ -79,7 +79,7 @@ def _pause_before_stop(timeout_s: float = 10.0) -> None:
         rclpy.shutdown()
 
 
-def _start_when_recorded(procs: dict, timeout_s: float) -> bool:
+def start_when_recorded(procs: dict, timeout_s: float) -> bool:
     """Wait until the recorder subscribes to the simulator's topics, then un-pause the simulator.
 
     The simulator starts paused, so the bag holds every message it publishes.
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     code = 0
     try:
-        if not _start_when_recorded(procs, timeout_s=120.0):
+        if not start_when_recorded(procs, timeout_s=120.0):
             code = 1
         t_end = time.monotonic() + args.duration if code == 0 else 0
         while time.monotonic() < t_end:
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if procs["simulator"].poll() is None:
             try:
-                _pause_before_stop()
+                pause_before_stop()
             except Exception as exc:  # noqa: BLE001 - stopping goes on regardless
                 print(f"bringup: could not pause the simulator before stopping: {exc}", file=sys.stderr)
         for name in ("driver", "simulator", "recorder"):

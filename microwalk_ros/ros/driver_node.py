@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -169,7 +168,7 @@ class DriverNode(Node):
                 volts.append(off + (amp if s < duty else -amp))
             pt.positions = volts
             dt = te - start
-            pt.time_from_start = Duration(sec=int(dt), nanosec=int(round((dt - int(dt)) * 1e9)))
+            pt.time_from_start = messages.duration(dt)
             msg.points.append(pt)
         return msg
 

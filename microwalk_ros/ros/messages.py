@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
@@ -86,9 +86,31 @@ def simulator_topics(n_legs: int) -> list[Topic]:
     return topics
 
 
+NS_PER_S = 1_000_000_000
+
+
+def split_seconds(t: float) -> tuple[int, int]:
+    """``(sec, nanosec)`` of ``t`` seconds, rounded to the nanosecond, with ``0 <= nanosec < 1e9``.
+
+    Rounding the whole count of nanoseconds first matters: simulated time accumulates
+    float steps, so ``t`` is often a hair below a whole second (1.9999999999), whose
+    fraction alone rounds to 1e9 ns; wrapping that to 0 without carrying it turned 2 s
+    into 1 s, a clock that jumped back a second.
+    """
+    sec, nanosec = divmod(int(round(t * NS_PER_S)), NS_PER_S)
+    return sec, nanosec
+
+
 def stamp(t: float) -> Time:
-    sec = int(math.floor(t))
-    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+    """builtin_interfaces/Time of ``t`` seconds."""
+    sec, nanosec = split_seconds(t)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def duration(t: float) -> Duration:
+    """builtin_interfaces/Duration of ``t`` seconds."""
+    sec, nanosec = split_seconds(t)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def seconds(time_or_duration) -> float:
