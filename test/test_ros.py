@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -19,7 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosproc import call, client, fresh_domain, spin_until, start_node, stop_node
+from rosproc import call, client, fresh_domain, node_env, spin_until, start_node, stop_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
@@ -72,6 +74,24 @@ def test_stamps_of_accumulated_simulated_time_never_go_back():
         s = messages.seconds(st)
         assert abs(s - t) <= 1e-9 and s > previous
         previous = s
+
+
+def test_a_failure_found_while_stopping_is_the_exit_code():
+    """The recorder finds loss only when it stops (its counts against the simulator's): a node's
+    ``exit_code`` set in ``stop()`` must be what the process exits with."""
+    script = (
+        "import rclpy, rclpy.node\n"
+        "from microwalk_ros.ros.runtime import ros_main\n"
+        "class Stopper(rclpy.node.Node):\n"
+        "    def __init__(self):\n"
+        "        super().__init__('stopper')\n"
+        "        self.create_timer(0.2, lambda: rclpy.try_shutdown())\n"
+        "    def stop(self):\n"
+        "        self.exit_code = 3\n"
+        "raise SystemExit(ros_main(Stopper, ['stopper']))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", script], env=node_env(fresh_domain()), capture_output=True, timeout=60)
+    assert r.returncode == 3, r.stderr
 
 
 def test_driven_simulator_walks_at_the_library_speed(context):

@@ -1,7 +1,13 @@
 """``recorder``: writes topics into a rosbag2 MCAP bag without deserialising them.
 
 Subscriptions are raw (CDR bytes straight into the bag); QoS follows what the
-publishers offer, as rosbag2 does (a latched publisher is recorded latched). The bag is
+publishers offer, as rosbag2 does (a latched publisher is recorded latched). Each
+message is stamped with its DDS receive time (log time) and send time (publish time),
+as rosbag2 does. The subscriptions live on a second node that no executor spins: a
+thread takes what has arrived every few milliseconds. Through an executor, every message
+paid for a rebuilt wait set over all subscriptions, timers and services — most of a core
+at the simulator's ~4000 messages/s, taken from the simulator's two cores
+(``python bench/realtime.py``); DDS keeps what arrives between takes (depth >= 1000). The bag is
 closed cleanly on SIGINT/SIGTERM; after a SIGKILL every complete chunk survives and
 ``microwalk bag repair BAG`` makes it readable. Loss is measured against the
 simulator's own published counts (``/diagnostics``) and reported at the end.
@@ -10,18 +16,22 @@ simulator's own published counts (``/diagnostics``) and reported at the end.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from datetime import datetime
 from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from ..io.bag import BagWriter, Qos
 from . import messages
-from .runtime import qos_profile, ros_main
+from .runtime import ending_on_shutdown, qos_profile, ros_main
+
+TAKE_PERIOD_S = 0.005  # how often the taker drains the subscriptions
 
 DRIVER_TOPICS = [
     ("/microwalk/drive/square", "std_msgs/msg/Float64MultiArray"),
@@ -41,6 +51,10 @@ KNOWN_TYPES = dict(
 )
 
 
+def _unused(_msg) -> None:
+    """The sink node's subscription callback: never run (messages are taken, not called back)."""
+
+
 class RecorderNode(Node):
     def __init__(self, context=None, **overrides) -> None:
         super().__init__(
@@ -56,6 +70,17 @@ class RecorderNode(Node):
         self.topics = list(self.get_parameter("topics").value)
         self.path = Path(self.get_parameter("output").value)
         self.bag = BagWriter(self.path, chunk_size=int(self.get_parameter("chunk_size").value))
+        # the subscriptions' node: not spun, not remapped, no parameter services or rosout
+        self._sink = Node(
+            "microwalk_recorder_sink",
+            context=context,
+            use_global_arguments=False,
+            enable_rosout=False,
+            start_parameter_services=False,
+        )
+        self._bag_lock = threading.Lock()  # discovery adds topics while the taker writes
+        self._taking = False
+        self._taker = threading.Thread(target=self._take_loop, name="microwalk-recorder", daemon=True)
         self.subs = {}
         self.received: dict[str, int] = {}
         self._snapshots: list[tuple[dict, dict]] = []  # (published by the simulator, received here)
@@ -86,16 +111,38 @@ class RecorderNode(Node):
             if type_name is None or offered is None:
                 continue  # not published yet
             cls = messages.message_class(type_name)
-            self.bag.add_topic(topic, type_name, offered)
-            self.received[topic] = 0
-            self.subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic: self._on_message(t, data), qos_profile(offered), raw=True
-            )
+            with self._bag_lock:
+                self.bag.add_topic(topic, type_name, offered)
+                self.received[topic] = 0
+            # taken by _take_all, never called back (the sink node is not spun)
+            self.subs[topic] = self._sink.create_subscription(cls, topic, _unused, qos_profile(offered), raw=True)
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        if self.bag.closed:
-            return
-        self.bag.write(topic, data, time.time_ns())
+    def start(self) -> None:
+        self._taking = True
+        self._taker.start()
+
+    def _take_loop(self) -> None:
+        while self._taking:
+            with ending_on_shutdown(self.context):
+                self._take_all()
+            time.sleep(TAKE_PERIOD_S)
+
+    def _take_all(self) -> None:
+        """Write every message that has arrived on any subscription."""
+        for topic, sub in list(self.subs.items()):
+            try:
+                with sub.handle:
+                    while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                        self._record(topic, *taken)
+            except InvalidHandle:  # destroyed while shutting down
+                continue
+
+    def _record(self, topic: str, data: bytes, info: dict) -> None:
+        received = info.get("received_timestamp") or time.time_ns()
+        with self._bag_lock:
+            if self.bag.closed:
+                return
+            self.bag.write(topic, data, received, info.get("source_timestamp") or received)
         self.received[topic] += 1
         if topic == "/diagnostics":
             from rclpy.serialization import deserialize_message
@@ -131,7 +178,15 @@ class RecorderNode(Node):
     def stop(self) -> None:
         if self.bag.closed:
             return
-        self.bag.close()
+        self._taking = False
+        if self._taker.is_alive():
+            self._taker.join(timeout=5.0)
+        if self.context.ok():  # what arrived since the last take (after a signal, DDS is gone)
+            with ending_on_shutdown(self.context):
+                self._take_all()
+        with self._bag_lock:
+            self.bag.close()
+        self._sink.destroy_node()
         lost = self.losses()
         total = sum(self.bag.counts.values())
         print(f"recorder: {total} messages on {len(self.bag.counts)} topics -> {self.path}", file=sys.stderr)

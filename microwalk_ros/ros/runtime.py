@@ -84,6 +84,7 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
     args = sys.argv if argv is None else argv
     rclpy.init(args=args)
     node = None
+    stopped = False
     try:
         try:
             node = node_class(**kwargs)
@@ -102,10 +103,13 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
                 executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        if hasattr(node, "stop"):  # before the exit code: stopping may find a failure (the recorder's loss)
+            stopped = True
+            node.stop()
         return int(getattr(node, "exit_code", 0))
     finally:
         if node is not None:
-            if hasattr(node, "stop"):
+            if hasattr(node, "stop") and not stopped:  # an error path
                 node.stop()
             node.destroy_node()
         rclpy.try_shutdown()  # the signal may have shut the context down already
