@@ -453,8 +453,13 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
                 row = contact_response[k]
                 for g in range(n_gen):
                     v[g] += row[g] * lk
-                if tau[j] != 0.0:
-                    lt = lk * tau[j]
+                # how long the impulse has moved positions: a late impact since it happened;
+                # friction on a foot in contact through the interval acted all along, so it
+                # moves positions as a constant force would, by half the interval (without
+                # this a stuck foot crept by a dt^2 / 2 a step, a speed error growing as dt)
+                moved = 0.5 * dt if (k == 2 * j + 1 and contact_state[j] == 1) else tau[j]
+                if moved != 0.0:
+                    lt = lk * moved
                     for g in range(n_gen):
                         x[g] += row[g] * lt
     # position projection (moves no velocity): remove penetration past the slop, and an
