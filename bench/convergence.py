@@ -31,8 +31,8 @@ CASES = {
 
 
 # Monte Carlo leg variants (as the batch benchmark steps them): drive, time steps
-VARIANT_CASES = [(Condition(110, 30), (1e-6, 40e-6, 50e-6, 60e-6)), (Condition(130, 30), (1e-6, 10e-6, 20e-6))]
-N_VARIANTS = 6
+VARIANT_CASES = [(Condition(110, 30), (1e-6, 50e-6, 80e-6)), (Condition(130, 30), (1e-6, 20e-6, 25e-6, 40e-6))]
+N_VARIANTS = 16
 
 
 def _row(cfg, cond, steps, duration, robot=None) -> str:

@@ -7,16 +7,16 @@
 * a batch of Monte Carlo variants of proto_80mm on all cores: robot-seconds per second.
 
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
-condition (``python bench/convergence.py``, figures in ``CASES``). The 80 mm robot's
-nominal 130 Hz / 30 V drive sits on the model's gait transition (the speed falls from
-2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more
-slowly (-2.8 % at 40 us): it is benchmarked at the config's 20 us, beside the 110 Hz
-gait at 50 us; the batches run both, on variants whose speeds ``bench/convergence.py``
-checks at these steps too. The first call of each kernel compiles it (numba, cached on disk);
-compile time is excluded by a warm-up run. Each figure is measured ``--repeat`` times and
-the best and the median are printed: on a shared virtual machine other tenants only
-ever slow a run down, so the best is the machine's speed (as ``timeit`` reports) and
-the median what a user typically sees.
+condition, for the nominal robot and its first 16 Monte Carlo variants
+(``python bench/convergence.py``, figures in ``CASES``). The 80 mm robot's nominal
+130 Hz / 30 V drive sits on the model's gait transition (the speed falls from 2.6 mm/s at
+120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more slowly: it runs at
+25 us (at 40 us the variants' mean is within 1.7 % but single variants reach -3.6 %),
+beside the 110 Hz gait at 80 us; the batches run both. The first call of each kernel
+compiles it (numba, cached on disk); compile time is excluded by a warm-up run. Each
+figure is measured ``--repeat`` times and the best and the median are printed: on a
+shared virtual machine other tenants only ever slow a run down, so the best is the
+machine's speed (as ``timeit`` reports) and the median what a user typically sees.
 """
 
 from __future__ import annotations
@@ -38,9 +38,9 @@ from microwalk_ros.studies.conditions import variants
 
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
-    ("proto_80mm", (110.0, 30.0), 50e-6, "-1.2 %, variants to -1.7 %"),
-    ("proto_80mm", (130.0, 30.0), 20e-6, "-0.5 %, variants to -1.0 %"),
-    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.7 %"),
+    ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 16 variants -0.5 to +0.5 %"),
+    ("proto_80mm", (130.0, 30.0), 25e-6, "-0.8 %, 16 variants -1.4 to +0.7 %"),
+    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.1 %"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps
 
