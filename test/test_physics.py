@@ -189,3 +189,20 @@ def test_square_wave_edges_take_effect_at_their_exact_time(proto_80mm):
     effect = np.max(np.abs(fine - foot_z(0.4e-6, 0.0)))
     assert effect > 1e-7
     assert np.max(np.abs(coarse - fine)) < 0.01 * effect
+
+
+def test_a_robot_held_by_friction_does_not_creep(proto_80mm):
+    """Undriven, pulled forward at half the friction limit, the robot settles and stays put.
+
+    Friction on a foot that stays stuck acts through every step; when its impulse corrected
+    only velocities, the robot crept forward by tens of um a second at its configured step.
+    What is left grows as about dt^2.5 (0.03 um/s at 20 us, 5 um/s at 80 us: a residual
+    motion of the pinned legs that the step excites).
+    """
+    weight_n = proto_80mm.params.total_mass_kg * 9.81
+    pull_n = 0.5 * WOOD.coefficient_of_friction * weight_n
+    run = RunParams(WOOD, time_step_s=proto_80mm.time_step_s, body_force_n=(pull_n, 0.0))
+    sim = Simulation(proto_80mm.params, run, [SquareWave(0.0, 130.0)] * proto_80mm.params.n_legs)
+    settled = sim.run(1.0, sample_rate_hz=1000.0).path[-1, 0]
+    later = sim.run(1.0, sample_rate_hz=1000.0).path[-1, 0]
+    assert abs(later - settled) < 0.1e-6  # m, over a second: under 0.05 % of the slowest converged gait

@@ -43,4 +43,4 @@ variation:
 nominal_drive:
   frequency:   {value: 130, unit: Hz, source: "Robot Velocity: 110-140 Hz studied; 130 Hz in Fig. 11"}
   amplitude:   {value: 30, unit: V, source: "Detailed Prototype Design"}
-time_step:     {value: 20, unit: us, source: "derived: forward speed within 1.2 % of a 1 us run at 110-130 Hz / 30 V (-0.4, -1.2, -0.5 %) and 140 Hz / 45 V on metal (-0.2 %) (python bench/convergence.py); 40 us is -2.8 % at the nominal 130 Hz. Near-stalled drives (140 Hz / 30 V, 0.22 mm/s; 130 Hz at payload ratio 1.5, 0.06 mm/s) scatter by 0.004-0.008 mm/s at any step"}
+time_step:     {value: 20, unit: us, source: "derived: forward speed within 0.3 % of a 1 us run at 110-130 Hz / 30 V (+0.3, -0.3, +0.3 %) and 140 Hz / 45 V on metal (+0.3 %), and 16 leg variants at 130 Hz within -0.7..+2.2 % (python bench/convergence.py); 40 us is -1.9 % at the nominal 130 Hz with variants to -3.5 %. Near-stalled drives (140 Hz / 30 V, 0.22 mm/s; 130 Hz at payload ratio 1.5, 0.06 mm/s) scatter by 0.002-0.009 mm/s at any step"}
