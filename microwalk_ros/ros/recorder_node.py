@@ -4,13 +4,13 @@ Subscriptions are raw (CDR bytes straight into the bag); QoS follows what the
 publishers offer, as rosbag2 does (a latched publisher is recorded latched). Each
 message is stamped with its DDS receive time (log time) and send time (publish time),
 as rosbag2 does. The subscriptions live on a second node that no executor spins: a
-thread takes what has arrived every few milliseconds. Through an executor, every message
-paid for a rebuilt wait set over all subscriptions, timers and services — most of a core
-at the simulator's ~4000 messages/s, taken from the simulator's two cores
-(``python bench/realtime.py``); DDS keeps what arrives between takes (depth >= 1000). The bag is
-closed cleanly on SIGINT/SIGTERM; after a SIGKILL every complete chunk survives and
-``microwalk bag repair BAG`` makes it readable. Loss is measured against the
-simulator's own published counts (``/diagnostics``) and reported at the end.
+thread takes what has arrived every few milliseconds, and DDS keeps what arrives between
+takes (depth >= 1000). Through an executor every message paid for a rebuilt wait set over
+all subscriptions, timers and services: most of a core at the simulator's ~4000
+messages/s, taken from the two cores the simulator shares (``python bench/realtime.py``).
+The bag is closed cleanly on SIGINT/SIGTERM; after a SIGKILL every complete chunk
+survives and ``microwalk bag repair BAG`` makes it readable. Loss is measured against
+the simulator's own published counts (``/diagnostics``) and reported at the end (exit 1).
 """
 
 from __future__ import annotations
