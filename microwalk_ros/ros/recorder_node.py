@@ -123,8 +123,11 @@ class RecorderNode(Node):
 
     def _take_loop(self) -> None:
         while self._taking:
-            with ending_on_shutdown(self.context):
-                self._take_all()
+            try:
+                with ending_on_shutdown(self.context):
+                    self._take_all()
+            except Exception as exc:  # noqa: BLE001 - a failed take must not end the recording
+                self.get_logger().error(f"taking messages failed: {exc}", throttle_duration_sec=1.0)
             time.sleep(TAKE_PERIOD_S)
 
     def _take_all(self) -> None:
