@@ -289,8 +289,8 @@ def test_topics_rates_and_real_time():
 
 @pytest.mark.xfail(
     reason="measured on this 2-core VM with the tick thread under SCHED_FIFO (python bench/realtime.py, "
-    "with the recorder): 0.02-0.03 % of the ticks end more than 1 ms behind the wall clock, the worst by "
-    "1.5-3.1 ms a minute, caught up within a few ticks, none lost; the late ticks are stalls of the whole "
+    "with the recorder): 0.02-0.64 % of the ticks end more than 1 ms behind the wall clock, the worst by "
+    "1.5-7.0 ms a minute, caught up within a few ticks, none lost; the late ticks are stalls of the whole "
     "process (the compiled step itself takes up to 10x its time in them), the VM's CPU",
     strict=False,
     raises=AssertionError,
