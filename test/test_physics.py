@@ -6,7 +6,7 @@ from conftest import speed
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import SquareWave, tripod
-from microwalk_ros.core.robot import RunParams, Surface
+from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import load_robot, robot_names
 from microwalk_ros.studies.conditions import Condition, Numerics, simulate
@@ -195,11 +195,11 @@ def test_a_robot_held_by_friction_does_not_creep(proto_80mm):
     """Undriven, pulled forward at half the friction limit, the robot settles and stays put.
 
     Friction on a foot that stays stuck acts through every step; when its impulse corrected
-    only velocities, the robot crept forward by tens of um a second at its configured step.
+    only velocities, the robot crept forward by 92 um a second at its configured step.
     What is left grows as about dt^2.5 (0.03 um/s at 20 us, 5 um/s at 80 us: a residual
     motion of the pinned legs that the step excites).
     """
-    weight_n = proto_80mm.params.total_mass_kg * 9.81
+    weight_n = proto_80mm.params.total_mass_kg * GRAVITY_M_S2
     pull_n = 0.5 * WOOD.coefficient_of_friction * weight_n
     run = RunParams(WOOD, time_step_s=proto_80mm.time_step_s, body_force_n=(pull_n, 0.0))
     sim = Simulation(proto_80mm.params, run, [SquareWave(0.0, 130.0)] * proto_80mm.params.n_legs)

@@ -345,7 +345,7 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
         odom = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic == "/microwalk/odom"]
     xs = [m.pose.pose.position.x for m in odom]
     assert xs[-1] > xs[0]
-    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom]
+    stamps = [messages.seconds(m.header.stamp) for m in odom]
     assert min(np.diff(stamps)) > 0, "simulated time went backwards"
     # replay: a subscriber receives the same messages in the same order
     received = []
