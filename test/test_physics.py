@@ -191,6 +191,27 @@ def test_square_wave_edges_take_effect_at_their_exact_time(proto_80mm):
     assert np.max(np.abs(coarse - fine)) < 0.01 * effect
 
 
+@pytest.mark.parametrize("frequency_hz", [110.0, 130.0, 140.0, 1400.0, 5000.0])
+def test_square_wave_level_at_an_edge_is_the_level_after_it(frequency_hz):
+    """At each switching instant the stepper finds, the voltage is already the new level.
+
+    A step that starts on an edge reads the level there and the next edge after it; had
+    the two disagreed, the leg would hold the old level for half a period.
+    """
+    no_table = np.zeros(1)
+    for phase in (0.0, 0.5, 0.25, 1.0 / 3.0):
+        for duty in (0.5, 0.3):
+            par = np.array([30.0, 2.0, frequency_hz, duty, phase])
+            t = 0.0
+            for _ in range(200):
+                edge_s, after_v = kernel.next_switch(kernel.WAVE_SQUARE, par, no_table, no_table, 0, t)
+                assert edge_s > t
+                assert kernel.voltage(kernel.WAVE_SQUARE, par, no_table, no_table, 0, edge_s) == after_v
+                midway = 0.5 * (t + edge_s)
+                assert kernel.voltage(kernel.WAVE_SQUARE, par, no_table, no_table, 0, midway) == 4.0 - after_v
+                t = edge_s
+
+
 def test_a_robot_held_by_friction_does_not_creep(proto_80mm):
     """Undriven, pulled forward at half the friction limit, the robot settles and stays put.
 

@@ -66,16 +66,18 @@ PGS_TOLERANCE = 1e-7  # m/s
 
 @nb.njit(cache=True)
 def voltage(kind: int, par: np.ndarray, table_t: np.ndarray, table_v: np.ndarray, n_table: int, t: float) -> float:
-    """Voltage of one leg at time ``t`` (right-continuous at square-wave edges)."""
+    """Voltage of one leg at time ``t`` (right-continuous at square-wave edges).
+
+    A square wave's level is the one before its next switching instant, from the same
+    arithmetic that finds that instant (:func:`next_switch`): read from the phase
+    fraction instead, the level at an edge instant rounded to the level before the edge
+    for one edge in 25, and a step starting there lost the edge for half a period.
+    """
     if kind == WAVE_SQUARE:
-        f = par[W_FREQ]
-        if f <= 0.0:
+        if par[W_FREQ] <= 0.0:
             return par[W_OFFSET]
-        s = t * f - par[W_PHASE]
-        s = s - math.floor(s)
-        if s < par[W_DUTY]:
-            return par[W_OFFSET] + par[W_AMP]
-        return par[W_OFFSET] - par[W_AMP]
+        _, after = next_switch(kind, par, table_t, table_v, n_table, t)
+        return 2.0 * par[W_OFFSET] - after  # the level before the next edge
     if kind == WAVE_SINE:
         return par[W_OFFSET] + par[W_AMP] * math.sin(2.0 * math.pi * (par[W_FREQ] * t - par[W_PHASE]))
     # piecewise-constant table: value of the last breakpoint at or before t
