@@ -166,12 +166,6 @@ def _copy_rows(src, dst):
             dst[i, k] = src[i, k]
 
 
-@nb.njit(cache=True, inline="always")
-def n_modes_of(mode_leg, n_legs):
-    """Modes per leg and axis: columns are grouped (leg, axis) with the modes innermost."""
-    return mode_leg.shape[0] // (2 * n_legs)
-
-
 @nb.njit(cache=True, fastmath=True)
 def _solve_small(a, b, out):
     """Solve ``a out = b`` in place for a small symmetric positive definite ``a`` (Cholesky)."""
@@ -195,20 +189,82 @@ def _solve_small(a, b, out):
 
 
 @nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
-def _modes_full_step(mode_par, mode_leg, u_old, x, v, xs, vs, n_body):
+def _modes_full_step(mode_par, u_col, x, v, xs, vs, n_body):
     """Every mode over one configured step for the held force (Eqs. 4-6), from the cached propagators.
 
-    Its own function (not inlined): in the large step loop the array pointers spill to
-    the stack; here they stay in registers and the loop vectorises.
+    Its own function (not inlined), reading every parameter from the one ``mode_par``
+    array and the voltage per column (gathered by the caller): the loop vectorises.
     """
-    phi11, phi12, phi21, phi22 = mode_par[MP_PHI11], mode_par[MP_PHI12], mode_par[MP_PHI21], mode_par[MP_PHI22]
-    gam1, gam2, gain, grav = mode_par[MP_G1], mode_par[MP_G2], mode_par[MP_GAIN], mode_par[MP_GRAV]
     for c in range(mode_par.shape[1]):
-        f = gain[c] * u_old[mode_leg[c]] + grav[c]
+        f = mode_par[MP_GAIN, c] * u_col[c] + mode_par[MP_GRAV, c]
         q = x[n_body + c]
         qd = v[n_body + c]
-        xs[c] = phi11[c] * q + phi12[c] * qd + gam1[c] * f
-        vs[c] = phi21[c] * q + phi22[c] * qd + gam2[c] * f
+        xs[c] = mode_par[MP_PHI11, c] * q + mode_par[MP_PHI12, c] * qd + mode_par[MP_G1, c] * f
+        vs[c] = mode_par[MP_PHI21, c] * q + mode_par[MP_PHI22, c] * qd + mode_par[MP_G2, c] * f
+
+
+@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+def _body_step(tau, full_step, mode_par, jac_t, a_eff_inv, body_mass, qb_grav, vert, drag, x, v, xs, vs, out, work):
+    """The body over ``tau`` and the modes' reaction to it (Eqs. 9-12), column by column.
+
+    The body's generalized momentum changes by external forces only; the modes' response
+    to its acceleration is subtracted from their free motion ``xs``, ``vs``. Its own
+    function, like :func:`_modes_full_step`, and ``jac_t`` is the modes' body Jacobian
+    transposed (body coordinate by column): every loop over the columns is contiguous and
+    vectorises (the loops grouped by (leg, axis) it replaced took a quarter of a step).
+    ``full_step``: the configured step, whose body matrix ``a_eff_inv`` and unit force
+    responses (``mode_par``) are cached; otherwise the responses are in ``xs``, ``vs``
+    from column ``n_cols`` on and the body matrix is assembled and solved here.
+    """
+    x_out, v_out = out
+    col, rhs, acc, a_eff = work
+    n_body = a_eff_inv.shape[0]
+    n_cols = mode_par.shape[1]
+    for c in range(n_cols):
+        col[c] = mode_par[MP_P, c] * (vs[c] - v[n_body + c])
+    for d in range(n_body):
+        s = tau * qb_grav[d]
+        for c in range(n_cols):
+            s -= jac_t[d, c] * col[c]
+        rhs[d] = s
+    if vert >= 0:
+        vz = v[vert]
+        rhs[vert] -= tau * drag * vz * abs(vz)
+    if full_step:
+        for d in range(n_body):
+            s = 0.0
+            for e in range(n_body):
+                s += a_eff_inv[d, e] * rhs[e]
+            acc[d] = s
+    else:
+        for c in range(n_cols):
+            col[c] = mode_par[MP_P, c] * mode_par[MP_P_OVER_M, c] * vs[c + n_cols]
+        for d in range(n_body):
+            for e in range(n_body):
+                s = body_mass[d, e] * tau
+                for c in range(n_cols):
+                    s -= col[c] * jac_t[d, c] * jac_t[e, c]
+                a_eff[d, e] = s
+        _solve_small(a_eff, rhs, acc)
+    for d in range(n_body):  # exact for the acceleration held over the interval
+        x_out[d] = x[d] + tau * (v[d] + 0.5 * tau * acc[d])
+        v_out[d] = v[d] + tau * acc[d]
+    for c in range(n_cols):
+        col[c] = 0.0
+    for d in range(n_body):
+        a = acc[d]
+        for c in range(n_cols):
+            col[c] += jac_t[d, c] * a
+    if full_step:
+        for c in range(n_cols):
+            ja = col[c] * mode_par[MP_P_OVER_M, c]
+            x_out[n_body + c] = xs[c] - mode_par[MP_G1, c] * ja
+            v_out[n_body + c] = vs[c] - mode_par[MP_G2, c] * ja
+    else:
+        for c in range(n_cols):
+            ja = col[c] * mode_par[MP_P_OVER_M, c]
+            x_out[n_body + c] = xs[c] - xs[c + n_cols] * ja
+            v_out[n_body + c] = vs[c] - vs[c + n_cols] * ja
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
@@ -224,9 +280,9 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics,
     of a step whose first part ``prop`` holds (no transcendental function evaluated).
     ``dynamics``, ``drive`` and ``scratch`` are the tuples :func:`advance` bundles.
     """
-    mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars = dynamics
+    mode_par, mode_leg, jac_t, a_eff_inv, body_mass, qb_grav, scalars = dynamics
     wave_kind, wave_par, table_t, table_v, table_n, wave_state = drive
-    u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff = scratch
+    u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff, col = scratch
     n_body = a_eff_inv.shape[0]
     n_cols = mode_par.shape[1]
     n_legs = wave_kind.shape[0]
@@ -260,7 +316,9 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics,
             wave_state[j, 2] = after_next
     # leg modes, exact over the interval for the held force (Eqs. 4-6)
     if full_step:
-        _modes_full_step(mode_par, mode_leg, u_old, x, v, xs, vs, n_body)
+        for c in range(n_cols):
+            col[c] = u_old[mode_leg[c]]
+        _modes_full_step(mode_par, col, x, v, xs, vs, n_body)
     else:
         for c in range(n_cols):
             g = n_body + c
@@ -303,54 +361,23 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics,
             x_out[c] = xs[c]
             v_out[c] = vs[c]
         return
-    for d in range(n_body):
-        rhs[d] = tau * qb_grav[d]
-    if vert >= 0:
-        vz = v[vert]
-        rhs[vert] -= tau * drag * vz * abs(vz)
-    per = n_modes_of(mode_leg, n_legs)
-    n_groups = n_cols // per
-    for grp in range(n_groups):  # one (leg, axis): its modes share the body Jacobian
-        c0 = grp * per
-        dv = 0.0
-        for c in range(c0, c0 + per):
-            dv += mode_par[MP_P, c] * (vs[c] - v[n_body + c])
-        for d in range(n_body):
-            rhs[d] -= mode_jac[c0, d] * dv
-    if full_step:
-        for d in range(n_body):
-            s = 0.0
-            for e in range(n_body):
-                s += a_eff_inv[d, e] * rhs[e]
-            acc[d] = s
-    else:
-        for d in range(n_body):
-            for e in range(n_body):
-                a_eff[d, e] = body_mass[d, e] * tau
-        for c in range(n_cols):
-            w = mode_par[MP_P, c] * mode_par[MP_P_OVER_M, c] * vs[c + n_cols]
-            for d in range(n_body):
-                for e in range(n_body):
-                    a_eff[d, e] -= w * mode_jac[c, d] * mode_jac[c, e]
-        _solve_small(a_eff, rhs, acc)
-    for d in range(n_body):  # exact for the acceleration held over the interval
-        x_out[d] = x[d] + tau * (v[d] + 0.5 * tau * acc[d])
-        v_out[d] = v[d] + tau * acc[d]
-    for grp in range(n_groups):
-        c0 = grp * per
-        ja0 = 0.0
-        for d in range(n_body):
-            ja0 += mode_jac[c0, d] * acc[d]
-        for c in range(c0, c0 + per):
-            ja = ja0 * mode_par[MP_P_OVER_M, c]
-            if full_step:
-                g1 = mode_par[MP_G1, c]
-                g2 = mode_par[MP_G2, c]
-            else:
-                g1 = xs[c + n_cols]
-                g2 = vs[c + n_cols]
-            x_out[n_body + c] = xs[c] - g1 * ja
-            v_out[n_body + c] = vs[c] - g2 * ja
+    _body_step(
+        tau,
+        full_step,
+        mode_par,
+        jac_t,
+        a_eff_inv,
+        body_mass,
+        qb_grav,
+        vert,
+        drag,
+        x,
+        v,
+        xs,
+        vs,
+        (x_out, v_out),
+        (col, rhs, acc, a_eff),
+    )
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
@@ -576,9 +603,11 @@ def advance(
     x_buf = np.zeros(n_gen)
     v_buf = np.zeros(n_gen)
     ws0 = np.zeros(wave_state.shape)
-    dynamics = (mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars)
+    jac_t = np.ascontiguousarray(mode_jac.T)  # body coordinate by column: contiguous over the columns
+    dynamics = (mode_par, mode_leg, jac_t, a_eff_inv, body_mass, qb_grav, scalars)
     drive = (wave_kind, wave_par, table_t, table_v, table_n, wave_state)
-    scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff)
+    col = np.zeros(n_cols)
+    scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff, col)
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
     inv_diag = np.zeros(2 * n_legs)
@@ -601,7 +630,7 @@ def _steps(
     decrement each, about half the step time.
     """
     x_buf, v_buf, ws0, prop = buffers
-    mode_par, mode_leg, mode_jac, a_eff_inv, body_mass, qb_grav, scalars = dynamics
+    mode_par, mode_leg, jac_t, a_eff_inv, body_mass, qb_grav, scalars = dynamics
     wave_kind, wave_par, table_t, table_v, table_n, wave_state = drive
     foot_jz, foot_jy, clearance, contact_response, delassus, _, n_modes = geometry
     contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
