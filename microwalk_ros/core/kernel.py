@@ -203,23 +203,16 @@ def _modes_full_step(mode_par, u_col, x, v, xs, vs, n_body):
         vs[c] = mode_par[MP_PHI21, c] * q + mode_par[MP_PHI22, c] * qd + mode_par[MP_G2, c] * f
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
-def _body_step(tau, full_step, mode_par, jac_t, a_eff_inv, body_mass, qb_grav, vert, drag, x, v, xs, vs, out, work):
-    """The body over ``tau`` and the modes' reaction to it (Eqs. 9-12), column by column.
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs):
+    """Generalized impulse on the body over ``tau``: gravity, air drag and the modes' reaction.
 
-    The body's generalized momentum changes by external forces only; the modes' response
-    to its acceleration is subtracted from their free motion ``xs``, ``vs``. Its own
-    function, like :func:`_modes_full_step`, and ``jac_t`` is the modes' body Jacobian
-    transposed (body coordinate by column): every loop over the columns is contiguous and
-    vectorises (the loops grouped by (leg, axis) it replaced took a quarter of a step).
-    ``full_step``: the configured step, whose body matrix ``a_eff_inv`` and unit force
-    responses (``mode_par``) are cached; otherwise the responses are in ``xs``, ``vs``
-    from column ``n_cols`` on and the body matrix is assembled and solved here.
+    The body's generalized momentum changes by external forces only (Eqs. 9-12); what the
+    modes gain over the interval (their free motion ``vs``) the body loses through their
+    participation masses.
     """
-    x_out, v_out = out
-    col, rhs, acc, a_eff = work
-    n_body = a_eff_inv.shape[0]
-    n_cols = mode_par.shape[1]
+    n_body = jac_t.shape[0]
+    n_cols = jac_t.shape[1]
     for c in range(n_cols):
         col[c] = mode_par[MP_P, c] * (vs[c] - v[n_body + c])
     for d in range(n_body):
@@ -230,22 +223,13 @@ def _body_step(tau, full_step, mode_par, jac_t, a_eff_inv, body_mass, qb_grav, v
     if vert >= 0:
         vz = v[vert]
         rhs[vert] -= tau * drag * vz * abs(vz)
-    if full_step:
-        for d in range(n_body):
-            s = 0.0
-            for e in range(n_body):
-                s += a_eff_inv[d, e] * rhs[e]
-            acc[d] = s
-    else:
-        for c in range(n_cols):
-            col[c] = mode_par[MP_P, c] * mode_par[MP_P_OVER_M, c] * vs[c + n_cols]
-        for d in range(n_body):
-            for e in range(n_body):
-                s = body_mass[d, e] * tau
-                for c in range(n_cols):
-                    s -= col[c] * jac_t[d, c] * jac_t[e, c]
-                a_eff[d, e] = s
-        _solve_small(a_eff, rhs, acc)
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _body_motion(tau, mode_par, jac_t, g1, g2, acc, x, v, xs, vs, x_out, v_out, col):
+    """The body under ``acc`` held over ``tau``, and the modes' response to it (unit force responses ``g1``, ``g2``)."""
+    n_body = jac_t.shape[0]
+    n_cols = jac_t.shape[1]
     for d in range(n_body):  # exact for the acceleration held over the interval
         x_out[d] = x[d] + tau * (v[d] + 0.5 * tau * acc[d])
         v_out[d] = v[d] + tau * acc[d]
@@ -255,16 +239,52 @@ def _body_step(tau, full_step, mode_par, jac_t, a_eff_inv, body_mass, qb_grav, v
         a = acc[d]
         for c in range(n_cols):
             col[c] += jac_t[d, c] * a
-    if full_step:
-        for c in range(n_cols):
-            ja = col[c] * mode_par[MP_P_OVER_M, c]
-            x_out[n_body + c] = xs[c] - mode_par[MP_G1, c] * ja
-            v_out[n_body + c] = vs[c] - mode_par[MP_G2, c] * ja
-    else:
-        for c in range(n_cols):
-            ja = col[c] * mode_par[MP_P_OVER_M, c]
-            x_out[n_body + c] = xs[c] - xs[c + n_cols] * ja
-            v_out[n_body + c] = vs[c] - vs[c + n_cols] * ja
+    for c in range(n_cols):
+        ja = col[c] * mode_par[MP_P_OVER_M, c]
+        x_out[n_body + c] = xs[c] - g1[c] * ja
+        v_out[n_body + c] = vs[c] - g2[c] * ja
+
+
+@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+def _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, col, rhs, acc):
+    """The body over the configured step (Eqs. 9-12), from its cached matrix ``a_eff_inv``.
+
+    Its own function, like :func:`_modes_full_step`, and column by column over the modes'
+    body Jacobian transposed (``jac_t``, body coordinate by column): every loop over the
+    columns is contiguous and vectorises (the loops grouped by (leg, axis) it replaced
+    took a quarter of a step).
+    """
+    n_body = jac_t.shape[0]
+    _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs)
+    for d in range(n_body):
+        s = 0.0
+        for e in range(n_body):
+            s += a_eff_inv[d, e] * rhs[e]
+        acc[d] = s
+    _body_motion(tau, mode_par, jac_t, mode_par[MP_G1], mode_par[MP_G2], acc, x, v, xs, vs, x_out, v_out, col)
+
+
+@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+def _body_split_step(mode_par, jac_t, body_mass, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, work):
+    """The body over part of a step: its matrix assembled for ``tau`` and solved.
+
+    The modes' unit force responses over ``tau`` are in ``xs``, ``vs`` from column
+    ``n_cols`` on (written by the caller with the free motion).
+    """
+    col, rhs, acc, a_eff = work
+    n_body = jac_t.shape[0]
+    n_cols = jac_t.shape[1]
+    _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs)
+    for c in range(n_cols):
+        col[c] = mode_par[MP_P, c] * mode_par[MP_P_OVER_M, c] * vs[c + n_cols]
+    for d in range(n_body):
+        for e in range(n_body):
+            s = body_mass[d, e] * tau
+            for c in range(n_cols):
+                s -= col[c] * jac_t[d, c] * jac_t[e, c]
+            a_eff[d, e] = s
+    _solve_small(a_eff, rhs, acc)
+    _body_motion(tau, mode_par, jac_t, xs[n_cols:], vs[n_cols:], acc, x, v, xs, vs, x_out, v_out, col)
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
@@ -361,23 +381,12 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics,
             x_out[c] = xs[c]
             v_out[c] = vs[c]
         return
-    _body_step(
-        tau,
-        full_step,
-        mode_par,
-        jac_t,
-        a_eff_inv,
-        body_mass,
-        qb_grav,
-        vert,
-        drag,
-        x,
-        v,
-        xs,
-        vs,
-        (x_out, v_out),
-        (col, rhs, acc, a_eff),
-    )
+    if full_step:
+        _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, col, rhs, acc)
+    else:
+        _body_split_step(
+            mode_par, jac_t, body_mass, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, (col, rhs, acc, a_eff)
+        )
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
