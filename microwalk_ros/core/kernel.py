@@ -461,25 +461,24 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             j = active_list[a]
             kn = 2 * j
             kt = kn + 1
-            dl = (target[j] - vfeet[kn]) * inv_diag[kn]
-            new = _greater(-pull_off, lam[kn] + dl)
-            dl = new - lam[kn]
+            # the normal row, then the tangential one with the normal change seen through the
+            # foot's own 2x2 block: both in registers, and one update of the other rows after
+            # them (the same Gauss-Seidel sequence, without a store and reload between the two)
+            dl_n = (target[j] - vfeet[kn]) * inv_diag[kn]
+            new = _greater(-pull_off, lam[kn] + dl_n)
+            dl_n = new - lam[kn]
             lam[kn] = new
-            if dl != 0.0:
-                row = delassus[kn]
-                for i in range(n_rows):
-                    vfeet[i] += row[i] * dl
-                change = _greater(change, abs(dl * row[kn]))
-            dl = -vfeet[kt] * inv_diag[kt]
-            bound = cf * (lam[kn] + pull_off)
-            new = _lesser(bound, _greater(-bound, lam[kt] + dl))
-            dl = new - lam[kt]
+            dl_t = -(vfeet[kt] + delassus[kt, kn] * dl_n) * inv_diag[kt]
+            bound = cf * (new + pull_off)
+            new = _lesser(bound, _greater(-bound, lam[kt] + dl_t))
+            dl_t = new - lam[kt]
             lam[kt] = new
-            if dl != 0.0:
-                row = delassus[kt]
+            if dl_n != 0.0 or dl_t != 0.0:
+                row_n = delassus[kn]
+                row_t = delassus[kt]
                 for i in range(n_rows):
-                    vfeet[i] += row[i] * dl
-                change = _greater(change, abs(dl * row[kt]))
+                    vfeet[i] += row_n[i] * dl_n + row_t[i] * dl_t
+                change = _greater(change, _greater(abs(dl_n * row_n[kn]), abs(dl_t * row_t[kt])))
         if change < PGS_TOLERANCE:
             break
     for a in range(n_active):
