@@ -483,22 +483,22 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             break
     for a in range(n_active):
         j = active_list[a]
-        for k in range(2 * j, 2 * j + 2):
-            lk = lam[k]
-            lam_warm[k] = lk
-            if lk != 0.0:
-                row = contact_response[k]
-                for g in range(n_gen):
-                    v[g] += row[g] * lk
-                # how long the impulse has moved positions: a late impact since it happened;
-                # friction on a foot in contact through the interval acted all along, so it
-                # moves positions as a constant force would, by half the interval (without
-                # this a stuck foot crept by a dt^2 / 2 a step, a speed error growing as dt)
-                moved = 0.5 * dt if (k == 2 * j + 1 and contact_state[j] == 1) else tau[j]
-                if moved != 0.0:
-                    lt = lk * moved
-                    for g in range(n_gen):
-                        x[g] += row[g] * lt
+        kn = 2 * j
+        l_n = lam[kn]
+        l_t = lam[kn + 1]
+        lam_warm[kn] = l_n
+        lam_warm[kn + 1] = l_t
+        # how long each impulse has moved positions: a late impact since it happened;
+        # friction on a foot in contact through the interval acted all along, so it moves
+        # positions as a constant force would, by half the interval (without this a stuck
+        # foot crept by a dt^2 / 2 a step, a speed error growing as dt)
+        x_n = l_n * tau[j]
+        x_t = l_t * (0.5 * dt if contact_state[j] == 1 else tau[j])
+        row_n = contact_response[kn]
+        row_t = contact_response[kn + 1]
+        for g in range(n_gen):  # both rows in one pass
+            v[g] += row_n[g] * l_n + row_t[g] * l_t
+            x[g] += row_n[g] * x_n + row_t[g] * x_t
     # position projection (moves no velocity): remove penetration past the slop, and an
     # attached foot's rise within the step where adhesion holds it
     for _ in range(4):
