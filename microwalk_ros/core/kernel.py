@@ -188,12 +188,13 @@ def _solve_small(a, b, out):
         out[i] = s / a[i, i]
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, fastmath=True, inline="always")
 def _modes_full_step(mode_par, u_col, x, v, xs, vs, n_body):
     """Every mode over one configured step for the held force (Eqs. 4-6), from the cached propagators.
 
-    Its own function (not inlined), reading every parameter from the one ``mode_par``
-    array and the voltage per column (gathered by the caller): the loop vectorises.
+    Every parameter is read from the one ``mode_par`` array and the voltage per column
+    (gathered by the caller), so the loop vectorises; inlined (since the body step became
+    its own function, the call's argument passing cost more than it saved).
     """
     for c in range(mode_par.shape[1]):
         f = mode_par[MP_GAIN, c] * u_col[c] + mode_par[MP_GRAV, c]
@@ -249,10 +250,10 @@ def _body_motion(tau, mode_par, jac_t, g1, g2, acc, x, v, xs, vs, x_out, v_out, 
 def _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, col, rhs, acc):
     """The body over the configured step (Eqs. 9-12), from its cached matrix ``a_eff_inv``.
 
-    Its own function, like :func:`_modes_full_step`, and column by column over the modes'
-    body Jacobian transposed (``jac_t``, body coordinate by column): every loop over the
-    columns is contiguous and vectorises (the loops grouped by (leg, axis) it replaced
-    took a quarter of a step).
+    Its own function (inlined into the large step loop, its array pointers spilled to the
+    stack), column by column over the modes' body Jacobian transposed (``jac_t``, body
+    coordinate by column): every loop over the columns is contiguous and vectorises (the
+    loops grouped by (leg, axis) it replaced took a quarter of a step).
     """
     n_body = jac_t.shape[0]
     _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs)
