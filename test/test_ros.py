@@ -76,6 +76,16 @@ def test_stamps_of_accumulated_simulated_time_never_go_back():
         previous = s
 
 
+def test_bag_times_replay_to_the_nanosecond():
+    """A log time since the epoch keeps its last nanosecond on the player's /clock (a float of
+    seconds would round it to about 0.2 us)."""
+    t_ns = 1_765_000_000_123_456_789
+    st = messages.stamp_ns(t_ns)
+    assert (st.sec, st.nanosec) == (1_765_000_000, 123_456_789)
+    assert (messages.stamp_ns(2_000_000_000).sec, messages.stamp_ns(2_000_000_000).nanosec) == (2, 0)
+    assert messages.stamp(t_ns * 1e-9).nanosec != 123_456_789  # what the float path gave
+
+
 def test_a_failure_found_while_stopping_is_the_exit_code():
     """The recorder finds loss only when it stops (its counts against the simulator's): a node's
     ``exit_code`` set in ``stop()`` must be what the process exits with."""

@@ -107,6 +107,16 @@ def stamp(t: float) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
+def stamp_ns(t_ns: int) -> Time:
+    """builtin_interfaces/Time of a whole count of nanoseconds (a bag's log times), exactly.
+
+    A float of seconds since the epoch resolves only about 0.2 us: bag times replayed
+    through :func:`stamp` moved by up to that much.
+    """
+    sec, nanosec = divmod(int(t_ns), NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
 def duration(t: float) -> Duration:
     """builtin_interfaces/Duration of ``t`` seconds."""
     sec, nanosec = split_seconds(t)

@@ -104,7 +104,7 @@ class PlayerNode(Node):
     def _replay(self) -> None:
         self._wait_for_subscribers()
         loop = bool(self.get_parameter("loop").value)
-        clock_period = 1e9 / float(self.get_parameter("clock_rate").value)
+        clock_period_ns = max(1, round(1e9 / float(self.get_parameter("clock_rate").value)))
         while self.context.ok():
             wall0 = time.monotonic()
             paused_total = 0.0
@@ -116,8 +116,8 @@ class PlayerNode(Node):
                     paused_total += time.monotonic() - p0
                 due = wall0 + paused_total + (t - self.t0) * 1e-9 / self.rate
                 while self.clock_pub is not None and next_clock <= t:
-                    self.clock_pub.publish(Clock(clock=messages.stamp(next_clock * 1e-9)))
-                    next_clock += clock_period
+                    self.clock_pub.publish(Clock(clock=messages.stamp_ns(next_clock)))
+                    next_clock += clock_period_ns  # whole nanoseconds: bag times are exact
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
