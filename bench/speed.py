@@ -40,7 +40,7 @@ from microwalk_ros.studies.conditions import variants
 CASES = [
     ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 16 variants -0.5 to +0.5 %"),
     ("proto_80mm", (130.0, 30.0), 25e-6, "-0.8 %, 16 variants -1.4 to +0.7 %"),
-    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.1 %"),
+    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.9 %"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps
 

@@ -37,4 +37,4 @@ variation:
 nominal_drive:
   frequency:   {value: 1400, unit: Hz, source: "Table 2 text: 1400 Hz square wave"}
   amplitude:   {value: 15, unit: V, source: "30 V peak-to-peak square wave"}
-time_step:     {value: 10, unit: us, source: "derived: forward speed within 0.1 % (15 V) and 1.3 % (60 V, chaotic flight) of a 1 us run (python bench/convergence.py)"}
+time_step:     {value: 10, unit: us, source: "derived: forward speed within 0.9 % (15 V) and 2.1-2.3 % (60 V) of a 1 us run over 5-10 s (python bench/convergence.py); the flight is chaotic, so rounding alone moves these means by 1-2 % (the eighth session's reordered kernel sums moved 60 V from +1.3 %, and 5 us gives +0.9-2.1 %): 10 us is within that noise"}
