@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from rosproc import call, client, fresh_domain, node_env, spin_until, start_node, stop_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -338,10 +339,12 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
     assert "no message lost" in rec_err
     recorded: dict[str, int] = {}
     order = []
-    for topic, _, _, data in read_messages(bag):
+    first_odom_ns = None
+    for topic, _, t, data in read_messages(bag):
         recorded[topic] = recorded.get(topic, 0) + 1
         if topic == "/microwalk/odom":
             order.append(data)
+            first_odom_ns = t if first_odom_ns is None else first_odom_ns
     assert published["/microwalk/odom"] > 3000
     for topic, n in published.items():
         if n:
@@ -358,13 +361,23 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
     stamps = [messages.seconds(m.header.stamp) for m in odom]
     assert min(np.diff(stamps)) > 0, "simulated time went backwards"
     # replay: a subscriber receives the same messages in the same order
-    received = []
+    received, clock_ns = [], []
     with client(domain) as (node, ctx):
         node.create_subscription(Odometry, "/microwalk/odom", lambda m: received.append(m), RAW_QOS, raw=True)
+        node.create_subscription(
+            Clock, "/clock", lambda m: clock_ns.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec), 1000
+        )
         player = start_node(
             "player_node",
             domain,
-            {"bag": str(bag), "topics": "['/microwalk/odom']", "rate": 4.0, "wait_for_subscribers": 1},
+            {
+                "bag": str(bag),
+                "topics": "['/microwalk/odom']",
+                "rate": 4.0,
+                "wait_for_subscribers": 1,
+                "clock": True,
+                "clock_rate": 100.0,
+            },
         )
         try:
             spin_until(node, ctx, lambda: len(received) >= len(order) or player.poll() is not None, 120)
@@ -372,6 +385,9 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
         finally:
             _, _, perr = stop_node(player)
     assert received == order, perr
+    # /clock runs on the bag's time line in whole 10 ms steps from its first log time, to the nanosecond
+    assert len(clock_ns) > 10 and min(np.diff(clock_ns)) > 0
+    assert all((c - first_odom_ns) % 10_000_000 == 0 for c in clock_ns)
 
 
 def test_killed_recorder_bag_is_repaired(tmp_path):
