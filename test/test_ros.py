@@ -344,7 +344,8 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
         recorded[topic] = recorded.get(topic, 0) + 1
         if topic == "/microwalk/odom":
             order.append(data)
-            first_odom_ns = t if first_odom_ns is None else first_odom_ns
+            if first_odom_ns is None:
+                first_odom_ns = t  # where the player's time line starts
     assert published["/microwalk/odom"] > 3000
     for topic, n in published.items():
         if n:
