@@ -63,6 +63,12 @@ P_X, P_Y, P_HEADING, P_ODOM = 0, 1, 2, 3
 PGS_ITERATIONS = 30
 PGS_TOLERANCE = 1e-7  # m/s
 
+# A foot's status in the exact contact solve: pressed and stuck, or pressed and sliding
+# with the friction impulse at +c_f or -c_f times the normal one
+ST_OFF, ST_STICK, ST_SLIDE_POS, ST_SLIDE_NEG, ST_APART = -1, 0, 1, 2, 3  # APART: active, no impulse
+EXACT_ATTEMPTS = 4  # active-set corrections before the contact solve falls back to Gauss-Seidel
+EXACT_SLOTS = 16  # factorizations kept, one per status of the feet (a gait cycles through a few)
+
 
 @nb.njit(cache=True)
 def voltage(kind: int, par: np.ndarray, table_t: np.ndarray, table_v: np.ndarray, n_table: int, t: float) -> float:
@@ -391,6 +397,221 @@ def _free_motion(tau, full_step, compose, prop, t, x, v, x_out, v_out, dynamics,
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
+def _lu_factor(a, m, piv):
+    """LU factorization with partial pivoting of ``a[:m, :m]`` in place; False if singular."""
+    for col in range(m):
+        p = col
+        best = abs(a[col, col])
+        for r in range(col + 1, m):
+            if abs(a[r, col]) > best:
+                best = abs(a[r, col])
+                p = r
+        if not best > 0.0:
+            return False
+        piv[col] = p
+        if p != col:
+            for c in range(m):
+                a[col, c], a[p, c] = a[p, c], a[col, c]
+        inv = 1.0 / a[col, col]
+        for r in range(col + 1, m):
+            f = a[r, col] * inv
+            a[r, col] = f
+            for c in range(col + 1, m):
+                a[r, c] -= f * a[col, c]
+    return True
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _lu_solve(a, m, piv, b):
+    """Solve ``a x = b`` in place from :func:`_lu_factor`'s factors."""
+    for i in range(m):
+        p = piv[i]
+        if p != i:
+            b[i], b[p] = b[p], b[i]
+    for i in range(m):
+        s = b[i]
+        for k in range(i):
+            s -= a[i, k] * b[k]
+        b[i] = s
+    for i in range(m - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, m):
+            s -= a[i, k] * b[k]
+        b[i] = s / a[i, i]
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact):
+    """The contact impulses (Eqs. 7-8) solved exactly by active sets; False to leave them to Gauss-Seidel.
+
+    Each active foot's status is guessed as it was in the last solve (a new one pressed and
+    stuck): a pressed foot's normal row reaches its target (restitution or rest), a stuck
+    foot's tangential row rest, a sliding foot's friction impulse is +-c_f times its normal
+    one, and a foot apart takes no impulse. That is a linear system in the Delassus matrix.
+    The status changes a few times a cycle and returns to a few patterns, so the
+    factorizations of the last ``EXACT_SLOTS`` statuses are kept, and a step mostly costs
+    two triangular solves instead of Gauss-Seidel sweeps (3.8 feet, 3 sweeps at 130 Hz).
+    The solution stands if it is what the status assumed: no foot pulled, every stuck foot
+    inside its friction cone, every sliding foot's friction opposing its slip, no foot apart
+    approaching. Otherwise every foot that broke its status takes the other one and the
+    system is solved again, ``EXACT_ATTEMPTS`` times at most.
+    """
+    status, slot_status, slot_key, slot_next, slot_lu, slot_piv, slot_unknown, slot_m, rhs, last = exact
+    n_legs = status.shape[0]
+    n_rows = 2 * n_legs
+    n_slots = slot_key.shape[0]
+    for j in range(n_legs):
+        status[j] = ST_OFF
+    for a in range(n_active):
+        j = active_list[a]
+        status[j] = last[j] if last[j] != ST_OFF else ST_STICK
+    for _ in range(EXACT_ATTEMPTS):
+        key = 0
+        for j in range(n_legs):  # a hash of the status (wraps around for many legs; slots compare in full)
+            key = key * 5 + (status[j] + 1)
+        slot = -1
+        for q in range(n_slots):
+            if slot_key[q] == key:
+                same = True
+                for j in range(n_legs):
+                    if slot_status[q, j] != status[j]:
+                        same = False
+                if same:
+                    slot = q
+                    break
+        if slot < 0:  # a status not seen lately: assemble its system and factor it into the oldest slot
+            slot = slot_next[0]
+            slot_next[0] = (slot + 1) % n_slots
+            slot_key[slot] = -1
+            unknown = slot_unknown[slot]
+            m = 0
+            for a in range(n_active):  # the unknowns: each pressed foot's normal impulse, a stuck one's friction
+                j = active_list[a]
+                if status[j] != ST_APART:
+                    unknown[m] = 2 * j
+                    m += 1
+                    if status[j] == ST_STICK:
+                        unknown[m] = 2 * j + 1
+                        m += 1
+            lu = slot_lu[slot]
+            for r in range(m):
+                row = unknown[r]
+                for c in range(m):
+                    k = unknown[c]
+                    st = status[k // 2]
+                    if k % 2 == 0 and st != ST_STICK:  # a sliding foot's normal impulse carries its friction
+                        sign = 1.0 if st == ST_SLIDE_POS else -1.0
+                        lu[r, c] = delassus[row, k] + sign * cf * delassus[row, k + 1]
+                    else:
+                        lu[r, c] = delassus[row, k]
+            if not _lu_factor(lu, m, slot_piv[slot]):
+                return False
+            for j in range(n_legs):
+                slot_status[slot, j] = status[j]
+            slot_key[slot] = key
+            slot_m[slot] = m
+        m = slot_m[slot]
+        unknown = slot_unknown[slot]
+        lu = slot_lu[slot]
+        piv = slot_piv[slot]
+        for r in range(m):
+            row = unknown[r]
+            rhs[r] = (target[row // 2] if row % 2 == 0 else 0.0) - vfeet[row]
+        _lu_solve(lu, m, piv, rhs)
+        for a in range(n_active):
+            j = active_list[a]
+            lam[2 * j] = 0.0
+            lam[2 * j + 1] = 0.0
+        for r in range(m):
+            lam[unknown[r]] = rhs[r]
+        for a in range(n_active):
+            j = active_list[a]
+            st = status[j]
+            if st == ST_SLIDE_POS or st == ST_SLIDE_NEG:
+                lam[2 * j + 1] = (1.0 if st == ST_SLIDE_POS else -1.0) * cf * lam[2 * j]
+        broken = False
+        for a in range(n_active):
+            j = active_list[a]
+            kn = 2 * j
+            kt = kn + 1
+            st = status[j]
+            if st == ST_APART:  # no impulse: it must not approach faster than its target allows
+                v_n = vfeet[kn]
+                for i in range(n_rows):  # inactive rows hold zero impulse
+                    v_n += delassus[kn, i] * lam[i]
+                if v_n < target[j] - PGS_TOLERANCE:
+                    status[j] = ST_STICK
+                    broken = True
+            elif lam[kn] * delassus[kn, kn] < -PGS_TOLERANCE:  # the ground would pull
+                status[j] = ST_APART
+                broken = True
+            elif st == ST_STICK:
+                if abs(lam[kt]) > cf * lam[kn] + PGS_TOLERANCE * inv_diag[kt]:  # outside the friction cone
+                    status[j] = ST_SLIDE_POS if lam[kt] > 0.0 else ST_SLIDE_NEG
+                    broken = True
+            elif cf > 0.0:  # (without friction a slip of either sign is consistent)
+                v_t = vfeet[kt]
+                for i in range(n_rows):
+                    v_t += delassus[kt, i] * lam[i]
+                if (1.0 if st == ST_SLIDE_POS else -1.0) * v_t > PGS_TOLERANCE:  # friction would drive the slip
+                    status[j] = ST_STICK
+                    broken = True
+        if not broken:
+            return True
+    for a in range(n_active):  # what the rejected solves left
+        j = active_list[a]
+        lam[2 * j] = 0.0
+        lam[2 * j + 1] = 0.0
+    return False
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _gauss_seidel(n_active, active_list, contact_state, lam_warm, lam, vfeet, target, delassus, inv_diag, cf, pull_off):
+    """Projected Gauss-Seidel over the active feet's rows (Eqs. 7-8), warm-started.
+
+    ``lam`` is zero on entry; a foot resting since the last solve starts from the impulse it
+    had then.
+    """
+    n_rows = vfeet.shape[0]
+    for a in range(n_active):
+        j = active_list[a]
+        if contact_state[j] == 1 and target[j] == 0.0:
+            for k in range(2 * j, 2 * j + 2):
+                lk = lam_warm[k]
+                if lk != 0.0:
+                    lam[k] = lk
+                    row = delassus[k]  # symmetric: row access
+                    for i in range(n_rows):  # all rows (contiguous); inactive rows go unread
+                        vfeet[i] += row[i] * lk
+    for _ in range(PGS_ITERATIONS):
+        change = 0.0
+        for a in range(n_active):
+            j = active_list[a]
+            kn = 2 * j
+            kt = kn + 1
+            # the normal row, then the tangential one with the normal change seen through the
+            # foot's own 2x2 block: both in registers, and one update of the other rows after
+            # them (the same Gauss-Seidel sequence, without a store and reload between the two)
+            dl_n = (target[j] - vfeet[kn]) * inv_diag[kn]
+            new = _greater(-pull_off, lam[kn] + dl_n)
+            dl_n = new - lam[kn]
+            lam[kn] = new
+            dl_t = -(vfeet[kt] + delassus[kt, kn] * dl_n) * inv_diag[kt]
+            bound = cf * (new + pull_off)
+            new = _lesser(bound, _greater(-bound, lam[kt] + dl_t))
+            dl_t = new - lam[kt]
+            lam[kt] = new
+            if dl_n != 0.0 or dl_t != 0.0:
+                row_n = delassus[kn]
+                row_t = delassus[kt]
+                for i in range(n_rows):
+                    vfeet[i] += row_n[i] * dl_n + row_t[i] * dl_t
+                change = _greater(change, _greater(abs(dl_n * row_n[kn]), abs(dl_t * row_t[kt])))
+        if change < PGS_TOLERANCE:
+            break
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
 def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     """Contact impulses at ``t_now`` (Eqs. 7-8); ``late``: penetrations happened inside the step.
 
@@ -405,9 +626,8 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     """
     foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes = geometry
     contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
-    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag = work
+    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact = work
     n_legs = foot_jz.shape[0]
-    n_rows = 2 * n_legs
     n_body = foot_jz.shape[1]
     n_gen = x.shape[0]
     cr = scalars[S_CR]
@@ -445,43 +665,23 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             tau[j] = _lesser(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
     if n_active == 0:
         return
-    # warm start: a foot resting since the last solve needs about the impulse it had then
-    for a in range(n_active):
+    if pull_off > 0.0 or not _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact):
+        _gauss_seidel(
+            n_active, active_list, contact_state, lam_warm, lam, vfeet, target, delassus, inv_diag, cf, pull_off
+        )
+    last = exact[9]
+    for j in range(n_legs):
+        last[j] = ST_OFF
+    for a in range(n_active):  # each foot's status, the next solve's guess
         j = active_list[a]
-        if contact_state[j] == 1 and target[j] == 0.0:
-            for k in range(2 * j, 2 * j + 2):
-                lk = lam_warm[k]
-                if lk != 0.0:
-                    lam[k] = lk
-                    row = delassus[k]  # symmetric: row access
-                    for i in range(n_rows):  # all rows (contiguous); inactive rows go unread
-                        vfeet[i] += row[i] * lk
-    for _ in range(PGS_ITERATIONS):
-        change = 0.0
-        for a in range(n_active):
-            j = active_list[a]
-            kn = 2 * j
-            kt = kn + 1
-            # the normal row, then the tangential one with the normal change seen through the
-            # foot's own 2x2 block: both in registers, and one update of the other rows after
-            # them (the same Gauss-Seidel sequence, without a store and reload between the two)
-            dl_n = (target[j] - vfeet[kn]) * inv_diag[kn]
-            new = _greater(-pull_off, lam[kn] + dl_n)
-            dl_n = new - lam[kn]
-            lam[kn] = new
-            dl_t = -(vfeet[kt] + delassus[kt, kn] * dl_n) * inv_diag[kt]
-            bound = cf * (new + pull_off)
-            new = _lesser(bound, _greater(-bound, lam[kt] + dl_t))
-            dl_t = new - lam[kt]
-            lam[kt] = new
-            if dl_n != 0.0 or dl_t != 0.0:
-                row_n = delassus[kn]
-                row_t = delassus[kt]
-                for i in range(n_rows):
-                    vfeet[i] += row_n[i] * dl_n + row_t[i] * dl_t
-                change = _greater(change, _greater(abs(dl_n * row_n[kn]), abs(dl_t * row_t[kt])))
-        if change < PGS_TOLERANCE:
-            break
+        l_n = lam[2 * j]
+        l_t = lam[2 * j + 1]
+        if not l_n > 0.0:
+            last[j] = ST_APART
+        elif abs(l_t) >= cf * l_n * (1.0 - 1e-9) and cf > 0.0:
+            last[j] = ST_SLIDE_POS if l_t > 0.0 else ST_SLIDE_NEG
+        else:
+            last[j] = ST_STICK
     for a in range(n_active):
         j = active_list[a]
         kn = 2 * j
@@ -620,7 +820,19 @@ def advance(
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
     inv_diag = np.zeros(2 * n_legs)
-    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag)
+    exact = (
+        np.zeros(n_legs, dtype=np.int8),
+        np.zeros((EXACT_SLOTS, n_legs), dtype=np.int8),
+        np.full(EXACT_SLOTS, -1, dtype=np.int64),
+        np.zeros(1, dtype=np.int64),
+        np.zeros((EXACT_SLOTS, 2 * n_legs, 2 * n_legs)),
+        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),
+        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),
+        np.zeros(EXACT_SLOTS, dtype=np.int64),
+        np.zeros(2 * n_legs),
+        np.full(n_legs, ST_OFF, dtype=np.int8),
+    )
+    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact)
     recording = (rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map)
     buffers = (x_buf, v_buf, ws0, prop)
     return _steps(
