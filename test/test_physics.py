@@ -227,3 +227,68 @@ def test_a_robot_held_by_friction_does_not_creep(proto_80mm):
     settled = sim.run(1.0, sample_rate_hz=1000.0).path[-1, 0]
     later = sim.run(1.0, sample_rate_hz=1000.0).path[-1, 0]
     assert abs(later - settled) < 0.1e-6  # m, over a second: under 0.05 % of the slowest converged gait
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.3, 1.0])
+def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80mm, friction):
+    """The active-set contact solve's impulses satisfy restitution (Eq. 7) and the friction
+    cone (Eq. 8) exactly, agree with projected Gauss-Seidel, and come again from a kept
+    factorization; from any guessed status of the feet."""
+    from microwalk_ros.core.robot import assemble
+
+    model = assemble(proto_80mm.params, RunParams(Surface("test", 0.5, friction)))
+    delassus = model.delassus
+    n_rows = delassus.shape[0]
+    n_legs = n_rows // 2
+    inv_diag = 1.0 / np.diag(delassus)
+    rng = np.random.default_rng(7)
+    solved, draws = 0, 200
+    for _ in range(draws):
+        active = np.flatnonzero(rng.random(n_legs) < 0.6)
+        if active.size == 0:
+            continue
+        active_list = np.zeros(n_legs, dtype=np.int64)
+        active_list[: active.size] = active
+        vfeet = np.zeros(n_rows)
+        vfeet[2 * active] = rng.uniform(-5e-3, 1e-3, active.size)  # normal: approaching up to 5 mm/s
+        vfeet[2 * active + 1] = rng.uniform(-3e-3, 3e-3, active.size)
+        target = np.zeros(n_legs)
+        target[active] = np.where(vfeet[2 * active] < -5e-4, -0.5 * vfeet[2 * active], 0.0)
+        workspace = kernel.exact_workspace(n_legs)
+        workspace[-1][active] = rng.integers(-1, 4, active.size)  # any guess: off, stuck, sliding, apart
+        lam = np.zeros(n_rows)
+        if not kernel._exact_contacts(
+            active.size, active_list, vfeet, target, delassus, friction, inv_diag, lam, workspace
+        ):
+            continue
+        solved += 1
+        after = vfeet + delassus @ lam
+        for j in active:
+            l_n, l_t, v_n, v_t = lam[2 * j], lam[2 * j + 1], after[2 * j], after[2 * j + 1]
+            assert l_n >= -1e-12 and v_n >= target[j] - 1e-7
+            if l_n > 0:
+                assert v_n == pytest.approx(target[j], abs=1e-9)  # restitution, or rest (Eq. 7)
+            assert abs(l_t) <= friction * l_n * (1 + 1e-9) + 1e-12  # inside the cone (Eq. 8)
+            if abs(l_t) < friction * l_n * (1 - 1e-9):
+                assert abs(v_t) < 1e-9  # stuck
+            elif friction > 0 and l_n > 0:
+                assert v_t * l_t <= 1e-7 * abs(l_t) / inv_diag[2 * j + 1]  # sliding against its friction
+        reference = np.zeros(n_rows)
+        kernel._gauss_seidel(
+            active.size,
+            active_list,
+            np.zeros(n_legs, np.int8),
+            np.zeros(n_rows),
+            reference,
+            vfeet.copy(),
+            target,
+            delassus,
+            inv_diag,
+            friction,
+            0.0,
+        )
+        assert np.max(np.abs(lam - reference) / inv_diag) < 1e-5  # m/s
+        again = np.zeros(n_rows)
+        kernel._exact_contacts(active.size, active_list, vfeet, target, delassus, friction, inv_diag, again, workspace)
+        np.testing.assert_array_equal(again, lam)
+    assert solved >= 0.9 * draws * (1 - 0.4**n_legs)

@@ -440,6 +440,23 @@ def _lu_solve(a, m, piv, b):
         b[i] = s / a[i, i]
 
 
+@nb.njit(cache=True)
+def exact_workspace(n_legs: int) -> tuple:
+    """The arrays :func:`_exact_contacts` keeps between solves: the feet's statuses and the kept factorizations."""
+    return (
+        np.zeros(n_legs, dtype=np.int8),  # status of each foot in the solve at hand
+        np.zeros((EXACT_SLOTS, n_legs), dtype=np.int8),  # the status each slot was factored for
+        np.full(EXACT_SLOTS, -1, dtype=np.int64),  # its hash (-1: empty)
+        np.zeros(1, dtype=np.int64),  # the slot to fill next (the oldest)
+        np.zeros((EXACT_SLOTS, 2 * n_legs, 2 * n_legs)),  # LU factors
+        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),  # pivots
+        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),  # the contact row of each unknown
+        np.zeros(EXACT_SLOTS, dtype=np.int64),  # the number of unknowns
+        np.zeros(2 * n_legs),  # right-hand side and solution
+        np.full(n_legs, ST_OFF, dtype=np.int8),  # each foot's status in the last solve: the next guess
+    )
+
+
 @nb.njit(cache=True, fastmath=True, inline="always")
 def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact):
     """The contact impulses (Eqs. 7-8) solved exactly by active sets; False to leave them to Gauss-Seidel.
@@ -820,18 +837,7 @@ def advance(
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
     inv_diag = np.zeros(2 * n_legs)
-    exact = (
-        np.zeros(n_legs, dtype=np.int8),
-        np.zeros((EXACT_SLOTS, n_legs), dtype=np.int8),
-        np.full(EXACT_SLOTS, -1, dtype=np.int64),
-        np.zeros(1, dtype=np.int64),
-        np.zeros((EXACT_SLOTS, 2 * n_legs, 2 * n_legs)),
-        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),
-        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),
-        np.zeros(EXACT_SLOTS, dtype=np.int64),
-        np.zeros(2 * n_legs),
-        np.full(n_legs, ST_OFF, dtype=np.int8),
-    )
+    exact = exact_workspace(n_legs)
     work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact)
     recording = (rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map)
     buffers = (x_buf, v_buf, ws0, prop)
