@@ -13,10 +13,12 @@ One step of length ``dt`` does, in order:
    what keeps a robot on frictionless ground from walking. The body acceleration over
    the step is solved implicitly together with the modes (a constant 5x5 matrix).
 3. **Contact** (Eqs. 7-8): feet below ground, or touching and approaching it, get
-   impulses from a projected Gauss-Seidel solve over all contacts at once: Newton
-   restitution on the normal velocity (Eq. 7) and a Coulomb impulse bounded by
-   ``c_f`` times the normal impulse on the tangential velocity (Eq. 8, which this
-   reduces to for equal effective masses). Approaches slower than the resting threshold
+   impulses solved over all contacts at once: Newton restitution on the normal velocity
+   (Eq. 7) and a Coulomb impulse bounded by ``c_f`` times the normal impulse on the
+   tangential velocity (Eq. 8, which this reduces to for equal effective masses). The
+   solve is exact, by active sets (each foot pressed and stuck, sliding, or apart; the
+   factorizations of recent statuses kept), with projected Gauss-Seidel as its fallback
+   and for adhesion. Approaches slower than the resting threshold
    are treated as plastic, so resting contact neither chatters nor loops (no Zeno), and
    a position projection that moves no velocity removes penetration beyond the slop.
    With a pull-off force ``F_a`` (foot adhesion, 0 in the paper's model) an attached foot
@@ -454,6 +456,8 @@ def exact_workspace(n_legs: int) -> tuple:
         np.zeros(EXACT_SLOTS, dtype=np.int64),  # the number of unknowns
         np.zeros(2 * n_legs),  # right-hand side and solution
         np.full(n_legs, ST_OFF, dtype=np.int8),  # each foot's status in the last solve: the next guess
+        np.zeros(2 * n_legs, dtype=np.int64),  # assembly: the row a sliding foot's friction is on
+        np.zeros(2 * n_legs),  # assembly: its share of the normal impulse
     )
 
 
@@ -473,7 +477,7 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     approaching. Otherwise every foot that broke its status takes the other one and the
     system is solved again, ``EXACT_ATTEMPTS`` times at most.
     """
-    status, slot_status, slot_key, slot_next, slot_lu, slot_piv, slot_unknown, slot_m, rhs, last = exact
+    status, slot_status, slot_key, slot_next, slot_lu, slot_piv, slot_unknown, slot_m, rhs, last, carried, coef = exact
     n_legs = status.shape[0]
     n_rows = 2 * n_legs
     n_slots = slot_key.shape[0]
@@ -511,16 +515,16 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                         unknown[m] = 2 * j + 1
                         m += 1
             lu = slot_lu[slot]
+            for c in range(m):  # a sliding foot's normal impulse carries its friction, +-c_f of it
+                k = unknown[c]
+                st = status[k // 2]
+                sliding = k % 2 == 0 and st != ST_STICK
+                carried[c] = k + 1 if sliding else k
+                coef[c] = (cf if st == ST_SLIDE_POS else -cf) if sliding else 0.0
             for r in range(m):
-                row = unknown[r]
+                d_row = delassus[unknown[r]]
                 for c in range(m):
-                    k = unknown[c]
-                    st = status[k // 2]
-                    if k % 2 == 0 and st != ST_STICK:  # a sliding foot's normal impulse carries its friction
-                        sign = 1.0 if st == ST_SLIDE_POS else -1.0
-                        lu[r, c] = delassus[row, k] + sign * cf * delassus[row, k + 1]
-                    else:
-                        lu[r, c] = delassus[row, k]
+                    lu[r, c] = d_row[unknown[c]] + coef[c] * d_row[carried[c]]
             if not _lu_factor(lu, m, slot_piv[slot]):
                 return False
             for j in range(n_legs):
