@@ -24,6 +24,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--frequency", "20000"], "cannot be resolved with time step"),
         (["simulate", "--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
         (["simulate", "--modes", "0"], "--modes must be >= 1"),
+        (["simulate", "--gait", "crawl"], "--gait must be one of tripod, in_phase, got 'crawl'"),
         (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
         (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
         (["bag", "info", "/nonexistent/bag"], "no .mcap file"),
@@ -85,4 +86,5 @@ def test_sweep_writes_csv_and_plot(tmp_path):
     assert len(rows) == 4
     assert {float(r["frequency_hz"]) for r in rows} == {120.0, 140.0}
     assert all(float(r["forward_velocity_mm_s_std"]) >= 0 for r in rows)
+    assert {r["gait"] for r in rows} == {"tripod"}  # the drive is recorded with each row
     assert (out / "sweep.png").stat().st_size > 10_000

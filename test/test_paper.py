@@ -202,14 +202,31 @@ def test_uneven_loading_only_four_feet_carry_unloaded(proto_80mm):
         assert int(tr.contact[-100:].any(axis=0).sum()) == carrying
 
 
+def test_reverse_walking_exists(proto_80mm):
+    """'The robot is able to move in the reverse direction as indicated by simulation' (Robot Velocity).
+
+    The paper names no condition. In this model the tripod drive never reverses (the
+    expected failure below); every leg driven together below the first resonance makes
+    the body hop (airborne a quarter of the time), and it hops backwards. Not a time-step
+    artefact: the speed is the same at half the step.
+    """
+    cond = Condition(60, 30, gait="in_phase")
+    v = speed(proto_80mm, cond, Numerics(duration_s=2.0))
+    v_half = speed(proto_80mm, cond, Numerics(duration_s=2.0, time_step_s=0.5 * proto_80mm.time_step_s))
+    assert v < -0.5 and v_half < -0.5
+    assert abs(v - v_half) < 0.05 * abs(v_half)
+    assert speed(proto_80mm, Condition(60, 30), Numerics(duration_s=2.0)) > 0  # the tripod, same drive: forward
+
+
 @pytest.mark.xfail(
-    reason="no reverse walking: the robot stalls at 15-25 V, 140 Hz, metal (0.00-0.05 mm/s), and none of 78 "
-    "drives over 60-1200 Hz at 15-45 V on wood walks backwards faster than 0.0001 mm/s: with one "
-    "forward/vertical ratio shared by both modes the foot moves on a line",
+    reason="the tripod gait does not reverse: it stalls at 15-25 V, 140 Hz, metal (0.00-0.05 mm/s), and none of "
+    "78 tripod drives over 60-1200 Hz at 15-45 V on wood, nor 414 over 60-1500 Hz at 15, 30 and 45 V with duty 0.25, "
+    "0.5 and 0.75, walks backwards faster than 0.0001 mm/s: with one forward/vertical ratio shared by both modes "
+    "the foot moves on a line; only the in-phase (hopping) gait reverses",
     strict=True,
     raises=AssertionError,
 )
-def test_reverse_walking_exists(proto_80mm):
+def test_tripod_gait_walks_backwards_for_some_drive(proto_80mm):
     speeds = [speed(proto_80mm, Condition(f, a), Numerics(duration_s=2.0)) for f in (250, 1000) for a in (15, 45)]
     assert min(speeds) < -0.05
 

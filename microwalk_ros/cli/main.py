@@ -56,6 +56,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--payload-ratio", type=_positive("--payload-ratio"), default=1.0, help="total mass over robot mass (>= 1)"
     )
+    p.add_argument(
+        "--gait", default="tripod", help="leg phasing: tripod (the paper's, legs 1-3-5 against 2-4-6) or in_phase"
+    )
     p.add_argument("--offset", type=float, default=0.0, help="square-wave offset (V)")
     p.add_argument("--duty", type=_positive("--duty"), default=0.5, help="square-wave duty in (0, 1)")
     p.add_argument("--duration", type=_positive("--duration"), default=5.0, help="simulated seconds (> 0)")
@@ -163,9 +166,11 @@ def _load(args):
 
 
 def _condition(args, cfg):
-    from ..core.actuation import SquareWave, max_frequency_hz
+    from ..core.actuation import GAITS, SquareWave, max_frequency_hz
     from ..studies.conditions import Condition, Numerics
 
+    if args.gait not in GAITS:
+        raise CliError(f"--gait must be one of {', '.join(GAITS)}, got {args.gait!r}")
     freq = args.frequency if args.frequency is not None else cfg.nominal_frequency_hz
     amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
     dt = args.dt or cfg.time_step_s
@@ -175,7 +180,7 @@ def _condition(args, cfg):
             f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
             f"allowed up to {limit:g} Hz (4 steps per square-wave period); lower --dt"
         )
-    cond = Condition(freq, amp, args.surface, args.payload_ratio, args.offset, args.duty)
+    cond = Condition(freq, amp, args.surface, args.payload_ratio, args.offset, args.duty, gait=args.gait)
     num = Numerics(args.duration, args.transient, dt, args.modes, args.dofs, True)
     return cond, num
 
@@ -207,7 +212,7 @@ def cmd_simulate(args) -> int:
     else:
         s = summary
         print(
-            f"robot {cfg.params.name}  {cond.frequency_hz:g} Hz  {cond.amplitude_v:g} V  {cond.surface}  "
+            f"robot {cfg.params.name}  {cond.gait} {cond.frequency_hz:g} Hz  {cond.amplitude_v:g} V  {cond.surface}  "
             f"payload x{cond.payload_ratio:g}  {num.duration_s:g} s "
             f"({num.dofs}, {num.n_modes} modes, dt {num.time_step_s:g} s)"
         )

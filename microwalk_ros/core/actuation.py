@@ -96,11 +96,30 @@ def tripod_phases(n_legs: int) -> np.ndarray:
     return np.array([0.0 if j % 2 == 0 else 0.5 for j in range(n_legs)])
 
 
+def in_phase_phases(n_legs: int) -> np.ndarray:
+    """Every leg driven together (a hopping gait, which walks backwards below resonance)."""
+    if n_legs < 1:
+        raise ValueError(f"need at least one leg, got {n_legs}")
+    return np.zeros(n_legs)
+
+
+GAITS = {"tripod": tripod_phases, "in_phase": in_phase_phases}  # gait name -> phase of each leg
+
+
+def square_gait(
+    gait: str, amplitude_v: float, frequency_hz: float, n_legs: int = 6, offset_v: float = 0.0, duty: float = 0.5
+) -> list[Waveform]:
+    """One square wave per leg, phased as the named gait (:data:`GAITS`) prescribes."""
+    if gait not in GAITS:
+        raise ValueError(f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
+    return [SquareWave(amplitude_v, frequency_hz, offset_v, duty, float(p)) for p in GAITS[gait](n_legs)]
+
+
 def tripod(
     amplitude_v: float, frequency_hz: float, n_legs: int = 6, offset_v: float = 0.0, duty: float = 0.5
 ) -> list[Waveform]:
     """The paper's tripod square-wave drive: legs 1, 3, 5 against 2, 4, 6."""
-    return [SquareWave(amplitude_v, frequency_hz, offset_v, duty, float(p)) for p in tripod_phases(n_legs)]
+    return square_gait("tripod", amplitude_v, frequency_hz, n_legs, offset_v, duty)
 
 
 @dataclass

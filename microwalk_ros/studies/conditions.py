@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core.actuation import tripod
+from ..core.actuation import GAITS, Waveform, square_gait
 from ..core.robot import DofSet, RobotParams, RunParams
 from ..core.simulation import Simulation, Trajectory
 from ..core.summary import Summary, summarize
@@ -26,8 +26,11 @@ class Condition:
     duty: float = 0.5
     cof: float | None = None  # override the surface's coefficient of friction
     cor: float | None = None  # override its coefficient of restitution
+    gait: str = "tripod"  # leg phasing, a key of actuation.GAITS
 
     def __post_init__(self) -> None:
+        if self.gait not in GAITS:
+            raise ValueError(f"unknown gait {self.gait!r}; allowed: {', '.join(GAITS)}")
         if not self.frequency_hz > 0:
             raise ValueError(f"frequency must be > 0 Hz, got {self.frequency_hz}")
         if self.amplitude_v < 0:
@@ -77,6 +80,11 @@ def experiment(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotPar
     return apply_all(exp, from_config(cfg.effects) + list(effects))
 
 
+def drive(cond: Condition, n_legs: int) -> list[Waveform]:
+    """The square waves a condition drives its legs with."""
+    return square_gait(cond.gait, cond.amplitude_v, cond.frequency_hz, n_legs, cond.offset_v, cond.duty)
+
+
 def simulate(
     cfg: RobotConfig,
     cond: Condition,
@@ -88,7 +96,7 @@ def simulate(
     """Run one condition (on ``robot``, a variant of the config's, if given; with ``effects``)."""
     exp = experiment(cfg, cond, num, robot, effects)
     c = exp.condition
-    sim = Simulation(exp.robot, exp.run, tripod(c.amplitude_v, c.frequency_hz, exp.robot.n_legs, c.offset_v, c.duty))
+    sim = Simulation(exp.robot, exp.run, drive(c, exp.robot.n_legs))
     traj = sim.run(num.duration_s, sample_rate_hz)
     return summarize(traj, c.frequency_hz, num.transient_s), traj
 
@@ -113,12 +121,7 @@ def batch_speeds(
 
     exps = [experiment(cfg, c, num, r, effects) for c in conditions for r in robots]
     dt = exps[0].run.time_step_s
-    waves = [
-        tripod(
-            e.condition.amplitude_v, e.condition.frequency_hz, e.robot.n_legs, e.condition.offset_v, e.condition.duty
-        )
-        for e in exps
-    ]
+    waves = [drive(e.condition, e.robot.n_legs) for e in exps]
     v = forward_speeds(
         [e.robot for e in exps], [replace(e.run, time_step_s=dt) for e in exps], waves, num.duration_s, num.transient_s
     )
