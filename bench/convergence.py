@@ -1,18 +1,22 @@
 """Time-step convergence: forward speed at each time step against a 1 us reference.
 
-    python bench/convergence.py [--duration 5]
+    python bench/convergence.py [--duration 5] [--variants 16]
 
 The robot configs' time steps are chosen from this table: the largest step whose speed
 stays within 2 % of the 1 us run for every listed condition. The Monte Carlo variants
-at the end are what ``bench/speed.py`` steps in its batches.
+at the end are what ``bench/speed.py`` steps in its batches (``--variants 255`` checks
+its whole batch of 256: about 20 minutes per drive on two cores, most of it the 1 us
+runs); each drive ends with a line counting the robots within 2 % of their own 1 us run.
 """
 
 from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from microwalk_ros.io.config import load_robot
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
+from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, simulate, variants
 
 CASES = {
     "proto_80mm": (
@@ -32,7 +36,7 @@ CASES = {
 
 # Monte Carlo leg variants (as the batch benchmark steps them): drive, time steps
 VARIANT_CASES = [(Condition(110, 30), (1e-6, 50e-6, 80e-6)), (Condition(130, 30), (1e-6, 20e-6, 25e-6, 40e-6))]
-N_VARIANTS = 16
+RESOLUTION_MM_S = 0.01  # an error this small counts as converged however slow the robot (video tracks 0.05)
 
 
 def _row(cfg, cond, steps, duration, robot=None) -> str:
@@ -48,6 +52,7 @@ def _row(cfg, cond, steps, duration, robot=None) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=5.0)
+    ap.add_argument("--variants", type=int, default=16, help="Monte Carlo variants beside the nominal robot")
     args = ap.parse_args()
     for robot, (conds, steps) in CASES.items():
         cfg = load_robot(robot)
@@ -58,11 +63,27 @@ def main() -> None:
                 flush=True,
             )
     cfg = load_robot("proto_80mm")
+    robots = [cfg.params] + variants(cfg, args.variants, seed=0)
     for cond, steps in VARIANT_CASES:
-        for i, variant in enumerate(variants(cfg, N_VARIANTS, seed=0)):
+        speeds = {
+            dt: batch_speeds(cfg, [cond], Numerics(duration_s=args.duration, time_step_s=dt), robots)[0] for dt in steps
+        }
+        ref = speeds[steps[0]]
+        label = f"proto_80mm {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V"
+        if len(robots) <= 17:
+            for i, v in enumerate(ref):
+                row = "  ".join(
+                    f"{dt * 1e6:g}us {speeds[dt][i]:7.3f} ({100 * (speeds[dt][i] - v) / v:+5.1f}%)" for dt in steps
+                )
+                print(f"{label} {'nominal' if i == 0 else f'variant {i - 1}'}: {row}", flush=True)
+        for dt in steps[1:]:
+            err = speeds[dt] - ref
+            rel = 100 * err / ref
             print(
-                f"proto_80mm variant {i} {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V: "
-                + _row(cfg, cond, steps, args.duration, variant),
+                f"{label} {dt * 1e6:g} us, {len(robots)} robots: {np.sum(abs(rel) < 2)} within 2 %, "
+                f"{np.sum((abs(rel) < 2) | (abs(err) < RESOLUTION_MM_S))} within 2 % or {RESOLUTION_MM_S} mm/s; "
+                f"median {np.median(rel):+.2f} %, worst {rel[np.argmax(abs(rel))]:+.2f} %, mean speed "
+                f"{100 * (speeds[dt].mean() - ref.mean()) / ref.mean():+.2f} %",
                 flush=True,
             )
 
