@@ -47,6 +47,13 @@ def test_measurement_set_errors_name_file_line_and_column(tmp_path):
     with pytest.warns(UserWarning, match="unknown column.*lab_note"):
         s = measurements.load(d)
     assert s.rows[0].extra == {"lab_note": "ok"} and s.rows[0].condition.surface == "wood"
+    d = _set(
+        tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,gait\na,60,30,-5,in_phase\nb,130,30,3,\nc,1,1,1,x\n"
+    )
+    with pytest.raises(MeasurementError, match="line 4: column gait: unknown gait 'x'; allowed: tripod, in_phase"):
+        measurements.load(d)
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,gait\na,60,30,-5,in_phase\nb,130,30,3,\n")
+    assert [r.condition.gait for r in measurements.load(d).rows] == ["in_phase", "tripod"]
 
 
 def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():

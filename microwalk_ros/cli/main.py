@@ -331,6 +331,7 @@ def cmd_predict(args) -> int:
                     float(r.get("payload_ratio") or 1),
                     float(r.get("offset_v") or 0),
                     float(r.get("duty") or 0.5),
+                    gait=(r.get("gait") or "tripod").strip(),
                 )
             )
         except (KeyError, ValueError) as exc:

@@ -7,8 +7,9 @@ A set is a directory with
 * ``conditions.csv``: one row per tested condition. Required columns: ``condition``
   (unique id), ``frequency_hz``, ``amplitude_v``, ``velocity_mm_s`` (measured mean forward
   speed). Optional: ``surface``, ``payload_ratio`` (1), ``offset_v`` (0), ``duty`` (0.5),
-  ``velocity_std_mm_s``, ``n_trials``, ``foot_z_amplitude_um``, ``body_z_peak_hz``,
-  ``trace`` (path of a rosbag2 MCAP bag of measured time series, relative to the set).
+  ``gait`` (``tripod``, or ``in_phase``: every leg together), ``velocity_std_mm_s``,
+  ``n_trials``, ``foot_z_amplitude_um``, ``body_z_peak_hz``, ``trace`` (path of a rosbag2
+  MCAP bag of measured time series, relative to the set).
 
 Unknown columns are kept and ignored with a warning; a malformed row fails with the
 file, line and column named.
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import yaml
 
+from ..core.actuation import GAITS
 from ..studies.conditions import Condition
 
 FORMAT = "microwalk-measurements/1"
@@ -33,6 +35,7 @@ OPTIONAL = {
     "payload_ratio": 1.0,
     "offset_v": 0.0,
     "duty": 0.5,
+    "gait": "tripod",
     "velocity_std_mm_s": None,
     "n_trials": None,
     "foot_z_amplitude_um": None,
@@ -154,6 +157,9 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
         raise fail("duty", f"must be in (0, 1), got {values['duty']:g}")
     if values["velocity_std_mm_s"] is not None and values["velocity_std_mm_s"] < 0:
         raise fail("velocity_std_mm_s", "must be >= 0")
+    gait = (raw.get("gait") or "").strip() or OPTIONAL["gait"]
+    if gait not in GAITS:
+        raise fail("gait", f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
     trace = (raw.get("trace") or "").strip()
     cond = Condition(
         values["frequency_hz"],
@@ -162,6 +168,7 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
         values["payload_ratio"],
         values["offset_v"],
         values["duty"],
+        gait=gait,
     )
     return Row(
         id=cid,
