@@ -7,8 +7,10 @@
 * a batch of Monte Carlo variants of proto_80mm on all cores: robot-seconds per second.
 
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
-condition, for the nominal robot and its first 16 Monte Carlo variants
-(``python bench/convergence.py``, figures in ``CASES``). The 80 mm robot's nominal
+condition, for the nominal robot and the batch's 255 Monte Carlo variants
+(``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
+110 Hz; at 130 Hz 247 of the variants, the eight others off by 0.005-0.05 mm/s (seven of
+them near-stalled, 0.09-0.22 mm/s). The 80 mm robot's nominal
 130 Hz / 30 V drive sits on the model's gait transition (the speed falls from 2.6 mm/s at
 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more slowly: it runs at
 25 us (at 40 us the variants' mean is within 1.7 % but single variants reach -3.6 %),
@@ -38,8 +40,8 @@ from microwalk_ros.studies.conditions import variants
 
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
-    ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 16 variants -0.5 to +0.5 %"),
-    ("proto_80mm", (130.0, 30.0), 25e-6, "-0.8 %, 16 variants -1.4 to +0.7 %"),
+    ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 255 variants -0.7 to +0.9 %"),
+    ("proto_80mm", (130.0, 30.0), 25e-6, "-0.8 %, 247 of 255 variants within 2 %"),
     ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.9 %"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps
