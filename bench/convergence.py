@@ -36,17 +36,21 @@ CASES = {
 
 # Monte Carlo leg variants (as the batch benchmark steps them): drive, time steps
 VARIANT_CASES = [(Condition(110, 30), (1e-6, 50e-6, 80e-6)), (Condition(130, 30), (1e-6, 20e-6, 25e-6, 40e-6))]
+ROWS_UP_TO = 17  # robots printed one row each (the default: the nominal and 16 variants); beyond, counts only
 RESOLUTION_MM_S = 0.01  # an error this small counts as converged however slow the robot (video tracks 0.05)
 
 
-def _row(cfg, cond, steps, duration, robot=None) -> str:
-    ref = None
-    row = []
-    for dt in steps:
-        v = simulate(cfg, cond, Numerics(duration_s=duration, time_step_s=dt), robot)[0].forward_velocity_mm_s
-        ref = v if ref is None else ref
-        row.append(f"{dt * 1e6:g}us {v:7.3f} ({100 * (v - ref) / ref:+5.1f}%)")
-    return "  ".join(row)
+def _cells(steps, speeds) -> str:
+    """Each step's speed and its error against the first (the 1 us reference)."""
+    ref = speeds[0]
+    return "  ".join(
+        f"{dt * 1e6:g}us {v:7.3f} ({100 * (v - ref) / ref:+5.1f}%)" for dt, v in zip(steps, speeds, strict=True)
+    )
+
+
+def _row(cfg, cond, steps, duration) -> str:
+    num = [Numerics(duration_s=duration, time_step_s=dt) for dt in steps]
+    return _cells(steps, [simulate(cfg, cond, n)[0].forward_velocity_mm_s for n in num])
 
 
 def main() -> None:
@@ -70,11 +74,9 @@ def main() -> None:
         }
         ref = speeds[steps[0]]
         label = f"proto_80mm {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V"
-        if len(robots) <= 17:
-            for i, v in enumerate(ref):
-                row = "  ".join(
-                    f"{dt * 1e6:g}us {speeds[dt][i]:7.3f} ({100 * (speeds[dt][i] - v) / v:+5.1f}%)" for dt in steps
-                )
+        if len(robots) <= ROWS_UP_TO:
+            for i in range(len(robots)):
+                row = _cells(steps, [speeds[dt][i] for dt in steps])
                 print(f"{label} {'nominal' if i == 0 else f'variant {i - 1}'}: {row}", flush=True)
         for dt in steps[1:]:
             err = speeds[dt] - ref

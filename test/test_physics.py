@@ -255,7 +255,8 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         target = np.zeros(n_legs)
         target[active] = np.where(vfeet[2 * active] < -5e-4, -0.5 * vfeet[2 * active], 0.0)
         workspace = kernel.exact_workspace(n_legs)
-        workspace[9][active] = rng.integers(-1, 4, active.size)  # any guess: off, stuck, sliding, apart
+        guess = workspace[kernel.EXACT_LAST_STATUS]
+        guess[active] = rng.integers(-1, 4, active.size)  # any guess: off, stuck, sliding, apart
         lam = np.zeros(n_rows)
         if not kernel._exact_contacts(
             active.size, active_list, vfeet, target, delassus, friction, inv_diag, lam, workspace

@@ -70,6 +70,7 @@ PGS_TOLERANCE = 1e-7  # m/s
 ST_OFF, ST_STICK, ST_SLIDE_POS, ST_SLIDE_NEG, ST_APART = -1, 0, 1, 2, 3  # APART: active, no impulse
 EXACT_ATTEMPTS = 4  # active-set corrections before the contact solve falls back to Gauss-Seidel
 EXACT_SLOTS = 16  # factorizations kept, one per status of the feet (a gait cycles through a few)
+EXACT_LAST_STATUS = 9  # index in exact_workspace: each foot's status in the last solve (the next guess)
 
 
 @nb.njit(cache=True)
@@ -690,7 +691,7 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         _gauss_seidel(
             n_active, active_list, contact_state, lam_warm, lam, vfeet, target, delassus, inv_diag, cf, pull_off
         )
-    last = exact[9]
+    last = exact[EXACT_LAST_STATUS]
     for j in range(n_legs):
         last[j] = ST_OFF
     for a in range(n_active):  # each foot's status, the next solve's guess
