@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
 from microwalk_ros.cli.main import main
 
@@ -23,7 +24,16 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--duration", "-1"], "--duration must be a finite number > 0"),
         (["simulate", "--frequency", "20000"], "cannot be resolved with time step"),
         (["simulate", "--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
-        (["simulate", "--modes", "0"], "--modes must be >= 1"),
+        (["simulate", "--modes", "0"], "--modes must be an integer >= 1, got 0"),
+        (["simulate", "--seed", "-3"], "--seed must be an integer >= 0, got -3"),
+        (["simulate", "--seed", "two"], "--seed must be an integer >= 0, got 'two'"),
+        (["sweep", "--vary", "frequency=100:110:10", "--mc", "-1", "--out", "/tmp/x"], "--mc must be an integer >= 0"),
+        (
+            ["sweep", "--vary", "frequency=100:110:10", "--workers", "0", "--out", "/tmp/x"],
+            "--workers must be an integer >= 1",
+        ),
+        (["diagnose-benchmark", "--sets", "0", "--out", "/tmp/x"], "--sets must be an integer >= 1, got 0"),
+        (["diagnose", "/tmp", "--mc", "1", "--out", "/tmp/x"], "--mc must be an integer >= 2, got 1"),
         (["simulate", "--gait", "crawl"], "--gait must be one of tripod, in_phase, got 'crawl'"),
         (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
         (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
@@ -35,6 +45,50 @@ def test_bad_input_is_one_line_exit_2(args, needle, capsys):
     err = capsys.readouterr().err.strip()
     assert needle in err
     assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_bad_out_fails_before_the_run(tmp_path, capsys):
+    """An --out that cannot be written is found before anything is simulated (no run lost),
+    and a bag directory that holds something is never written into."""
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "notes.txt").write_text("keep")
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    cases = [
+        (["simulate", "--out", str(taken)], "exists and is not empty"),
+        (["simulate", "--out", str(blocker / "bag")], "cannot create the bag directory"),
+        (
+            ["sweep", "--vary", "frequency=100:110:10", "--out", str(blocker / "sw")],
+            "cannot create the sweep directory",
+        ),
+        (["diagnose", str(REPO / "data" / "paper_measurements" / "proto_80mm"), "--out", str(blocker / "d")], "report"),
+    ]
+    for args, needle in cases:
+        assert main(args) == 2
+        out, err = capsys.readouterr()
+        assert needle in err and len(err.strip().splitlines()) == 1, err
+        assert "forward velocity" not in out and "conditions x" not in out
+    assert [f.name for f in taken.iterdir()] == ["notes.txt"]
+    conds = tmp_path / "c.csv"
+    conds.write_text("frequency_hz,amplitude_v\n110,30\n")
+    assert main(["predict", "--model", "proto_80mm", "--conditions", str(conds), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_warnings_are_one_line_each(tmp_path):
+    """A measurement set's unknown column is a one-line warning on stderr, as errors are one line."""
+    mset = tmp_path / "set"
+    mset.mkdir()
+    (mset / "manifest.yaml").write_text("format: microwalk-measurements/1\nrobot: proto_80mm\n")
+    (mset / "conditions.csv").write_text("condition,frequency_hz,amplitude_v,velocity_mm_s,lab\na,110,30,3,x\n")
+    (tmp_path / "file").write_text("")
+    r = run_cli("diagnose", str(mset), "--out", str(tmp_path / "file" / "out"))
+    assert r.returncode == 2
+    assert r.stderr.splitlines() == [
+        f"microwalk: warning: {mset / 'conditions.csv'}: unknown column(s) kept and ignored: lab",
+        f"microwalk: error: --out {tmp_path / 'file' / 'out'}: cannot create the report directory (Not a directory)",
+    ]
 
 
 def test_malformed_config_names_the_field(tmp_path, capsys):

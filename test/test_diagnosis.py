@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -54,6 +55,9 @@ def test_measurement_set_errors_name_file_line_and_column(tmp_path):
         measurements.load(d)
     d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,gait\na,60,30,-5,in_phase\nb,130,30,3,\n")
     assert [r.condition.gait for r in measurements.load(d).rows] == ["in_phase", "tripod"]
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,surface\na,130,30,3,metal\nb,130,30,3,ice\n")
+    with pytest.raises(MeasurementError, match="line 3: column surface: unknown surface 'ice'; known: .*wood"):
+        measurements.load(d)
 
 
 def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
@@ -144,28 +148,57 @@ def test_user_defined_effect_works_in_simulate_and_diagnose(tmp_path, monkeypatc
 
 
 def test_predict_with_a_corrected_model(tmp_path):
+    """predict simulates the model's effects on the surface of the set it was diagnosed on,
+    and passes the rows' own columns through (a measured speed to compare with, say)."""
     model = tmp_path / "model.yaml"
     model.write_text(
         yaml.safe_dump(
             {
                 "format": "microwalk-model/1",
                 "robot": "proto_80mm",
+                "surface": "metal",
                 "effects": [{"name": "tether_drag", "params": {"force_mn": 1.0}}],
             }
         )
     )
     conds = tmp_path / "new.csv"
-    conds.write_text("condition,frequency_hz,amplitude_v\nn1,110,30\nn2,120,40\n")
+    conds.write_text("condition,frequency_hz,amplitude_v,velocity_mm_s\nn1,110,30,2.5\nn2,120,40,\n")
     out = tmp_path / "pred.csv"
     assert main(["predict", "--model", str(model), "--conditions", str(conds), "--out", str(out), "--mc", "3"]) == 0
     rows = list(csv.DictReader(open(out)))
-    assert [r["condition"] for r in rows] == ["n1", "n2"]
+    assert [(r["condition"], r["velocity_mm_s"]) for r in rows] == [("n1", "2.5"), ("n2", "")]
     plain = tmp_path / "plain.csv"
-    assert main(["predict", "--model", "proto_80mm", "--conditions", str(conds), "--out", str(plain), "--mc", "3"]) == 0
+    args = ["predict", "--model", "proto_80mm", "--conditions", str(conds), "--mc", "3", "--surface", "metal"]
+    assert main([*args, "--out", str(plain)]) == 0
     dragged = [float(r["predicted_velocity_mm_s"]) for r in rows]
     free = [float(r["predicted_velocity_mm_s"]) for r in csv.DictReader(open(plain))]
     assert all(d < f for d, f in zip(dragged, free, strict=True))
     assert all(float(r["predicted_velocity_std_mm_s"]) > 0 for r in rows)
+    on_wood = tmp_path / "wood.csv"
+    assert main([*args[:-1], "wood", "--out", str(on_wood)]) == 0  # the model's surface made a difference
+    assert [float(r["predicted_velocity_mm_s"]) for r in csv.DictReader(open(on_wood))] != free
+
+
+@pytest.mark.parametrize(
+    "table, extra, message",
+    [
+        ("condition,frequency_hz,amplitude_v\n", [], r"new.csv: no condition rows"),
+        ("condition,frequency\nn1,110\n", [], r"new.csv: line 1: missing required column\(s\) frequency_hz"),
+        ("frequency_hz,amplitude_v,duty\n110,30,0.5\n110,30,1.5\n", [], r"line 3: column duty: must be in \(0, 1\)"),
+        ("frequency_hz,amplitude_v,gait\n110,30, \n110,30,trot\n", [], r"line 3: column gait: unknown gait 'trot'"),
+        ("frequency_hz,amplitude_v,surface\n110,30,ice\n", [], r"line 2: column surface: unknown surface 'ice'"),
+        ("frequency_hz,amplitude_v\n110,30\n", ["--surface", "ice"], r"unknown surface 'ice'; known: .*wood"),
+        ("frequency_hz,amplitude_v\n110,30\n", ["--mc", "1"], r"--mc must be an integer >= 2, got 1"),
+    ],
+)
+def test_predict_rejects_bad_conditions_in_one_line(tmp_path, capsys, table, extra, message):
+    conds = tmp_path / "new.csv"
+    conds.write_text(table)
+    out = tmp_path / "pred.csv"
+    assert main(["predict", "--model", "proto_80mm", "--conditions", str(conds), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(message, err), err
+    assert not out.exists()
 
 
 def test_paper_measurements_are_diagnosed(tmp_path):
@@ -395,8 +428,9 @@ def test_a_hidden_pair_is_named_and_its_model_predicts(tmp_path):
     singles = {e["name"]: e["heldout_shrink"] for e in rep["effects"]}
     assert rep["verdict"]["heldout_shrink"] >= max(singles["piezo_nonlinearity"], singles["tether_drag"]) + 0.15
     report.write(rep, tmp_path / "out")
-    robot, effects = report.load_model(tmp_path / "out" / "model.yaml")
+    robot, effects, surface = report.load_model(tmp_path / "out" / "model.yaml")
     assert robot == "proto_80mm" and {e.name for e, _ in effects} == {"piezo_nonlinearity", "tether_drag"}
+    assert surface == "wood"
 
 
 def test_traces_give_spectra_and_the_corrected_model_matches_them_better(tmp_path):

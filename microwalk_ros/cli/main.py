@@ -42,6 +42,46 @@ def _number(name: str, strict: bool):
     return conv
 
 
+def _integer(name: str, minimum: int):
+    """argparse type: an integer >= ``minimum``, with a message naming the option."""
+
+    def conv(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {minimum}, got {value}")
+        return value
+
+    return conv
+
+
+def _output_dir(path: Path, what: str, empty: bool = False) -> None:
+    """Create ``--out`` before any work is done, so that a bad one costs no run."""
+    if empty and path.is_dir() and any(path.iterdir()):
+        raise CliError(f"--out {path}: {what} exists and is not empty")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"--out {path}: cannot create {what} ({exc.strerror or exc})") from None
+
+
+def _output_file(path: Path) -> None:
+    """Check that ``--out`` can be written before any work is done."""
+    if path.is_dir():
+        raise CliError(f"--out {path}: is a directory; give a file name")
+    _output_dir(path.parent, "its directory")
+    existed = path.exists()
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as exc:
+        raise CliError(f"--out {path}: cannot write ({exc.strerror or exc})") from None
+    if not existed:
+        path.unlink()
+
+
 def _positive(name: str):
     return _number(name, strict=True)
 
@@ -66,7 +106,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         "--transient", type=_nonnegative("--transient"), default=0.5, help="seconds discarded by the summary"
     )
     p.add_argument("--dt", type=_positive("--dt"), default=None, help="time step (s); default: the robot config's")
-    p.add_argument("--modes", type=int, default=2, help="vibration modes per leg (>= 1)")
+    p.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
     p.add_argument("--dofs", choices=("5dof", "3dof", "held"), default="5dof", help="body degrees of freedom")
     p.add_argument(
         "--effect",
@@ -96,7 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="square-wave amplitude (V); default: nominal",
     )
-    sim.add_argument("--seed", type=int, default=None, help="draw one Monte Carlo leg variant with this seed")
+    sim.add_argument(
+        "--seed", type=_integer("--seed", 0), default=None, help="draw one Monte Carlo leg variant with this seed"
+    )
     sim.add_argument("--out", type=Path, default=None, help="write the run as a rosbag2 MCAP bag directory")
     sim.add_argument("--sample-rate", type=_positive("--sample-rate"), default=1000.0, help="bag sample rate (Hz)")
     sim.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -112,9 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="NAME=START:STOP:STEP or NAME=V1,V2 (frequency, amplitude, payload_ratio, offset, duty, cof, cor)",
     )
-    sw.add_argument("--mc", type=int, default=10, help="Monte Carlo leg variants per condition (0: nominal only)")
-    sw.add_argument("--seed", type=int, default=0)
-    sw.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    sw.add_argument(
+        "--mc", type=_integer("--mc", 0), default=10, help="Monte Carlo leg variants per condition (0: nominal only)"
+    )
+    sw.add_argument("--seed", type=_integer("--seed", 0), default=0)
+    sw.add_argument("--workers", type=_integer("--workers", 1), default=None, help="processes (default: all cores)")
     sw.add_argument("--out", type=Path, required=True, help="directory for sweep.csv and sweep.png")
 
     dg = sub.add_parser("diagnose", help="locate and attribute the sim-to-real gap of a measurement set")
@@ -126,17 +170,25 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         help="candidate effects (default: all built-in); module:Class adds a user-defined one",
     )
-    dg.add_argument("--mc", type=int, default=4, help="Monte Carlo leg variants for the gap")
-    dg.add_argument("--seed", type=int, default=0)
+    dg.add_argument("--mc", type=_integer("--mc", 2), default=4, help="Monte Carlo leg variants for the gap (>= 2)")
+    dg.add_argument("--seed", type=_integer("--seed", 0), default=0)
     pr = sub.add_parser("predict", help="predict speeds of a (corrected) model at new conditions")
     pr.add_argument("--model", required=True, help="model.yaml from diagnose, or a robot config name/path")
     pr.add_argument("--conditions", type=Path, required=True, help="CSV with frequency_hz, amplitude_v, ... columns")
     pr.add_argument("--out", type=Path, required=True, help="CSV with predicted mean and spread")
-    pr.add_argument("--mc", type=int, default=8)
-    pr.add_argument("--seed", type=int, default=0)
+    pr.add_argument("--mc", type=_integer("--mc", 2), default=8, help="Monte Carlo leg variants per condition (>= 2)")
+    pr.add_argument(
+        "--surface", default=None, help="surface for rows naming none (default: the model's, from its set; else wood)"
+    )
+    pr.add_argument("--seed", type=_integer("--seed", 0), default=0)
     bm = sub.add_parser("diagnose-benchmark", help="blind benchmark of diagnose on sets with hidden effects")
-    bm.add_argument("--sets", type=int, default=21)
-    bm.add_argument("--seed", type=int, default=0)
+    bm.add_argument(
+        "--sets",
+        type=_integer("--sets", 1),
+        default=21,
+        help="measurement sets (cycling through the effects, then none)",
+    )
+    bm.add_argument("--seed", type=_integer("--seed", 0), default=0)
     bm.add_argument("--conditions", type=int, default=30, choices=(12, 30))
     bm.add_argument("--out", type=Path, required=True)
     bag = sub.add_parser("bag", help="inspect or repair rosbag2 MCAP bags")
@@ -154,8 +206,6 @@ def _load(args):
 
     cfg = load_robot(args.robot)
     surface(args.surface)  # validate early, with the list of known surfaces
-    if args.modes < 1:
-        raise CliError(f"--modes must be >= 1, got {args.modes}")
     if not 0 < args.duty < 1:
         raise CliError(f"--duty must be in (0, 1), got {args.duty}")
     if args.payload_ratio < 1:
@@ -198,6 +248,8 @@ def cmd_simulate(args) -> int:
     cond, num = _condition(args, cfg)
     robot = variants(cfg, 1, args.seed)[0] if args.seed is not None else None
     effects = _effects(args.effect)
+    if args.out is not None:
+        _output_dir(args.out, "the bag directory", empty=True)
     # Record every `every` steps; the bag takes every `decimate`-th sample, so that the bag
     # rate sits exactly on the time-step grid and the summary sees >= 20 samples a period.
     bag_every = max(1, round(1.0 / (args.sample_rate * num.time_step_s)))
@@ -243,8 +295,6 @@ def cmd_sweep(args) -> int:
 
     cfg = _load(args)
     ranges = [parse_range(v) for v in args.vary]
-    if args.mc < 0:
-        raise CliError(f"--mc must be >= 0, got {args.mc}")
     if args.frequency is None and any(n == "frequency" for n, _ in ranges):
         args.frequency = float(max(v.max() for n, v in ranges if n == "frequency"))
     base, num = _condition(args, cfg)
@@ -255,7 +305,7 @@ def cmd_sweep(args) -> int:
                 f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
                 f"{num.time_step_s:g} s: allowed up to {max_frequency_hz(SquareWave, num.time_step_s):g} Hz"
             )
-    args.out.mkdir(parents=True, exist_ok=True)
+    _output_dir(args.out, "the sweep directory")
     rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True, effects=_effects(args.effect))
     write_csv(rows, args.out / "sweep.csv")
     plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {args.surface}, MC {args.mc}")
@@ -286,8 +336,7 @@ def cmd_diagnose(args) -> int:
 
     mset = load(args.set)
     effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
-    if args.mc < 2:
-        raise CliError(f"--mc must be >= 2 (the simulated spread needs two variants), got {args.mc}")
+    _output_dir(args.out, "the report directory")
     rep = diagnose(
         mset, effects, Settings(mc=args.mc, seed=args.seed), progress=lambda m: print(f"diagnose: {m}", file=sys.stderr)
     )
@@ -307,48 +356,40 @@ def cmd_diagnose(args) -> int:
 def cmd_predict(args) -> int:
     import csv
 
-    from ..diagnosis.measurements import MeasurementError
-    from ..diagnosis.report import load_model
-    from ..io.config import load_robot
-    from ..studies.conditions import Condition, Numerics, batch_speeds, variants
+    from ..diagnosis.measurements import load_conditions
+    from ..diagnosis.report import Model, load_model
+    from ..io.config import load_robot, surface
+    from ..studies.conditions import Numerics, batch_speeds, variants
 
     model = Path(args.model)
     if model.suffix in (".yaml", ".yml") and model.exists() and "microwalk-model/" in model.read_text():
-        robot, effects = load_model(model)
+        model = load_model(model)
     else:  # a robot config name or robot YAML, without effects
-        robot, effects = args.model, []
-    cfg = load_robot(robot)
-    with open(args.conditions, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    conds = []
-    for line, r in enumerate(rows, start=2):
-        try:
-            conds.append(
-                Condition(
-                    float(r["frequency_hz"]),
-                    float(r["amplitude_v"]),
-                    r.get("surface") or "wood",
-                    float(r.get("payload_ratio") or 1),
-                    float(r.get("offset_v") or 0),
-                    float(r.get("duty") or 0.5),
-                    gait=(r.get("gait") or "tripod").strip(),
-                )
-            )
-        except (KeyError, ValueError) as exc:
-            raise MeasurementError(f"{args.conditions}: line {line}: {exc}") from None
-    v = batch_speeds(cfg, conds, Numerics(duration_s=2.0, transient_s=0.5), variants(cfg, args.mc, args.seed), effects)
+        model = Model(args.model, [], "wood")
+    default_surface = args.surface or model.surface
+    surface(default_surface)  # unknown: ConfigError naming the known ones
+    cfg = load_robot(model.robot)
+    rows, conds = load_conditions(args.conditions, default_surface)
+    _output_file(args.out)
+    num = Numerics(duration_s=2.0, transient_s=0.5)
+    v = batch_speeds(cfg, conds, num, variants(cfg, args.mc, args.seed), model.effects)
+    columns = [c for c in rows[0] if c is not None]  # a None key holds a row's surplus fields
     with open(args.out, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(list(rows[0].keys()) + ["predicted_velocity_mm_s", "predicted_velocity_std_mm_s"])
+        w.writerow(columns + ["predicted_velocity_mm_s", "predicted_velocity_std_mm_s"])
         for r, m, sd in zip(rows, v.mean(axis=1), v.std(axis=1, ddof=1), strict=True):
-            w.writerow(list(r.values()) + [f"{m:.4f}", f"{sd:.4f}"])
-    print(f"{len(conds)} conditions predicted by {robot} with {len(effects)} effect(s) -> {args.out}")
+            w.writerow([r.get(c) or "" for c in columns] + [f"{m:.4f}", f"{sd:.4f}"])
+    print(
+        f"{len(conds)} conditions predicted by {model.robot} with {len(model.effects)} effect(s) "
+        f"(surface {default_surface} where a row names none) -> {args.out}"
+    )
     return 0
 
 
 def cmd_benchmark(args) -> int:
     from ..diagnosis.benchmark import run
 
+    _output_dir(args.out, "the benchmark directory")
     res = run(
         args.out, args.sets, args.seed, args.conditions, progress=lambda m: print(f"benchmark: {m}", file=sys.stderr)
     )
@@ -363,11 +404,20 @@ def cmd_benchmark(args) -> int:
     return 0
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (an unknown measurement column, say) as one line, like the errors."""
+    print(f"microwalk: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     from ..diagnosis.measurements import MeasurementError
     from ..io.bag import BagError
     from ..io.config import ConfigError
 
+    shown = warnings.showwarning
+    warnings.showwarning = _warning_line
     try:
         args = build_parser().parse_args(argv)
         handler = {
@@ -385,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("microwalk: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":

@@ -50,6 +50,8 @@ def generate(
 ) -> list[dict]:
     """Write ``n_sets`` sets cycling through ``labels`` (default: every built-in effect, then none;
     a label ``"a+b"`` hides a pair)."""
+    if n_sets < 1:
+        raise ValueError(f"n_sets must be >= 1, got {n_sets}")
     rng = np.random.default_rng(seed)
     cfg = load_robot(robot)
     labels = labels or list(STRENGTHS) + ["none"]

@@ -606,6 +606,7 @@ def diagnose(
         "format": REPORT_FORMAT,
         "set": str(mset.path),
         "robot": mset.robot,
+        "surface": mset.surface,
         "settings": asdict(settings),
         "numerics": fit_step,
         "gap": {

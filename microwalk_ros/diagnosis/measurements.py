@@ -9,7 +9,8 @@ A set is a directory with
   speed). Optional: ``surface``, ``payload_ratio`` (1), ``offset_v`` (0), ``duty`` (0.5),
   ``gait`` (``tripod``, or ``in_phase``: every leg together), ``velocity_std_mm_s``,
   ``n_trials``, ``foot_z_amplitude_um``, ``body_z_peak_hz``, ``trace`` (path of a rosbag2
-  MCAP bag of measured time series, relative to the set).
+  MCAP bag of measured time series, relative to the set), ``source`` (free text: where
+  the row's figures come from).
 
 Unknown columns are kept and ignored with a warning; a malformed row fails with the
 file, line and column named.
@@ -26,10 +27,12 @@ from pathlib import Path
 import yaml
 
 from ..core.actuation import GAITS
+from ..io.config import load_surfaces
 from ..studies.conditions import Condition
 
 FORMAT = "microwalk-measurements/1"
 REQUIRED = ("condition", "frequency_hz", "amplitude_v", "velocity_mm_s")
+CONDITION_REQUIRED = ("frequency_hz", "amplitude_v")  # what a condition to simulate needs
 OPTIONAL = {
     "surface": None,
     "payload_ratio": 1.0,
@@ -41,6 +44,7 @@ OPTIONAL = {
     "foot_z_amplitude_um": None,
     "body_z_peak_hz": None,
     "trace": None,
+    "source": None,  # free text: where the row's figures come from (a lab book, a paper's figure)
 }
 NUMERIC = (
     "frequency_hz",
@@ -70,6 +74,7 @@ class Row:
     foot_z_amplitude_um: float | None = None
     body_z_peak_hz: float | None = None
     trace: Path | None = None
+    source: str | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -101,8 +106,10 @@ def load(path: str | Path) -> MeasurementSet:
     if not isinstance(robot, str) or not robot:
         raise MeasurementError(f"{manifest}: robot: a config name or a robot YAML path is required")
     if robot.endswith((".yaml", ".yml")) and not Path(robot).is_absolute():
-        robot = str(path / robot)
+        robot = str((path / robot).resolve())  # model.yaml names it; predict may run elsewhere
     surface = str(meta.get("surface") or "wood")
+    if surface not in load_surfaces():
+        raise MeasurementError(f"{manifest}: surface: unknown {surface!r}; known: {', '.join(sorted(load_surfaces()))}")
     table = path / "conditions.csv"
     if not table.exists():
         raise MeasurementError(f"{path}: no conditions.csv")
@@ -126,15 +133,47 @@ def load(path: str | Path) -> MeasurementSet:
     return MeasurementSet(path, robot, surface, str(meta.get("description", "")), rows)
 
 
-def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], root: Path) -> Row:
+def load_conditions(table: str | Path, surface: str = "wood") -> tuple[list[dict], list[Condition]]:
+    """Read a CSV of conditions to simulate (``predict``): its rows as read, and their conditions.
+
+    The condition columns are those of ``conditions.csv`` (``frequency_hz`` and
+    ``amplitude_v`` required, the optional ones with the same defaults, ``surface`` falling
+    back to ``surface``) and are validated the same way; every other column (a measured
+    ``velocity_mm_s``, say) is kept as it is.
+    """
+    table = Path(table)
+    if not table.is_file():
+        raise MeasurementError(f"{table}: no such conditions file")
+    with open(table, newline="") as fh:
+        reader = csv.DictReader(fh)
+        columns = reader.fieldnames or []
+        missing = [c for c in CONDITION_REQUIRED if c not in columns]
+        if missing:
+            raise MeasurementError(f"{table}: line 1: missing required column(s) {', '.join(missing)}")
+        rows, conds = [], []
+        for line, raw in enumerate(reader, start=2):
+            fail = _failure(table, line)
+            conds.append(_condition(_numbers(raw, fail, CONDITION_REQUIRED), raw, fail, surface))
+            rows.append(raw)
+    if not rows:
+        raise MeasurementError(f"{table}: no condition rows")
+    return rows, conds
+
+
+def _failure(table: Path, line: int):
     def fail(column: str, msg: str) -> MeasurementError:
         return MeasurementError(f"{table}: line {line}: column {column}: {msg}")
 
+    return fail
+
+
+def _numbers(raw: dict, fail, required: tuple[str, ...]) -> dict:
+    """The numeric columns of a row (an empty optional one takes its default)."""
     values: dict = {}
     for col in NUMERIC:
         text = (raw.get(col) or "").strip()
         if not text:
-            if col in REQUIRED:
+            if col in required:
                 raise fail(col, "required value is empty")
             values[col] = OPTIONAL.get(col)
             continue
@@ -144,9 +183,11 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
             raise fail(col, f"not a number: {text!r}") from None
         if not math.isfinite(values[col]):
             raise fail(col, f"must be finite, got {text!r}")
-    cid = (raw.get("condition") or "").strip()
-    if not cid:
-        raise fail("condition", "required value is empty")
+    return values
+
+
+def _condition(values: dict, raw: dict, fail, surface: str) -> Condition:
+    """The condition a row describes, each column checked against what the model allows."""
     if values["frequency_hz"] <= 0:
         raise fail("frequency_hz", f"must be > 0, got {values['frequency_hz']:g}")
     if values["amplitude_v"] < 0:
@@ -155,21 +196,34 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
         raise fail("payload_ratio", f"must be >= 1 (total over robot mass), got {values['payload_ratio']:g}")
     if not 0 < values["duty"] < 1:
         raise fail("duty", f"must be in (0, 1), got {values['duty']:g}")
-    if values["velocity_std_mm_s"] is not None and values["velocity_std_mm_s"] < 0:
-        raise fail("velocity_std_mm_s", "must be >= 0")
     gait = (raw.get("gait") or "").strip() or OPTIONAL["gait"]
     if gait not in GAITS:
         raise fail("gait", f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
-    trace = (raw.get("trace") or "").strip()
-    cond = Condition(
+    named = (raw.get("surface") or "").strip()
+    known = load_surfaces()
+    if named and named not in known:
+        raise fail("surface", f"unknown surface {named!r}; known: {', '.join(sorted(known))}")
+    return Condition(
         values["frequency_hz"],
         values["amplitude_v"],
-        (raw.get("surface") or "").strip() or surface,
+        named or surface,
         values["payload_ratio"],
         values["offset_v"],
         values["duty"],
         gait=gait,
     )
+
+
+def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], root: Path) -> Row:
+    fail = _failure(table, line)
+    values = _numbers(raw, fail, REQUIRED)
+    cid = (raw.get("condition") or "").strip()
+    if not cid:
+        raise fail("condition", "required value is empty")
+    cond = _condition(values, raw, fail, surface)
+    if values["velocity_std_mm_s"] is not None and values["velocity_std_mm_s"] < 0:
+        raise fail("velocity_std_mm_s", "must be >= 0")
+    trace = (raw.get("trace") or "").strip()
     return Row(
         id=cid,
         condition=cond,
@@ -179,6 +233,7 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
         foot_z_amplitude_um=values["foot_z_amplitude_um"],
         body_z_peak_hz=values["body_z_peak_hz"],
         trace=(root / trace) if trace else None,
+        source=(raw.get("source") or "").strip() or None,
         extra={c: raw.get(c) for c in unknown},
     )
 

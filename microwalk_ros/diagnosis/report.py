@@ -4,11 +4,21 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import yaml
 
 MODEL_FORMAT = "microwalk-model/1"
+
+
+class Model(NamedTuple):
+    """A corrected model (``model.yaml``): the robot, its effects with their values, and the
+    surface of the set it was diagnosed on (older files without one: wood)."""
+
+    robot: str
+    effects: list[tuple]
+    surface: str
 
 
 def write(report: dict, out: Path) -> None:
@@ -28,6 +38,7 @@ def write(report: dict, out: Path) -> None:
             {
                 "format": MODEL_FORMAT,
                 "robot": report["robot"],
+                "surface": report["surface"],  # the set's: predict's default for rows naming none
                 "effects": effects,
                 "source": f"microwalk diagnose {report['set']}: verdict {verdict['effect']}",
             },
@@ -203,13 +214,15 @@ def plots(report: dict, out: Path) -> None:
     plt.close(fig)
 
 
-def load_model(path: Path) -> tuple[str, list[tuple]]:
-    """A model.yaml -> (robot, [(effect, values)]); ValueError names what is wrong."""
+def load_model(path: Path) -> Model:
+    """Read a model.yaml; ValueError names what is wrong."""
     from ..studies.effects import resolve
 
     data = yaml.safe_load(Path(path).read_text())
     if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path}: format must be {MODEL_FORMAT!r}")
+    if not isinstance(data.get("robot"), str) or not data["robot"]:
+        raise ValueError(f"{path}: robot: a config name or a robot YAML path is required")
     effects = []
     for i, e in enumerate(data.get("effects") or []):
         try:
@@ -217,4 +230,4 @@ def load_model(path: Path) -> tuple[str, list[tuple]]:
         except (KeyError, TypeError):
             raise ValueError(f"{path}: effects[{i}]: needs a name") from None
         effects.append((eff, eff.check(e.get("params") or {})))
-    return str(data["robot"]), effects
+    return Model(data["robot"], effects, str(data.get("surface") or "wood"))
