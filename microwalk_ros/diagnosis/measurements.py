@@ -113,23 +113,16 @@ def load(path: str | Path) -> MeasurementSet:
     table = path / "conditions.csv"
     if not table.exists():
         raise MeasurementError(f"{path}: no conditions.csv")
-    with open(table, newline="") as fh:
-        reader = csv.DictReader(fh)
-        columns = reader.fieldnames or []
-        missing = [c for c in REQUIRED if c not in columns]
-        if missing:
-            raise MeasurementError(f"{table}: line 1: missing required column(s) {', '.join(missing)}")
-        unknown = [c for c in columns if c not in REQUIRED and c not in OPTIONAL]
-        if unknown:
-            warnings.warn(f"{table}: unknown column(s) kept and ignored: {', '.join(unknown)}", stacklevel=2)
-        rows, seen = [], set()
-        for line, raw in enumerate(reader, start=2):
-            rows.append(_row(table, line, raw, surface, unknown, path))
-            if rows[-1].id in seen:
-                raise MeasurementError(f"{table}: line {line}: column condition: duplicate id {rows[-1].id!r}")
-            seen.add(rows[-1].id)
-    if not rows:
-        raise MeasurementError(f"{table}: no condition rows")
+    columns, numbered = _read_table(table, REQUIRED)
+    unknown = [c for c in columns if c not in REQUIRED and c not in OPTIONAL]
+    if unknown:
+        warnings.warn(f"{table}: unknown column(s) kept and ignored: {', '.join(unknown)}", stacklevel=2)
+    rows, seen = [], set()
+    for line, raw in numbered:
+        rows.append(_row(table, line, raw, surface, unknown, path))
+        if rows[-1].id in seen:
+            raise MeasurementError(f"{table}: line {line}: column condition: duplicate id {rows[-1].id!r}")
+        seen.add(rows[-1].id)
     return MeasurementSet(path, robot, surface, str(meta.get("description", "")), rows)
 
 
@@ -144,20 +137,27 @@ def load_conditions(table: str | Path, surface: str = "wood") -> tuple[list[dict
     table = Path(table)
     if not table.is_file():
         raise MeasurementError(f"{table}: no such conditions file")
+    _, numbered = _read_table(table, CONDITION_REQUIRED)
+    rows, conds = [], []
+    for line, raw in numbered:
+        fail = _failure(table, line)
+        conds.append(_condition(_numbers(raw, fail, CONDITION_REQUIRED), raw, fail, surface))
+        rows.append(raw)
+    return rows, conds
+
+
+def _read_table(table: Path, required: tuple[str, ...]) -> tuple[list[str], list[tuple[int, dict]]]:
+    """A CSV's header and its rows numbered by file line, the required columns and at least one row checked."""
     with open(table, newline="") as fh:
         reader = csv.DictReader(fh)
-        columns = reader.fieldnames or []
-        missing = [c for c in CONDITION_REQUIRED if c not in columns]
+        columns = list(reader.fieldnames or [])
+        missing = [c for c in required if c not in columns]
         if missing:
             raise MeasurementError(f"{table}: line 1: missing required column(s) {', '.join(missing)}")
-        rows, conds = [], []
-        for line, raw in enumerate(reader, start=2):
-            fail = _failure(table, line)
-            conds.append(_condition(_numbers(raw, fail, CONDITION_REQUIRED), raw, fail, surface))
-            rows.append(raw)
-    if not rows:
+        numbered = list(enumerate(reader, start=2))
+    if not numbered:
         raise MeasurementError(f"{table}: no condition rows")
-    return rows, conds
+    return columns, numbered
 
 
 def _failure(table: Path, line: int):
