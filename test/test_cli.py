@@ -37,7 +37,8 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--gait", "crawl"], "--gait must be one of tripod, in_phase, got 'crawl'"),
         (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
         (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
-        (["bag", "info", "/nonexistent/bag"], "no .mcap file"),
+        (["bag", "info", "/nonexistent/bag"], "/nonexistent/bag: no such bag"),
+        (["bag", "info", "/"], "/: no .mcap file in the bag directory"),
     ],
 )
 def test_bad_input_is_one_line_exit_2(args, needle, capsys):

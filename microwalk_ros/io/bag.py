@@ -288,6 +288,8 @@ def mcap_file(bag: Path) -> Path:
     bag = Path(bag)
     if bag.is_file():
         return bag
+    if not bag.exists():
+        raise BagError(f"{bag}: no such bag (a rosbag2 directory or an .mcap file)")
     files = sorted(bag.glob("*.mcap"))
     if not files:
         raise BagError(f"{bag}: no .mcap file in the bag directory")
