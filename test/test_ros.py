@@ -447,6 +447,34 @@ def test_bringup_runs_the_system_and_reports_the_speed(tmp_path):
     assert recorded["/microwalk/odom"] == published["/microwalk/odom"]
 
 
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--robot", "nope"], "unknown robot 'nope'; known: mm_scale, proto_30mm, proto_80mm"),
+        (["--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
+        (["--frequency", "-1"], "--frequency must be finite and > 0 Hz, got -1"),
+        (["--frequency", "20000"], "--frequency 20000 Hz cannot be resolved with proto_80mm's time step"),
+        (["--amplitude", "500"], "--amplitude must be finite and in [0, 200] V, got 500"),
+        (["--real-time-factor", "5000"], "--real-time-factor must be finite and in [0, 1000]"),
+        (["--duration", "x"], "argument --duration: invalid float value: 'x'"),
+    ],
+)
+def test_bringup_rejects_bad_options_before_any_node_starts(tmp_path, capsys, options, message):
+    """A bad option ends in one line and exit 2 before any node starts: no bag is begun (an
+    unknown robot used to run the system, record an empty bag and print a NaN speed)."""
+    from microwalk_ros.ros import bringup
+
+    bag = tmp_path / "run"
+    try:
+        code = bringup.main([*options, "--out", str(bag)])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("bringup: error: ") and message in err, err
+    assert not bag.exists()
+
+
 class _ContextGoneInCallback(rclpy.node.Node):
     """A node whose timer callback is running when the context shuts down — what SIGINT or
     SIGTERM does from rclpy's signal thread while the executor is inside a callback."""

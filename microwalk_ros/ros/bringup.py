@@ -20,6 +20,12 @@ from datetime import datetime
 from pathlib import Path
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as every error here
+        print(f"bringup: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def _ros_args(params: dict) -> list[str]:
     out = ["--ros-args"]
     for k, v in params.items():
@@ -109,24 +115,64 @@ def start_when_recorded(procs: dict, timeout_s: float) -> bool:
         rclpy.shutdown()
 
 
+def check(args: argparse.Namespace, out: Path) -> str | None:
+    """What is wrong with the options, found before any node starts (None: nothing)."""
+    from ..core.actuation import SquareWave, max_frequency_hz
+    from ..io.config import ConfigError, load_robot, surface
+    from .simulator_node import PARAMETERS
+
+    rtf_max = PARAMETERS["real_time_factor"][2][1]
+    volt_max = PARAMETERS["max_voltage"][0]  # the simulator rejects a drive above it
+    bounds = [
+        ("--duration", args.duration, args.duration > 0, "> 0"),
+        ("--frequency", args.frequency, args.frequency > 0, "> 0 Hz"),
+        ("--amplitude", args.amplitude, 0 <= args.amplitude <= volt_max, f"in [0, {volt_max:g}] V"),
+        (
+            "--real-time-factor",
+            args.real_time_factor,
+            0 <= args.real_time_factor <= rtf_max,
+            f"in [0, {rtf_max:g}] (0: as fast as possible)",
+        ),
+    ]
+    for name, value, ok, allowed in bounds:
+        if not ok or value != value or value == float("inf"):
+            return f"{name} must be finite and {allowed}, got {value:g}"
+    try:
+        cfg = load_robot(args.robot)
+        surface(args.surface)
+    except ConfigError as exc:
+        return str(exc)
+    limit = max_frequency_hz(SquareWave, cfg.time_step_s)
+    if args.frequency > limit * (1 + 1e-9):
+        return (
+            f"--frequency {args.frequency:g} Hz cannot be resolved with {cfg.params.name}'s time step "
+            f"{cfg.time_step_s:g} s: allowed up to {limit:g} Hz"
+        )
+    if out.is_dir() and any(out.iterdir()):
+        return f"{out} exists and is not empty"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"--out {out}: cannot create its directory ({exc.strerror or exc})"
+    if out.exists() and not out.is_dir():
+        return f"--out {out}: is a file, not a bag directory"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="bringup", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--robot", default="proto_80mm")
-    ap.add_argument("--surface", default="wood")
-    ap.add_argument("--frequency", type=float, default=130.0)
-    ap.add_argument("--amplitude", type=float, default=30.0)
-    ap.add_argument("--duration", type=float, default=10.0, help="wall-clock seconds to run")
-    ap.add_argument("--real-time-factor", type=float, default=1.0)
+    ap = _Parser(prog="bringup", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
+    ap.add_argument("--surface", default="wood", help="surface from config/surfaces.yaml")
+    ap.add_argument("--frequency", type=float, default=130.0, help="drive frequency (Hz, > 0)")
+    ap.add_argument("--amplitude", type=float, default=30.0, help="square-wave amplitude (V, >= 0)")
+    ap.add_argument("--duration", type=float, default=10.0, help="wall-clock seconds to run (> 0)")
+    ap.add_argument("--real-time-factor", type=float, default=1.0, help="1 = real time, 0 = as fast as possible")
     ap.add_argument("--out", type=Path, default=None, help="bag directory (default: ./microwalk_<time>)")
     args = ap.parse_args(argv)
-    if not args.duration > 0 or not args.frequency > 0 or args.amplitude < 0:
-        print("bringup: error: --duration and --frequency must be > 0 and --amplitude >= 0", file=sys.stderr)
-        return 2
     out = args.out or Path(f"microwalk_{datetime.now().strftime('%Y_%m_%d-%H_%M_%S')}")
-    if out.exists() and any(out.iterdir()):
-        print(f"bringup: error: {out} exists and is not empty", file=sys.stderr)
+    problem = check(args, out)
+    if problem:
+        print(f"bringup: error: {problem}", file=sys.stderr)
         return 2
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -184,8 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     if not (out / "metadata.yaml").exists():
         print(f"bringup: error: no bag was closed at {out}", file=sys.stderr)
         return 1
-    speed, n = odometry_speed(out)
     print(f"bag: {out.resolve()}")
+    if code:
+        return code
+    speed, n = odometry_speed(out)
     print(
         f"robot {args.robot} at {args.frequency:g} Hz, {args.amplitude:g} V on {args.surface}: "
         f"walked {speed:.3f} mm/s ({n} odometry messages)"
