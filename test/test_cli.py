@@ -37,6 +37,12 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--gait", "crawl"], "--gait must be one of tripod, in_phase, got 'crawl'"),
         (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
         (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
+        (["simulate", "--effect", "os:path"], "effect 'os:path': path is not a microwalk_ros.studies.effects.Effect"),
+        (
+            ["simulate", "--effect", "collections:OrderedDict"],
+            "OrderedDict is not a microwalk_ros.studies.effects.Effect",
+        ),
+        (["simulate", "--effect", "tether_drag:bogus=1"], "unknown parameter 'bogus'; allowed: force_mn"),
         (["bag", "info", "/nonexistent/bag"], "/nonexistent/bag: no such bag"),
         (["bag", "info", "/"], "/: no .mcap file in the bag directory"),
     ],

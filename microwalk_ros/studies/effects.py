@@ -280,9 +280,12 @@ def resolve(spec: str) -> Effect:
             cls = getattr(importlib.import_module(module), cls_name)
         except (ImportError, AttributeError) as exc:
             raise ValueError(f"effect {spec!r}: cannot import ({exc})") from None
-        effect = cls()
-        if not isinstance(effect, Effect):
-            raise ValueError(f"effect {spec!r}: {cls_name} is not a microwalk_ros.studies.effects.Effect")
+        if not (isinstance(cls, type) and issubclass(cls, Effect)):
+            raise ValueError(f"effect {spec!r}: {cls_name} is not a microwalk_ros.studies.effects.Effect subclass")
+        try:
+            effect = cls()
+        except Exception as exc:  # noqa: BLE001 - a user's class failing to construct is a user error
+            raise ValueError(f"effect {spec!r}: {cls_name}() failed: {exc}") from None
         effect.spec = spec  # how to find it again (model.yaml, reports)
         return effect
     raise ValueError(f"unknown effect {spec!r}; built-in: {', '.join(BUILTIN)}, or module:Class")
