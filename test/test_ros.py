@@ -420,6 +420,39 @@ def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
     assert time.monotonic() - t0 < 60
 
 
+@pytest.mark.parametrize(
+    "module, params, message",
+    [
+        ("driver_node", {"mode": "sweep", "sweep_values": "[]"}, "sweep_values must be a non-empty list"),
+        ("driver_node", {"phases": "[]"}, "phases must hold one value per leg (6)"),
+        ("simulator_node", {"effects": "[]", "robot": "nope"}, "unknown robot 'nope'"),
+        ("recorder_node", {"topics": "[]"}, "topics must name at least one topic"),
+        ("recorder_node", {"output": "{file}/bag"}, "cannot create the bag (Not a directory)"),
+        ("player_node", {"bag": "{bag}", "start_offset": 5.0}, "start_offset must be in [0, 0.010] s"),
+        ("player_node", {"bag": "{bag}", "topics": "[]", "start_offset": -1.0}, "start_offset must be in [0,"),
+    ],
+)
+def test_bad_start_up_parameters_are_one_line_exit_2(tmp_path, module, params, message):
+    """Every node's start-up parameters are checked: an empty list given as ``:=[]`` (which
+    rclpy stores untyped and used to raise ParameterUninitializedException on) reaches the
+    node's own checks, an unwritable bag and a start offset past the bag's end are named."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    from microwalk_ros.io.bag import BagWriter
+
+    (tmp_path / "file").write_text("")
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("/note", "std_msgs/msg/String")
+        for k in range(2):
+            bag.write("/note", serialize_message(String(data=str(k))), 1_000_000_000 + k * 10_000_000)
+    params = {k: str(v).format(file=tmp_path / "file", bag=tmp_path / "bag") for k, v in params.items()}
+    proc = start_node(module, fresh_domain(), params, cwd=tmp_path)
+    code, _, err = stop_node(proc, sig=None, timeout=120)
+    lines = [line for line in err.splitlines() if "error" in line]
+    assert code == 2 and len(lines) == 1 and message in lines[0] and "Traceback" not in err, err
+
+
 def test_bringup_runs_the_system_and_reports_the_speed(tmp_path):
     """The README's main command: simulator, driver and recorder; the bag holds everything published."""
     import subprocess

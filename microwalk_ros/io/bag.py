@@ -171,9 +171,12 @@ class BagWriter:
         self.path = Path(self.path)
         if self.path.exists() and any(self.path.iterdir()):
             raise BagError(f"{self.path}: bag directory exists and is not empty")
-        self.path.mkdir(parents=True, exist_ok=True)
         self.file_name = f"{self.path.name}_0.mcap"
-        self._fh = open(self.path / self.file_name, "wb")
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path / self.file_name, "wb")
+        except OSError as exc:
+            raise BagError(f"{self.path}: cannot create the bag ({exc.strerror or exc})") from None
         comp = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}[
             self.compression
         ]

@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.actuation import tripod_phases
 from . import messages
-from .runtime import qos_profile, ros_main
+from .runtime import declare, qos_profile, ros_main
 
 LATCHED = messages.Qos(reliability="reliable", durability="transient_local", depth=1)
 PARAMETERS = {
@@ -50,7 +50,7 @@ class DriverNode(Node):
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
         )
         for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+            declare(self, name, default, ParameterDescriptor(description=text))
         self._check(self._values())
         self.add_on_set_parameters_callback(self._on_parameters)
         self.square_pub = self.create_publisher(Float64MultiArray, "/microwalk/drive/square", qos_profile(LATCHED))

@@ -22,7 +22,7 @@ from std_srvs.srv import SetBool
 
 from ..io.bag import BagError, read_messages
 from . import messages
-from .runtime import ending_on_shutdown, qos_profile, ros_main
+from .runtime import declare, ending_on_shutdown, qos_profile, ros_main
 
 
 class PlayerNode(Node):
@@ -43,7 +43,7 @@ class PlayerNode(Node):
             ("wait_for_subscribers", 0, "before playing, wait until every played topic has this many subscribers"),
             ("wait_timeout", 30.0, "longest wait for subscribers (s)"),
         ):
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+            declare(self, name, default, ParameterDescriptor(description=text))
         self.rate = float(self.get_parameter("rate").value)
         if not self.rate > 0:
             raise ValueError(f"rate must be > 0, got {self.rate}")
@@ -59,8 +59,11 @@ class PlayerNode(Node):
         ]
         if not self.messages:
             raise BagError(f"{bag}: no messages" + (f" on {', '.join(wanted)}" if wanted else ""))
-        offset_ns = int(float(self.get_parameter("start_offset").value) * 1e9)
-        self.t0 = self.messages[0][2] + offset_ns
+        offset_s = float(self.get_parameter("start_offset").value)
+        length_s = (max(m[2] for m in self.messages) - self.messages[0][2]) * 1e-9
+        if not 0 <= offset_s <= length_s:
+            raise ValueError(f"start_offset must be in [0, {length_s:.3f}] s (the bag's length), got {offset_s:g}")
+        self.t0 = self.messages[0][2] + int(round(offset_s * 1e9))
         self.messages = [m for m in self.messages if m[2] >= self.t0]
         self.pubs = {}
         for topic, type_name, _, _ in self.messages:

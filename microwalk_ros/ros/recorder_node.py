@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from ..io.bag import BagWriter, Qos
 from . import messages
-from .runtime import ending_on_shutdown, qos_profile, ros_main
+from .runtime import declare, ending_on_shutdown, qos_profile, ros_main
 
 TAKE_PERIOD_S = 0.005  # how often the taker drains the subscriptions
 
@@ -63,11 +63,15 @@ class RecorderNode(Node):
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
         )
         stamp = datetime.now().strftime("%Y_%m_%d-%H_%M_%S")
-        self.declare_parameter("topics", default_topics(), ParameterDescriptor(description="topics to record"))
+        declare(self, "topics", default_topics(), ParameterDescriptor(description="topics to record"))
         self.declare_parameter("output", f"microwalk_{stamp}", ParameterDescriptor(description="bag directory"))
         self.declare_parameter("chunk_size", 256 * 1024, ParameterDescriptor(description="MCAP chunk size (bytes)"))
         self.declare_parameter("discovery_period", 0.5, ParameterDescriptor(description="topic discovery period (s)"))
-        self.topics = list(self.get_parameter("topics").value)
+        self.topics = [t for t in self.get_parameter("topics").value if t]
+        if not self.topics:
+            raise ValueError("topics must name at least one topic (default: the simulator's, the driver's and /clock)")
+        if not int(self.get_parameter("chunk_size").value) > 0:
+            raise ValueError(f"chunk_size must be > 0 bytes, got {self.get_parameter('chunk_size').value}")
         self.path = Path(self.get_parameter("output").value)
         self.bag = BagWriter(self.path, chunk_size=int(self.get_parameter("chunk_size").value))
         # the subscriptions' node: not spun, not remapped, no parameter services or rosout

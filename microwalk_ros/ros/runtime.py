@@ -16,6 +16,26 @@ def local_dds_defaults() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
+def declare(node, name: str, default, descriptor) -> None:
+    """Declare a parameter; a list one given as ``-p name:=[]`` becomes an empty list of its type.
+
+    ROS 2 parses ``[]`` as an array of no type, which rclpy stores as unset and then refuses
+    to read (``ParameterUninitializedException``, a traceback at start-up); the node's own
+    checks then see the empty list and say what it must hold.
+    """
+    from rclpy.exceptions import ParameterUninitializedException
+    from rclpy.parameter import Parameter
+
+    node.declare_parameter(name, default, descriptor)
+    if not isinstance(default, list) or not default:
+        return
+    try:
+        node.get_parameter(name)
+    except ParameterUninitializedException:
+        typed = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY, bool: Parameter.Type.BOOL_ARRAY}
+        node.set_parameters([Parameter(name, typed.get(type(default[0]), Parameter.Type.STRING_ARRAY), [])])
+
+
 GIL_SWITCH_INTERVAL_S = 2e-4  # a timing thread waits at most this long for the GIL
 
 

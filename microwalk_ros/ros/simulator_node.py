@@ -41,7 +41,7 @@ from .commands import (
     parse_voltage,
     table_from,
 )
-from .runtime import qos_profile, ros_main
+from .runtime import declare, qos_profile, ros_main
 
 DRIVE_TOPICS = {
     "square": "/microwalk/drive/square",
@@ -141,7 +141,7 @@ class SimulatorNode(Node):
         for name, (default, text, rng) in PARAMETERS.items():
             integer = isinstance(default, int) and not isinstance(default, bool)
             descriptor = _descriptor(text, *(rng or (None, None)), integer=integer, read_only=name in READ_ONLY)
-            self.declare_parameter(name, default, descriptor)
+            declare(self, name, default, descriptor)
         self._lock = threading.RLock()
         self._running = False
         self._paused = bool(self.get_parameter("start_paused").value)
