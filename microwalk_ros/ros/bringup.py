@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
     ap.add_argument("--surface", default="wood", help="surface from config/surfaces.yaml")
     ap.add_argument("--frequency", type=float, default=130.0, help="drive frequency (Hz, > 0)")
-    ap.add_argument("--amplitude", type=float, default=30.0, help="square-wave amplitude (V, >= 0)")
+    ap.add_argument("--amplitude", type=float, default=30.0, help="square-wave amplitude (V, 0 to max_voltage)")
     ap.add_argument("--duration", type=float, default=10.0, help="wall-clock seconds to run (> 0)")
     ap.add_argument("--real-time-factor", type=float, default=1.0, help="1 = real time, 0 = as fast as possible")
     ap.add_argument("--out", type=Path, default=None, help="bag directory (default: ./microwalk_<time>)")
