@@ -107,6 +107,10 @@ def test_malformed_config_names_the_field(tmp_path, capsys):
     assert main(["simulate", "--robot", str(bad), "--duration", "0.1"]) == 2
     err = capsys.readouterr().err
     assert "legs.first_mode_stiffness" in err and "6 entries" in err
+    bad.write_text(src.read_text().replace("{value: 35.9, unit: mm,", "{value: 35.9, unit: furlong,"))
+    assert main(["simulate", "--robot", str(bad), "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"microwalk: error: {bad}: legs.lateral: unknown unit 'furlong'; allowed: 1, kg, g")
     bad.write_text("format: microwalk-robot/1\nmass: [1, 2\n")
     assert main(["simulate", "--robot", str(bad)]) == 2
     assert "not valid YAML" in capsys.readouterr().err

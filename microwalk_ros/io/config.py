@@ -118,7 +118,10 @@ class _Reader:
             raise node.fail(f"value must be a single number, got {raw!r}")
         if not np.all(np.isfinite(arr)):
             raise node.fail("value must be finite")
-        si = to_si(1.0, unit, node.path) * arr
+        try:
+            si = to_si(1.0, unit, node.path) * arr
+        except ValueError as exc:  # an unknown unit: the message names the field, add the file
+            raise ConfigError(f"{self.where}: {exc}") from None
         bad = np.zeros(arr.shape, dtype=bool)
         allowed = []
         if minimum is not None:
