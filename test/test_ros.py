@@ -430,6 +430,9 @@ def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
         ("recorder_node", {"output": "{file}/bag"}, "cannot create the bag (Not a directory)"),
         ("player_node", {"bag": "{bag}", "start_offset": 5.0}, "start_offset must be in [0, 0.010] s"),
         ("player_node", {"bag": "{bag}", "topics": "[]", "start_offset": -1.0}, "start_offset must be in [0,"),
+        ("simulator_node", {"n_modes": 99}, "Parameter n_modes out of range. Min: 1, Max: 8"),
+        ("driver_node", {"frequency": "abc"}, "'frequency' to 'abc' of type 'STRING', expecting type 'DOUBLE'"),
+        ("simulator_node", {"params-file": "{file}"}, "Couldn't parse params file"),
     ],
 )
 def test_bad_start_up_parameters_are_one_line_exit_2(tmp_path, module, params, message):
@@ -447,9 +450,21 @@ def test_bad_start_up_parameters_are_one_line_exit_2(tmp_path, module, params, m
         for k in range(2):
             bag.write("/note", serialize_message(String(data=str(k))), 1_000_000_000 + k * 10_000_000)
     params = {k: str(v).format(file=tmp_path / "file", bag=tmp_path / "bag") for k, v in params.items()}
-    proc = start_node(module, fresh_domain(), params, cwd=tmp_path)
+    if "params-file" in params:  # an unreadable --params-file: rcl fails to initialise
+        (tmp_path / "file").write_text("microwalk_simulator:\n  ros__parameters:\n    robot: [1, 2\n")
+        argv = [
+            sys.executable,
+            "-m",
+            f"microwalk_ros.ros.{module}",
+            "--ros-args",
+            "--params-file",
+            params["params-file"],
+        ]
+        proc = subprocess.Popen(argv, env=node_env(fresh_domain()), stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    else:
+        proc = start_node(module, fresh_domain(), params, cwd=tmp_path)
     code, _, err = stop_node(proc, sig=None, timeout=120)
-    lines = [line for line in err.splitlines() if "error" in line]
+    lines = [line for line in err.splitlines() if "error:" in line]  # rcl may log its own [ERROR] line first
     assert code == 2 and len(lines) == 1 and message in lines[0] and "Traceback" not in err, err
 
 

@@ -95,6 +95,8 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
     """Init rclpy, build the node (config errors: one line, exit 2), spin until SIGINT/SIGTERM."""
     local_dds_defaults()
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import uninstall_signal_handlers
 
@@ -102,7 +104,11 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
     from ..io.config import ConfigError
 
     args = sys.argv if argv is None else argv
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:  # a bad --ros-args, an unreadable --params-file
+        print(f"{node_class.__name__}: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        return 2
     node = None
     stopped = False
     try:
@@ -110,6 +116,9 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
             node = node_class(**kwargs)
         except (ConfigError, BagError, ValueError) as exc:
             print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
+            return 2
+        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:  # outside a declared range
+            print(f"{node_class.__name__}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
             return 2
         except KeyboardInterrupt:
             return 130
