@@ -153,3 +153,26 @@ def test_sweep_writes_csv_and_plot(tmp_path):
     assert all(float(r["forward_velocity_mm_s_std"]) >= 0 for r in rows)
     assert {r["gait"] for r in rows} == {"tripod"}  # the drive is recorded with each row
     assert (out / "sweep.png").stat().st_size > 10_000
+
+
+def test_an_interrupted_sweep_keeps_the_conditions_it_finished(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in a sweep (here: on its fifth run of 2 variants x 3 frequencies) writes the
+    conditions whose every variant had finished and exits 130."""
+    from microwalk_ros.studies import sweep
+
+    one, calls = sweep._one, []
+
+    def interrupted_at_the_fifth(job):
+        calls.append(job)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return one(job)
+
+    monkeypatch.setattr(sweep, "_one", interrupted_at_the_fifth)
+    out = tmp_path / "sweep"
+    args = ["sweep", "--vary", "frequency=110,120,130", "--mc", "2", "--workers", "1", "--duration", "0.8"]
+    assert main([*args, "--out", str(out)]) == 130
+    rows = list(csv.DictReader(open(out / "sweep.csv")))
+    assert [float(r["frequency_hz"]) for r in rows] == [110.0, 120.0]
+    assert all(float(r["forward_velocity_mm_s_std"]) > 0 for r in rows)  # both variants in each
+    assert "interrupted after 2 of 3 conditions" in capsys.readouterr().err

@@ -291,7 +291,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from ..core.actuation import SquareWave, max_frequency_hz
-    from ..studies.sweep import grid, parse_range, plot, run_sweep, write_csv
+    from ..studies.sweep import SweepInterrupted, grid, parse_range, plot, run_sweep, write_csv
 
     cfg = _load(args)
     ranges = [parse_range(v) for v in args.vary]
@@ -306,7 +306,14 @@ def cmd_sweep(args) -> int:
                 f"{num.time_step_s:g} s: allowed up to {max_frequency_hz(SquareWave, num.time_step_s):g} Hz"
             )
     _output_dir(args.out, "the sweep directory")
-    rows = run_sweep(cfg, conds, num, args.mc, args.seed, args.workers, progress=True, effects=_effects(args.effect))
+    try:
+        rows = run_sweep(
+            cfg, conds, num, args.mc, args.seed, args.workers, progress=True, effects=_effects(args.effect)
+        )
+    except SweepInterrupted as stop:  # keep what is done
+        write_csv(stop.rows, args.out / "sweep.csv")
+        print(f"microwalk: {stop}; their results -> {args.out / 'sweep.csv'}", file=sys.stderr)
+        return 130
     write_csv(rows, args.out / "sweep.csv")
     plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {args.surface}, MC {args.mc}")
     print(f"{len(rows)} conditions x {max(args.mc, 1)} variants -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")

@@ -82,6 +82,14 @@ def _one(job):
     return summary.as_dict()
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C; ``rows`` holds the conditions whose every variant had finished."""
+
+    def __init__(self, rows: list[SweepRow], total: int) -> None:
+        super().__init__(f"interrupted after {len(rows)} of {total} conditions")
+        self.rows, self.total = rows, total
+
+
 def run_sweep(
     cfg: RobotConfig,
     conditions: list[Condition],
@@ -95,7 +103,8 @@ def run_sweep(
     """Simulate every condition on every Monte Carlo variant; mean and std per condition.
 
     The same variants (same seed) are used for every condition, as one set of fabricated
-    robots would be measured under every condition.
+    robots would be measured under every condition. Ctrl-C raises :class:`SweepInterrupted`
+    with the conditions finished so far, so that a long sweep keeps what it has done.
     """
     robots = variants(cfg, n_mc, seed)
     jobs = [(cfg, c, num, r, list(effects)) for c in conditions for r in robots]
@@ -106,21 +115,30 @@ def run_sweep(
         from tqdm import tqdm
 
         bar = tqdm(total=len(jobs), desc="sweep", unit="run")
-    if workers > 1 and len(jobs) > 1:
-        with mp.get_context("fork").Pool(workers) as pool:
-            for r in pool.imap(_one, jobs, chunksize=1):
-                results.append(r)
+    try:
+        if workers > 1 and len(jobs) > 1:
+            with mp.get_context("fork").Pool(workers) as pool:
+                for r in pool.imap(_one, jobs, chunksize=1):  # in job order
+                    results.append(r)
+                    if bar:
+                        bar.update()
+        else:
+            for job in jobs:
+                results.append(_one(job))
                 if bar:
                     bar.update()
-    else:
-        for job in jobs:
-            results.append(_one(job))
-            if bar:
-                bar.update()
-    if bar:
-        bar.close()
+    except KeyboardInterrupt:
+        per = len(robots)
+        raise SweepInterrupted(_rows(conditions[: len(results) // per], results, per), len(conditions)) from None
+    finally:
+        if bar:
+            bar.close()
+    return _rows(conditions, results, len(robots))
+
+
+def _rows(conditions: list[Condition], results: list[dict], per: int) -> list[SweepRow]:
+    """Mean and spread over each condition's ``per`` variants (``results`` in job order)."""
     rows = []
-    per = len(robots)
     for i, cond in enumerate(conditions):
         chunk = results[i * per : (i + 1) * per]
         stats = {}
