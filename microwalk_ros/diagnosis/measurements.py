@@ -27,7 +27,8 @@ from pathlib import Path
 import yaml
 
 from ..core.actuation import GAITS
-from ..io.config import load_surfaces
+from ..io.config import ConfigError
+from ..io.config import surface as known_surface
 from ..studies.conditions import Condition
 
 FORMAT = "microwalk-measurements/1"
@@ -108,8 +109,10 @@ def load(path: str | Path) -> MeasurementSet:
     if robot.endswith((".yaml", ".yml")) and not Path(robot).is_absolute():
         robot = str((path / robot).resolve())  # model.yaml names it; predict may run elsewhere
     surface = str(meta.get("surface") or "wood")
-    if surface not in load_surfaces():
-        raise MeasurementError(f"{manifest}: surface: unknown {surface!r}; known: {', '.join(sorted(load_surfaces()))}")
+    try:
+        known_surface(surface)
+    except ConfigError as exc:
+        raise MeasurementError(f"{manifest}: surface: {exc}") from None
     table = path / "conditions.csv"
     if not table.exists():
         raise MeasurementError(f"{path}: no conditions.csv")
@@ -200,9 +203,11 @@ def _condition(values: dict, raw: dict, fail, surface: str) -> Condition:
     if gait not in GAITS:
         raise fail("gait", f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
     named = (raw.get("surface") or "").strip()
-    known = load_surfaces()
-    if named and named not in known:
-        raise fail("surface", f"unknown surface {named!r}; known: {', '.join(sorted(known))}")
+    if named:
+        try:
+            known_surface(named)
+        except ConfigError as exc:  # names the known ones
+            raise fail("surface", str(exc)) from None
     return Condition(
         values["frequency_hz"],
         values["amplitude_v"],
