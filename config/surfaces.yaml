@@ -1,4 +1,5 @@
-# Ground surfaces (Table 4). Add your own: name -> cof, cor with their source, and optionally
+# Ground surfaces (Table 4). Surfaces of your own: a file of this format, named as FILE.yaml:NAME
+# (README, "Your own robot"): name -> cof (>= 0), cor (0-1) with their source, and optionally
 # adhesion_mn: the pull-off force per foot in mN (0, the paper's model, when absent).
 format: microwalk-surfaces/1
 surfaces:

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-SURFACE_HELP = "ground surface from config/surfaces.yaml (wood, metal, ...)"
+SURFACE_HELP = "ground surface: a name from config/surfaces.yaml (wood, metal) or FILE.yaml:NAME from your own file"
 
 
 class CliError(Exception):

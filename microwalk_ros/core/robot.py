@@ -68,8 +68,9 @@ class RobotParams:
     forward_per_vertical: np.ndarray  # (legs,) signed y/z actuation ratio (paper: |z/y| = 10)
     foot_clearance_m: np.ndarray  # (legs,) fabrication offset of each foot above the others
     drag_coefficient_kg_m: float = 0.0  # c_d of Eq. 12
-    higher_mode_stiffness_per_mass: np.ndarray | None = None  # (legs, modes-1); None: beam theory
-    higher_mode_damping_ratio: float | None = None  # None: the first mode's damping ratio
+    # measured higher modes (2, 3, ...): (legs, given modes); modes beyond them follow beam theory
+    higher_mode_stiffness_per_mass: np.ndarray | None = None  # None: beam theory
+    higher_mode_damping_per_mass: np.ndarray | None = None  # None: the first mode's damping ratio
 
     @property
     def n_legs(self) -> int:
@@ -88,15 +89,18 @@ class RobotParams:
         k = self.first_mode_stiffness_per_mass * (1.0 if stiffness_scale is None else np.asarray(stiffness_scale))
         b = self.first_mode_damping_per_mass * (1.0 if damping_scale is None else np.asarray(damping_scale))
         g = self.actuator_gain_m_s2_per_v * (1.0 if gain_scale is None else np.asarray(gain_scale))
-        hk = self.higher_mode_stiffness_per_mass
+        hk, hb = self.higher_mode_stiffness_per_mass, self.higher_mode_damping_per_mass
         if hk is not None and stiffness_scale is not None:
             hk = hk * np.asarray(stiffness_scale)[:, None]
+        if hb is not None and damping_scale is not None:
+            hb = hb * np.asarray(damping_scale)[:, None]
         return replace(
             self,
             first_mode_stiffness_per_mass=k,
             first_mode_damping_per_mass=b,
             actuator_gain_m_s2_per_v=g,
             higher_mode_stiffness_per_mass=hk,
+            higher_mode_damping_per_mass=hb,
         )
 
 
@@ -213,8 +217,9 @@ class Model:
 def mode_parameters(robot: RobotParams, n_modes: int) -> tuple[np.ndarray, np.ndarray, object]:
     """Per-leg stiffness and damping per mass of every mode, and the mode shapes' masses.
 
-    Higher modes not given in the robot follow Euler-Bernoulli frequency ratios of the
-    leg with its foot, with the first mode's damping ratio (both stated as assumptions).
+    Higher modes the robot gives (measured, like Table 3's first) are taken as they are;
+    those beyond follow Euler-Bernoulli frequency ratios of the leg with its foot from the
+    first mode. A higher mode without a given damping has the first mode's damping ratio.
     """
     shapes = leg_modes(n_modes, robot.leg_beam_mass_kg, robot.foot_mass_kg)
     k1 = np.asarray(robot.first_mode_stiffness_per_mass, dtype=float)
@@ -224,13 +229,17 @@ def mode_parameters(robot: RobotParams, n_modes: int) -> tuple[np.ndarray, np.nd
     k = np.empty((robot.n_legs, n_modes))
     b = np.empty((robot.n_legs, n_modes))
     k[:, 0], b[:, 0] = k1, b1
+    given_k, given_b = robot.higher_mode_stiffness_per_mass, robot.higher_mode_damping_per_mass
+    n_given = 0 if given_k is None else given_k.shape[1]
     for i in range(1, n_modes):
-        if robot.higher_mode_stiffness_per_mass is not None and robot.higher_mode_stiffness_per_mass.shape[1] >= i:
-            k[:, i] = robot.higher_mode_stiffness_per_mass[:, i - 1]
+        if i <= n_given:
+            k[:, i] = given_k[:, i - 1]
         else:
             k[:, i] = k1 * shapes.frequency_ratio[i] ** 2
-        zeta = zeta1 if robot.higher_mode_damping_ratio is None else robot.higher_mode_damping_ratio
-        b[:, i] = 2 * zeta * np.sqrt(k[:, i])
+        if given_b is not None and i <= given_b.shape[1]:
+            b[:, i] = given_b[:, i - 1]
+        else:
+            b[:, i] = 2 * zeta1 * np.sqrt(k[:, i])
     return k, b, shapes
 
 

@@ -3,7 +3,8 @@
 The paper's error bars come from "ten simulations with randomly generated individual
 leg spring constants and motion amplitudes". Each variant scales every leg's first-mode
 stiffness, damping and actuator gain by an independent factor ``1 + std * N(0, 1)``
-(clipped to stay positive); the same seed gives the same variants.
+(clipped to stay positive), and measured higher modes with the first (beam theory's
+follow it anyway); the same seed gives the same variants.
 """
 
 from __future__ import annotations

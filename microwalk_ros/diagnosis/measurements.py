@@ -3,7 +3,8 @@
 A set is a directory with
 
 * ``manifest.yaml``: ``format: microwalk-measurements/1``, ``robot:`` (config name or a
-  path relative to the set), ``surface:`` (default for rows naming none), ``description:``;
+  path relative to the set), ``surface:`` (default for rows naming none; a shipped name,
+  or ``FILE.yaml:NAME`` from a surfaces file relative to the set), ``description:``;
 * ``conditions.csv``: one row per tested condition. Required columns: ``condition``
   (unique id), ``frequency_hz``, ``amplitude_v``, ``velocity_mm_s`` (measured mean forward
   speed). Optional: ``surface``, ``payload_ratio`` (1), ``offset_v`` (0), ``duty`` (0.5),
@@ -27,7 +28,7 @@ from pathlib import Path
 import yaml
 
 from ..core.actuation import GAITS
-from ..io.config import ConfigError
+from ..io.config import ConfigError, absolute_surface
 from ..io.config import surface as known_surface
 from ..studies.conditions import Condition
 
@@ -108,7 +109,7 @@ def load(path: str | Path) -> MeasurementSet:
         raise MeasurementError(f"{manifest}: robot: a config name or a robot YAML path is required")
     if robot.endswith((".yaml", ".yml")) and not Path(robot).is_absolute():
         robot = str((path / robot).resolve())  # model.yaml names it; predict may run elsewhere
-    surface = str(meta.get("surface") or "wood")
+    surface = absolute_surface(str(meta.get("surface") or "wood"), path)  # a surfaces file: from the set
     try:
         known_surface(surface)
     except ConfigError as exc:
@@ -144,7 +145,7 @@ def load_conditions(table: str | Path, surface: str = "wood") -> tuple[list[dict
     rows, conds = [], []
     for line, raw in numbered:
         fail = _failure(table, line)
-        conds.append(_condition(_numbers(raw, fail, CONDITION_REQUIRED), raw, fail, surface))
+        conds.append(_condition(_numbers(raw, fail, CONDITION_REQUIRED), raw, fail, surface, table.parent))
         rows.append(raw)
     return rows, conds
 
@@ -189,8 +190,11 @@ def _numbers(raw: dict, fail, required: tuple[str, ...]) -> dict:
     return values
 
 
-def _condition(values: dict, raw: dict, fail, surface: str) -> Condition:
-    """The condition a row describes, each column checked against what the model allows."""
+def _condition(values: dict, raw: dict, fail, surface: str, base: Path) -> Condition:
+    """The condition a row describes, each column checked against what the model allows.
+
+    A surface named from a surfaces file of the user's is read relative to ``base``.
+    """
     if values["frequency_hz"] <= 0:
         raise fail("frequency_hz", f"must be > 0, got {values['frequency_hz']:g}")
     if values["amplitude_v"] < 0:
@@ -202,7 +206,7 @@ def _condition(values: dict, raw: dict, fail, surface: str) -> Condition:
     gait = (raw.get("gait") or "").strip() or OPTIONAL["gait"]
     if gait not in GAITS:
         raise fail("gait", f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
-    named = (raw.get("surface") or "").strip()
+    named = absolute_surface((raw.get("surface") or "").strip(), base)
     if named:
         try:
             known_surface(named)
@@ -225,7 +229,7 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
     cid = (raw.get("condition") or "").strip()
     if not cid:
         raise fail("condition", "required value is empty")
-    cond = _condition(values, raw, fail, surface)
+    cond = _condition(values, raw, fail, surface, root)
     if values["velocity_std_mm_s"] is not None and values["velocity_std_mm_s"] < 0:
         raise fail("velocity_std_mm_s", "must be >= 0")
     trace = (raw.get("trace") or "").strip()

@@ -21,6 +21,25 @@ from .units import to_si
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 ROBOT_FORMAT = "microwalk-robot/1"
+SURFACES_FORMAT = "microwalk-surfaces/1"
+QUANTITY_KEYS = ("value", "unit", "source", "spread")
+# the fields of a robot YAML, by section (README, "Your own robot")
+ROBOT_FIELDS = {
+    section: tuple(keys.split())
+    for section, keys in {
+        "": "format name description mass chassis legs actuator air_drag variation nominal_drive time_step effects",
+        "mass": "total leg_beam foot",
+        "chassis": "size",
+        "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance",
+        "legs.higher_modes": "frequency stiffness damping_ratio damping source",
+        "actuator": "gain calibration scaled_from vertical_over_forward forward_sign",
+        "actuator.calibration": "free_vertical_amplitude amplitude",
+        "actuator.scaled_from": "robot factor",
+        "variation": "stiffness_rel_std damping_rel_std gain_rel_std",
+        "nominal_drive": "frequency amplitude",
+    }.items()
+}
+SURFACE_FIELDS = ("cof", "cor", "adhesion_mn", "cof_pm", "cor_pm", "source")
 
 
 class ConfigError(ValueError):
@@ -87,6 +106,45 @@ class _Reader:
             return None
         return _Reader(self.data[key], self.where, name)
 
+    def only(self, *allowed: str) -> None:
+        """Refuse keys this mapping does not know: a misspelt optional field would otherwise go unread."""
+        if not isinstance(self.data, dict):
+            raise self.fail("must be a mapping")
+        unknown = [str(k) for k in self.data if k not in allowed]
+        if unknown:
+            raise self.fail(f"unknown field {unknown[0]!r}; allowed: {', '.join(allowed)}")
+
+    def _entry(self, key: str, required: bool) -> tuple[_Reader | None, object, float]:
+        """A ``{value, unit, source}`` entry: its reader, raw value and the unit's SI factor."""
+        node = self.child(key, required)
+        if node is None:
+            return None, None, 1.0
+        if not isinstance(node.data, dict):
+            raise node.fail("must be a mapping with 'value', 'unit' and 'source'")
+        node.only(*QUANTITY_KEYS)
+        if "value" not in node.data or "unit" not in node.data:
+            raise node.fail("must be a mapping with 'value', 'unit' and 'source'")
+        try:
+            factor = to_si(1.0, str(node.data["unit"]), node.path)
+        except ValueError as exc:  # an unknown unit: the message names the field, add the file
+            raise ConfigError(f"{self.where}: {exc}") from None
+        return node, node.data["value"], factor
+
+    @staticmethod
+    def _checked(node: _Reader, raw: object, si: np.ndarray, minimum, exclusive, maximum) -> None:
+        if not np.all(np.isfinite(si)):
+            raise node.fail("value must be finite")
+        bad = np.zeros(si.shape, dtype=bool)
+        allowed = []
+        if minimum is not None:
+            bad |= (si <= minimum) if exclusive else (si < minimum)
+            allowed.append(f"{'>' if exclusive else '>='} {minimum:g}")
+        if maximum is not None:
+            bad |= si > maximum
+            allowed.append(f"<= {maximum:g}")
+        if np.any(bad):
+            raise node.fail(f"value {raw!r} out of range: must be {' and '.join(allowed)} (SI)")
+
     def quantity(
         self,
         key: str,
@@ -98,13 +156,9 @@ class _Reader:
         required: bool = True,
     ):
         """A ``{value, unit}`` entry in SI: a float, or an array when ``length`` is set."""
-        node = self.child(key, required)
+        node, raw, factor = self._entry(key, required)
         if node is None:
             return None
-        if not isinstance(node.data, dict) or "value" not in node.data:
-            raise node.fail("must be a mapping with 'value', 'unit' and 'source'")
-        unit = str(node.data.get("unit", "1"))
-        raw = node.data["value"]
         try:
             arr = np.asarray(raw, dtype=float)
         except (TypeError, ValueError):
@@ -116,23 +170,32 @@ class _Reader:
                 raise node.fail(f"value must have {length} entries (one per leg), got {arr.size}")
         elif arr.ndim != 0:
             raise node.fail(f"value must be a single number, got {raw!r}")
-        if not np.all(np.isfinite(arr)):
-            raise node.fail("value must be finite")
-        try:
-            si = to_si(1.0, unit, node.path) * arr
-        except ValueError as exc:  # an unknown unit: the message names the field, add the file
-            raise ConfigError(f"{self.where}: {exc}") from None
-        bad = np.zeros(arr.shape, dtype=bool)
-        allowed = []
-        if minimum is not None:
-            bad |= (si <= minimum) if exclusive else (si < minimum)
-            allowed.append(f"{'>' if exclusive else '>='} {minimum:g}")
-        if maximum is not None:
-            bad |= si > maximum
-            allowed.append(f"<= {maximum:g}")
-        if np.any(bad):
-            raise node.fail(f"value {raw!r} out of range: must be {' and '.join(allowed)} (SI)")
+        si = factor * arr
+        self._checked(node, raw, si, minimum, exclusive, maximum)
         return float(si) if length is None else si
+
+    def per_mode(self, key: str, n_legs: int, *, minimum: float, exclusive: bool = True) -> np.ndarray:
+        """A per-mode entry in SI, (legs, modes): ``value`` lists the modes, each one number or one per leg."""
+        node, raw, factor = self._entry(key, True)
+        modes = raw if isinstance(raw, list) else [raw]
+        if not modes:
+            raise node.fail("value must list at least one mode")
+        out = np.empty((n_legs, len(modes)))
+        for i, mode in enumerate(modes):
+            try:
+                arr = np.asarray(mode, dtype=float)
+            except (TypeError, ValueError):
+                arr = np.empty((0, 0))
+            if arr.ndim == 0:
+                arr = np.full(n_legs, float(arr))
+            if arr.shape != (n_legs,):
+                raise node.fail(
+                    f"value[{i}] must be a number or {n_legs} numbers (one per leg), got {mode!r}; "
+                    "value lists the modes (2, 3, ...)"
+                )
+            out[:, i] = factor * arr
+        self._checked(node, raw, out, minimum, exclusive, None)
+        return out
 
 
 def _load_yaml(path: Path) -> dict:
@@ -175,6 +238,10 @@ def _parse_robot(path: Path) -> RobotConfig:
     fmt = data.get("format")
     if fmt != ROBOT_FORMAT:
         raise r.fail(f"format must be {ROBOT_FORMAT!r}, got {fmt!r}")
+    r.only(*ROBOT_FIELDS[""])
+    for section in ("mass", "chassis", "legs", "actuator", "variation", "nominal_drive"):
+        if section in data:
+            r.child(section).only(*ROBOT_FIELDS[section])
     name = str(data.get("name") or path.stem)
     mass = r.child("mass")
     total = mass.quantity("total", minimum=0, exclusive=True)
@@ -204,14 +271,15 @@ def _parse_robot(path: Path) -> RobotConfig:
     k1 = legs.quantity("first_mode_stiffness", minimum=0, exclusive=True, length=n_legs)
     b1 = legs.quantity("first_mode_damping", minimum=0, exclusive=True, length=n_legs)
     clearance = legs.quantity("foot_clearance", minimum=0, maximum=0.01, length=n_legs)
+    higher_k, higher_b = _higher_modes(legs.child("higher_modes", required=False), n_legs, k1)
     act = r.child("actuator")
-    ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True)
+    ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True, length=n_legs)  # measured per leg
     sign_node = act.child("forward_sign")
     sign = sign_node.data.get("value") if isinstance(sign_node.data, dict) else None
     if sign not in (-1, 1):
         raise sign_node.fail(f"value must be -1 or 1, got {sign!r}")
     drag = r.quantity("air_drag", minimum=0)
-    forward_per_vertical = np.full(n_legs, sign / ratio)
+    forward_per_vertical = sign / ratio
 
     params = RobotParams(
         name=name,
@@ -226,6 +294,8 @@ def _parse_robot(path: Path) -> RobotConfig:
         forward_per_vertical=forward_per_vertical,
         foot_clearance_m=clearance,
         drag_coefficient_kg_m=drag,
+        higher_mode_stiffness_per_mass=higher_k,
+        higher_mode_damping_per_mass=higher_b,
     )
     gain = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
@@ -262,50 +332,144 @@ def _parse_robot(path: Path) -> RobotConfig:
     )
 
 
+def _higher_modes(node: _Reader | None, n_legs: int, first_k: np.ndarray) -> tuple:
+    """Measured higher modes (2, 3, ...): stiffness and damping per mass, (legs, modes) each.
+
+    ``{value: beam_theory}`` (or no entry): none given, every higher mode from beam theory.
+    Otherwise ``frequency`` (the undamped natural frequency, ``sqrt(k) / 2 pi``, where a
+    free leg's response peaks for light damping) or ``stiffness`` (per mass, as Table 3),
+    and optionally ``damping_ratio`` or ``damping`` (per mass), for the same modes.
+    """
+    if node is None or (isinstance(node.data, dict) and node.data.get("value") == "beam_theory"):
+        if node is not None:
+            node.only("value", "source")
+        return None, None
+    node.only(*ROBOT_FIELDS["legs.higher_modes"])
+    given = [key for key in ("frequency", "stiffness") if key in node.data]
+    if len(given) != 1:
+        raise node.fail("needs one of 'frequency' or 'stiffness' (or value: beam_theory)")
+    if given[0] == "frequency":
+        stiffness = (2.0 * np.pi * node.per_mode("frequency", n_legs, minimum=0.0)) ** 2
+    else:
+        stiffness = node.per_mode("stiffness", n_legs, minimum=0.0)
+    below = np.diff(np.column_stack([first_k, stiffness]), axis=1) <= 0.0
+    if below.any():
+        leg, mode = np.argwhere(below)[0]
+        raise node.child(given[0]).fail(
+            f"mode {mode + 2} of leg {leg + 1} must lie above mode {mode + 1} (modes in ascending frequency)"
+        )
+    damped = [key for key in ("damping_ratio", "damping") if key in node.data]
+    if len(damped) > 1:
+        raise node.fail("give 'damping_ratio' or 'damping', not both")
+    if not damped:
+        return stiffness, None
+    values = node.per_mode(damped[0], n_legs, minimum=0.0)
+    if values.shape != stiffness.shape:
+        raise node.child(damped[0]).fail(
+            f"value lists {values.shape[1]} modes, {given[0]} {stiffness.shape[1]}: give one per higher mode"
+        )
+    damping = 2.0 * values * np.sqrt(stiffness) if damped[0] == "damping_ratio" else values
+    return stiffness, damping
+
+
 def _actuator_gain(act: _Reader, params: RobotParams) -> float:
     """First-mode actuator gain: given, calibrated to a free amplitude, or scaled."""
-    if act.child("gain", required=False) is not None:
+    ways = [key for key in ("gain", "calibration", "scaled_from") if key in act.data]
+    if len(ways) != 1:
+        raise act.fail(f"needs exactly one of 'gain', 'calibration' or 'scaled_from', got {', '.join(ways) or 'none'}")
+    if ways[0] == "gain":
         return act.quantity("gain", minimum=0, exclusive=True)
     k, b, _ = mode_parameters(params, 2)
     shapes = leg_modes(2, params.leg_beam_mass_kg, params.foot_mass_kg)
     relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg
-    cal = act.child("calibration", required=False)
-    if cal is not None:
+    if ways[0] == "calibration":
+        cal = act.child("calibration")
+        cal.only(*ROBOT_FIELDS["actuator.calibration"])
         target = cal.quantity("free_vertical_amplitude", minimum=0, exclusive=True)
         volts = cal.quantity("amplitude", minimum=0, exclusive=True)
         return gain_for_free_amplitude(k, b, relative, target, volts)
-    scaled = act.child("scaled_from", required=False)
-    if scaled is None:
-        raise act.fail("needs one of 'gain', 'calibration' or 'scaled_from'")
-    robot_node = scaled.child("robot").child("value")
-    other = load_robot(str(robot_node.data)).params
+    scaled = act.child("scaled_from")
+    scaled.only(*ROBOT_FIELDS["actuator.scaled_from"])
+    robot_node = scaled.child("robot")
+    robot_node.only("value", "source")
+    other = load_robot(str(robot_node.child("value").data)).params
     factor = scaled.quantity("factor", minimum=0, exclusive=True)
     # static first-mode deflection per volt of the reference robot, scaled by geometry
     static_per_volt = float(np.mean(other.actuator_gain_m_s2_per_v / other.first_mode_stiffness_per_mass))
     return float(np.mean(params.first_mode_stiffness_per_mass)) * static_per_volt * factor
 
 
-@lru_cache(maxsize=8)
-def load_surfaces(path: str | None = None) -> dict[str, Surface]:
-    """Surfaces by name (Table 4 and any the user adds to ``config/surfaces.yaml``)."""
-    p = Path(path) if path else config_dir() / "surfaces.yaml"
+def load_surfaces(path: str | Path | None = None) -> dict[str, Surface]:
+    """Surfaces by name from a surfaces file (default: the shipped Table 4 one), validated.
+
+    Read again when the file changes (its modification time is part of the cache key),
+    so a running simulator picks up an edited file of the user's.
+    """
+    p = Path(path).resolve() if path else config_dir() / "surfaces.yaml"
+    try:
+        mtime = p.stat().st_mtime_ns
+    except OSError:
+        raise ConfigError(f"{p}: no such surfaces file") from None
+    return _load_surfaces_cached(str(p), mtime)
+
+
+@lru_cache(maxsize=16)
+def _load_surfaces_cached(path: str, mtime_ns: int) -> dict[str, Surface]:
+    p = Path(path)
     data = _load_yaml(p)
+    r = _Reader(data, str(p))
+    if data.get("format") != SURFACES_FORMAT:
+        raise r.fail(f"format must be {SURFACES_FORMAT!r}, got {data.get('format')!r}")
+    r.only("format", "surfaces")
+    entries = r.child("surfaces")
+    if not isinstance(entries.data, dict) or not entries.data:
+        raise entries.fail("must map surface names to {cof, cor, source}")
     out = {}
-    for name, entry in (data.get("surfaces") or {}).items():
+    for name in entries.data:
+        entry = entries.child(str(name))
+        entry.only(*SURFACE_FIELDS)
+        values = {}
+        for key, meaning in (("cof", "friction"), ("cor", "restitution"), ("adhesion_mn", None)):
+            raw = entry.data.get(key, 0.0 if meaning is None else None)
+            if raw is None:
+                raise entry.fail(f"needs '{key}' (coefficient of {meaning})")
+            if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not np.isfinite(raw):
+                raise entry.fail(f"{key} must be a finite number, got {raw!r}")
+            values[key] = float(raw)
         try:
-            out[name] = Surface(
-                name, float(entry["cor"]), float(entry["cof"]), 1e-3 * float(entry.get("adhesion_mn", 0.0))
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(
-                f"{p}: surfaces.{name}: needs numeric 'cof' and 'cor', optional 'adhesion_mn' >= 0 ({exc})"
-            ) from None
+            out[str(name)] = Surface(str(name), values["cor"], values["cof"], 1e-3 * values["adhesion_mn"])
+        except ValueError as exc:  # the range checks of Surface itself
+            raise entry.fail(str(exc)) from None
     return out
 
 
-def surface(name: str) -> Surface:
-    """A named surface; ``ValueError`` listing the known ones otherwise."""
-    known = load_surfaces()
+def surface(spec: str) -> Surface:
+    """A surface by name: ``NAME`` from the shipped surfaces, or ``FILE.yaml:NAME`` from the user's file.
+
+    ``ConfigError`` naming the known ones otherwise.
+    """
+    file, name = _surface_file(spec)
+    known = load_surfaces(file)
+    where = f" in {file}" if file else ""
     if name not in known:
-        raise ConfigError(f"unknown surface {name!r}; known: {', '.join(sorted(known))}")
+        raise ConfigError(
+            f"unknown surface {name!r}{where}; known: {', '.join(sorted(known))}"
+            + ("" if where else ", or FILE.yaml:NAME from a surfaces file of your own")
+        )
     return known[name]
+
+
+def absolute_surface(spec: str, base: Path) -> str:
+    """``spec`` with the surfaces file it names (if any) made absolute from ``base``."""
+    file, name = _surface_file(spec)
+    if file and not Path(file).is_absolute():
+        return f"{(base / file).resolve()}:{name}"
+    return str(spec)
+
+
+def _surface_file(spec: str) -> tuple[str | None, str]:
+    """``FILE.yaml:NAME`` -> (FILE.yaml, NAME); a plain name -> (None, NAME)."""
+    file, sep, name = str(spec).rpartition(":")
+    if sep and file.endswith((".yaml", ".yml")):
+        return file, name
+    return None, str(spec)

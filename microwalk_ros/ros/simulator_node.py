@@ -82,7 +82,7 @@ def _descriptor(text: str, lo=None, hi=None, integer=False, read_only=False) -> 
 PARAMETERS = {
     # name: (default, descriptor text, range)
     "robot": ("proto_80mm", "robot config name or YAML path", None),
-    "surface": ("wood", "ground surface (config/surfaces.yaml)", None),
+    "surface": ("wood", "ground surface: a name from config/surfaces.yaml, or FILE.yaml:NAME", None),
     "payload_ratio": (1.0, "total mass over robot mass", (1.0, 20.0)),
     "dofs": ("5dof", "body degrees of freedom: 5dof or 3dof", None),
     "n_modes": (2, "vibration modes per leg", (1, 8)),

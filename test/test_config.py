@@ -1,0 +1,204 @@
+"""Robots and surfaces of one's own: what a user's YAML may say, what it does, and its errors."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from microwalk_ros.cli.main import main
+from microwalk_ros.core import kernel
+from microwalk_ros.core.actuation import tripod
+from microwalk_ros.core.robot import RunParams, mode_parameters
+from microwalk_ros.core.simulation import Simulation
+from microwalk_ros.diagnosis.measurements import load as load_set
+from microwalk_ros.io.config import load_robot, load_surfaces, surface
+from microwalk_ros.studies.conditions import variants
+
+PAPER_ROBOT = (REPO / "config" / "robots" / "proto_80mm.yaml").read_text()
+BEAM_THEORY = next(line for line in PAPER_ROBOT.splitlines(keepends=True) if "higher_modes:" in line)
+
+
+def own_robot(tmp_path: Path, higher_modes: str, name: str = "own.yaml") -> Path:
+    """The paper's 80 mm robot with the second mode a user measured."""
+    path = tmp_path / name
+    path.write_text(PAPER_ROBOT.replace(BEAM_THEORY, higher_modes))
+    return path
+
+
+def ring(params, leg: int, mode: int) -> tuple[float, float]:
+    """Damped angular frequency and damping ratio of one held leg's vertical mode, rung by an impulse."""
+    run = RunParams(load_surfaces()["wood"], dofs="held", ground=False, n_modes=3, time_step_s=2e-6)
+    sim = Simulation(params, run)
+    sim.run(0.3, sample_rate_hz=1000)  # settle under the leg's own weight first
+    sim.v[sim.model.mode_index(leg, 1, mode)] += 0.1
+    tr = sim.run(0.02, sample_rate_hz=500_000)
+    z = tr.feet[:, leg, kernel.F_Z_REL]
+    z = z - np.median(z[-2000:])
+    peaks = [i for i in range(1, len(z) - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1] and z[i] > 1e-9]
+    omega_d = 2 * np.pi / np.mean(np.diff(tr.t[peaks[:4]]))
+    decrement = np.log(z[peaks[0]] / z[peaks[1]])
+    return omega_d, decrement / np.sqrt(4 * np.pi**2 + decrement**2)
+
+
+def test_measured_higher_modes_set_the_legs_resonances(tmp_path):
+    """A second mode given per leg (frequency and damping ratio, as an LDV sweep measures them)
+    is where the held leg rings; the third, not given, keeps beam theory's ratio to the first;
+    Monte Carlo variants scale the measured mode with the first."""
+    path = own_robot(
+        tmp_path,
+        "  higher_modes:\n"
+        "    frequency: {value: [[700, 720, 740, 760, 780, 800]], unit: Hz, source: LDV sweep}\n"
+        "    damping_ratio: {value: [0.03], unit: '1', source: LDV sweep}\n",
+    )
+    own, paper = load_robot(path).params, load_robot("proto_80mm").params
+    k, b, _ = mode_parameters(own, 3)
+    k_paper, _, _ = mode_parameters(paper, 3)
+    assert np.sqrt(k[:, 1]) / (2 * np.pi) == pytest.approx([700, 720, 740, 760, 780, 800])
+    assert b[:, 1] == pytest.approx(2 * 0.03 * np.sqrt(k[:, 1]))
+    assert k[:, 2] == pytest.approx(k_paper[:, 2])  # beyond the given modes: beam theory
+    assert k[:, 1] != pytest.approx(k_paper[:, 1], rel=0.05)
+    omega_d, zeta = ring(own, leg=3, mode=1)
+    assert omega_d == pytest.approx(2 * np.pi * 760 * np.sqrt(1 - 0.03**2), rel=0.01)
+    assert zeta == pytest.approx(0.03, rel=0.05)
+    variant = variants(load_robot(path), 1, seed=3)[0]
+    scale = variant.first_mode_stiffness_per_mass / own.first_mode_stiffness_per_mass
+    assert scale != pytest.approx(np.ones(6))
+    assert variant.higher_mode_stiffness_per_mass[:, 0] == pytest.approx(
+        own.higher_mode_stiffness_per_mass[:, 0] * scale
+    )
+
+
+def test_higher_modes_by_stiffness_and_damping_per_mass_as_table_3_gives_them(tmp_path):
+    path = own_robot(
+        tmp_path,
+        "  higher_modes:\n"
+        "    stiffness: {value: [2.0e4], unit: kN/m/kg, source: measured}\n"
+        "    damping: {value: [900], unit: Ns/m/kg, source: measured}\n",
+    )
+    k, b, _ = mode_parameters(load_robot(path).params, 2)
+    assert k[:, 1] == pytest.approx(np.full(6, 2.0e7)) and b[:, 1] == pytest.approx(np.full(6, 900.0))
+
+
+def test_the_forward_over_vertical_ratio_may_be_measured_per_leg(tmp_path):
+    """Fig. 12's ratio is an average over the legs measured; a leg's own ratio sets its foot's path."""
+    path = tmp_path / "ratios.yaml"
+    line = next(x for x in PAPER_ROBOT.splitlines() if "vertical_over_forward:" in x)
+    path.write_text(PAPER_ROBOT.replace(line, "  vertical_over_forward: {value: [10, 10, 5, 10, 10, 20], unit: '1'}"))
+    run = RunParams(load_surfaces()["wood"], dofs="held", ground=False, time_step_s=10e-6)
+    sim = Simulation(load_robot(path).params, run, tripod(30.0, 120.0))
+    sim.run(0.3)
+    tr = sim.run(0.2, sample_rate_hz=20_000)
+    swing = np.ptp(tr.feet[:, :, kernel.F_Y_REL], axis=0) / np.ptp(tr.feet[:, :, kernel.F_Z_REL], axis=0)
+    assert 1 / swing == pytest.approx([10, 10, 5, 10, 10, 20], rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    "change,needle",
+    [
+        (("variation:", "variaton:"), "<top>: unknown field 'variaton'; allowed: format, name"),
+        (
+            ("{value: 35.9, unit: mm,", "{value: 35.9, units: mm,"),
+            "legs.lateral: unknown field 'units'; allowed: value",
+        ),
+        (("actuator:\n", "actuator:\n  gain: {value: 1, unit: m/s^2/V, source: x}\n"), "exactly one of 'gain'"),
+        (("  calibration:\n", "  calibraton:\n"), "actuator: unknown field 'calibraton'"),
+        ((BEAM_THEORY, "  higher_modes:\n    frequncy: {value: [800], unit: Hz}\n"), "unknown field 'frequncy'"),
+        ((BEAM_THEORY, "  higher_modes:\n    damping_ratio: {value: [0.1], unit: '1'}\n"), "one of 'frequency' or"),
+        (
+            (BEAM_THEORY, "  higher_modes:\n    frequency: {value: [[800, 800, 800, 100, 800, 800]], unit: Hz}\n"),
+            "mode 2 of leg 4 must lie above mode 1",
+        ),
+        ((BEAM_THEORY, "  higher_modes:\n    frequency: {value: [[800, 800]], unit: Hz}\n"), "6 numbers (one per leg)"),
+        (
+            (
+                BEAM_THEORY,
+                "  higher_modes:\n    frequency: {value: [800, 2400], unit: Hz}\n"
+                "    damping_ratio: {value: [0.1], unit: '1'}\n",
+            ),
+            "damping_ratio: value lists 1 modes, frequency 2",
+        ),
+    ],
+)
+def test_a_misspelt_or_inconsistent_robot_field_is_one_line_naming_it(tmp_path, capsys, change, needle):
+    """A misspelt optional field used to be ignored (``units: mm`` read a length in metres)."""
+    path = tmp_path / "bad.yaml"
+    text = PAPER_ROBOT.replace(*change)
+    assert text != PAPER_ROBOT
+    path.write_text(text)
+    assert main(["simulate", "--robot", str(path), "--duration", "0.1"]) == 2
+    out, err = capsys.readouterr()
+    assert needle in err and err.startswith(f"microwalk: error: {path}: "), err
+    assert len(err.strip().splitlines()) == 1 and "forward velocity" not in out
+
+
+SURFACES = """format: microwalk-surfaces/1
+surfaces:
+  rubber: {cof: 0.9, cor: 0.3, source: "five sliding tests, LDV drop"}
+"""
+
+
+def test_a_surfaces_file_of_ones_own_works_in_simulate_and_in_measurement_sets(tmp_path, capsys):
+    (tmp_path / "lab.yaml").write_text(SURFACES)
+    rubber = surface(f"{tmp_path / 'lab.yaml'}:rubber")
+    assert (rubber.coefficient_of_friction, rubber.coefficient_of_restitution) == (0.9, 0.3)
+    args = ["simulate", "--duration", "0.6", "--transient", "0.2", "--json"]
+    assert main([*args, "--surface", f"{tmp_path / 'lab.yaml'}:rubber"]) == 0
+    on_rubber = capsys.readouterr().out
+    assert main(args) == 0
+    assert on_rubber != capsys.readouterr().out  # another ground, another gait
+    mset = tmp_path / "set"
+    mset.mkdir()
+    (mset / "lab.yaml").write_text(SURFACES)
+    (mset / "manifest.yaml").write_text(
+        "format: microwalk-measurements/1\nrobot: proto_80mm\nsurface: lab.yaml:rubber\n"
+    )
+    (mset / "conditions.csv").write_text(
+        "condition,frequency_hz,amplitude_v,velocity_mm_s,surface\na,110,30,3,\nb,120,30,3,wood\n"
+    )
+    loaded = load_set(mset)  # the file is read from the set, wherever the tool runs
+    assert loaded.surface == f"{(mset / 'lab.yaml').resolve()}:rubber"
+    assert [r.condition.surface for r in loaded.rows] == [loaded.surface, "wood"]
+    assert surface(loaded.surface) == rubber
+
+
+def test_an_edited_surfaces_file_is_read_again(tmp_path):
+    """The simulator node's surface parameter may name a file the user is still tuning."""
+    path = tmp_path / "lab.yaml"
+    path.write_text(SURFACES)
+    assert surface(f"{path}:rubber").coefficient_of_friction == 0.9
+    path.write_text(SURFACES.replace("cof: 0.9", "cof: 0.7"))
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+    assert surface(f"{path}:rubber").coefficient_of_friction == 0.7
+
+
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        (SURFACES.replace("cor: 0.3", "cor: 1.5"), "surfaces.rubber: surface 'rubber': coefficient_of_restitution"),
+        (SURFACES.replace("cof: 0.9", "cof: -0.1"), "coefficient_of_friction must be >= 0"),
+        (SURFACES.replace("cof: 0.9, ", ""), "surfaces.rubber: needs 'cof'"),
+        (SURFACES.replace("cor: 0.3", "cor: high"), "cor must be a finite number, got 'high'"),
+        (
+            SURFACES.replace("source:", "adhesion: 1, source:"),
+            "unknown field 'adhesion'; allowed: cof, cor, adhesion_mn",
+        ),
+        (SURFACES.replace("surfaces/1", "surfaces/2"), "format must be 'microwalk-surfaces/1'"),
+        (SURFACES.replace("rubber:", "felt:"), "unknown surface 'rubber' in"),
+    ],
+)
+def test_a_bad_surfaces_file_is_one_line_naming_the_field(tmp_path, capsys, text, needle):
+    path = tmp_path / "lab.yaml"
+    path.write_text(text)
+    assert main(["simulate", "--surface", f"{path}:rubber", "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_unknown_surfaces_point_to_the_shipped_ones_and_to_a_file_of_ones_own(tmp_path, capsys):
+    assert main(["simulate", "--surface", "ice", "--duration", "0.1"]) == 2
+    assert "known: metal, wood, or FILE.yaml:NAME" in capsys.readouterr().err
+    assert main(["simulate", "--surface", f"{tmp_path / 'none.yaml'}:ice", "--duration", "0.1"]) == 2
+    assert "none.yaml: no such surfaces file" in capsys.readouterr().err
