@@ -213,8 +213,10 @@ def test_segments_give_exact_edges(context):
         probe.destroy_node()
 
 
-def test_runtime_parameters_validated_as_a_whole(context):
+def test_runtime_parameters_validated_as_a_whole(context, tmp_path):
     sim = SimulatorNode(context=context, real_time_factor=0.0)
+    lab = tmp_path / "lab.yaml"
+    lab.write_text("format: microwalk-surfaces/1\nsurfaces:\n  rubber: {cof: 0.9, cor: 0.3, source: measured}\n")
     try:
         from rclpy.parameter import Parameter
 
@@ -226,6 +228,13 @@ def test_runtime_parameters_validated_as_a_whole(context):
         assert not res[0].successful
         res = sim.set_parameters([Parameter("surface", value="metal")])
         assert res[0].successful
+        res = sim.set_parameters([Parameter("surface", value=f"{lab}:rubber")])  # a surfaces file of one's own
+        assert res[0].successful
+        lab.write_text(lab.read_text().replace("cor: 0.3", "cor: 1.3"))  # edited: read again when set again
+        stat = lab.stat()
+        os.utime(lab, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+        res = sim.set_parameters([Parameter("surface", value=f"{lab}:rubber")])
+        assert not res[0].successful and "surfaces.rubber: surface 'rubber': coefficient_of_restitution" in res[0].reason
         res = sim.set_parameters([Parameter("thread_priority", value=10)])  # read at start only
         assert not res[0].successful and "read-only" in res[0].reason
     finally:
