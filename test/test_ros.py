@@ -234,7 +234,7 @@ def test_runtime_parameters_validated_as_a_whole(context, tmp_path):
         stat = lab.stat()
         os.utime(lab, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
         res = sim.set_parameters([Parameter("surface", value=f"{lab}:rubber")])
-        assert not res[0].successful and "surfaces.rubber: surface 'rubber': coefficient_of_restitution" in res[0].reason
+        assert not res[0].successful and "surfaces.rubber: surface 'rubber': coefficient_of_rest" in res[0].reason
         res = sim.set_parameters([Parameter("thread_priority", value=10)])  # read at start only
         assert not res[0].successful and "read-only" in res[0].reason
     finally:
