@@ -27,6 +27,13 @@ def own_robot(tmp_path: Path, higher_modes: str, name: str = "own.yaml") -> Path
     return path
 
 
+def edit(path: Path, text: str) -> None:
+    """Rewrite a file as an editor would, a moment later (timestamps may be a few ms coarse)."""
+    before = path.stat().st_mtime_ns
+    path.write_text(text)
+    os.utime(path, ns=(before + 10_000_000, before + 10_000_000))
+
+
 def ring(params, leg: int, mode: int) -> tuple[float, float]:
     """Damped angular frequency and damping ratio of one held leg's vertical mode, rung by an impulse."""
     run = RunParams(load_surfaces()["wood"], dofs="held", ground=False, n_modes=3, time_step_s=2e-6)
@@ -92,6 +99,17 @@ def test_the_forward_over_vertical_ratio_may_be_measured_per_leg(tmp_path):
     tr = sim.run(0.2, sample_rate_hz=20_000)
     swing = np.ptp(tr.feet[:, :, kernel.F_Y_REL], axis=0) / np.ptp(tr.feet[:, :, kernel.F_Z_REL], axis=0)
     assert 1 / swing == pytest.approx([10, 10, 5, 10, 10, 20], rel=1e-6)
+
+
+def test_feet_may_stand_out_by_pair(tmp_path, capsys):
+    """A wider middle pair (legs 2 and 5) stands where the config puts it; a list of the wrong length names the pair."""
+    path = tmp_path / "wide.yaml"
+    path.write_text(PAPER_ROBOT.replace("{value: 35.9, unit: mm,", "{value: [35.9, 45.0, 35.9], unit: mm,"))
+    feet = load_robot(path).params.foot_position_m
+    assert feet[:, 0] == pytest.approx(1e-3 * np.array([-35.9, -45.0, -35.9, 35.9, 45.0, 35.9]))
+    edit(path, PAPER_ROBOT.replace("{value: 35.9, unit: mm,", "{value: [35.9, 45.0], unit: mm,"))
+    assert main(["simulate", "--robot", str(path), "--duration", "0.1"]) == 2
+    assert "legs.lateral: value must have 3 entries (one per pair), got 2" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -168,10 +186,8 @@ def test_an_edited_surfaces_file_is_read_again(tmp_path):
     path = tmp_path / "lab.yaml"
     path.write_text(SURFACES)
     assert surface(f"{path}:rubber").coefficient_of_friction == 0.9
-    path.write_text(SURFACES.replace("cof: 0.9", "cof: 0.7"))
-    stat = path.stat()
-    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
-    assert surface(f"{path}:rubber").coefficient_of_friction == 0.7
+    edit(path, SURFACES.replace("cof: 0.9", "cof: 0.8"))  # the same size
+    assert surface(f"{path}:rubber").coefficient_of_friction == 0.8
 
 
 @pytest.mark.parametrize(

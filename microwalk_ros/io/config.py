@@ -153,9 +153,10 @@ class _Reader:
         exclusive: bool = False,
         maximum: float | None = None,
         length: int | None = None,
+        per: str = "leg",
         required: bool = True,
     ):
-        """A ``{value, unit}`` entry in SI: a float, or an array when ``length`` is set."""
+        """A ``{value, unit}`` entry in SI: a float, or with ``length`` an array (one number, or one per ``per``)."""
         node, raw, factor = self._entry(key, required)
         if node is None:
             return None
@@ -167,7 +168,7 @@ class _Reader:
             if arr.ndim == 0:
                 arr = np.full(length, float(arr))
             elif arr.shape != (length,):
-                raise node.fail(f"value must have {length} entries (one per leg), got {arr.size}")
+                raise node.fail(f"value must have {length} entries (one per {per}), got {arr.size}")
         elif arr.ndim != 0:
             raise node.fail(f"value must be a single number, got {raw!r}")
         si = factor * arr
@@ -223,13 +224,27 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
 
 
 @lru_cache(maxsize=32)
-def _load_robot_cached(path: str) -> RobotConfig:
+def _load_robot_cached(path: str, version: tuple[int, int]) -> RobotConfig:
     return _parse_robot(Path(path))
 
 
 def load_robot(name_or_path: str | Path) -> RobotConfig:
-    """Load a robot config by name (``proto_80mm``) or by path."""
-    return _load_robot_cached(str(resolve_robot_path(name_or_path).resolve()))
+    """Load a robot config by name (``proto_80mm``) or by path.
+
+    Read again when the file changes (its modification time and size are part of the
+    cache key), so a robot being tuned is never served from an older read.
+    """
+    path = resolve_robot_path(name_or_path).resolve()
+    return _load_robot_cached(str(path), _version(path, "file"))
+
+
+def _version(path: Path, what: str) -> tuple[int, int]:
+    """What tells one state of a config file from the next: its modification time and size."""
+    try:
+        stat = path.stat()
+    except OSError:
+        raise ConfigError(f"{path}: no such {what}") from None
+    return stat.st_mtime_ns, stat.st_size
 
 
 def _parse_robot(path: Path) -> RobotConfig:
@@ -260,14 +275,14 @@ def _parse_robot(path: Path) -> RobotConfig:
             "leg_beam + foot must be below total / legs"
         )
     size = r.child("chassis").quantity("size", minimum=0, exclusive=True, length=3)
-    lateral = legs.quantity("lateral", minimum=0, exclusive=True)
-    forward = legs.quantity("forward", length=pairs)
+    lateral = legs.quantity("lateral", minimum=0, exclusive=True, length=pairs, per="pair")
+    forward = legs.quantity("forward", length=pairs, per="pair")
     depth = legs.quantity("depth", minimum=0)
     # Leg numbering (core.robot): left side front to rear, then right side rear to front.
     feet = np.zeros((n_legs, 3))
     for p in range(pairs):
-        feet[p] = (-lateral, forward[p], -depth)
-        feet[n_legs - 1 - p] = (lateral, forward[p], -depth)
+        feet[p] = (-lateral[p], forward[p], -depth)
+        feet[n_legs - 1 - p] = (lateral[p], forward[p], -depth)
     k1 = legs.quantity("first_mode_stiffness", minimum=0, exclusive=True, length=n_legs)
     b1 = legs.quantity("first_mode_damping", minimum=0, exclusive=True, length=n_legs)
     clearance = legs.quantity("foot_clearance", minimum=0, maximum=0.01, length=n_legs)
@@ -402,19 +417,15 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
 def load_surfaces(path: str | Path | None = None) -> dict[str, Surface]:
     """Surfaces by name from a surfaces file (default: the shipped Table 4 one), validated.
 
-    Read again when the file changes (its modification time is part of the cache key),
-    so a running simulator picks up an edited file of the user's.
+    Read again when the file changes (as :func:`load_robot`), so a running simulator
+    picks up an edited file of the user's.
     """
     p = Path(path).resolve() if path else config_dir() / "surfaces.yaml"
-    try:
-        mtime = p.stat().st_mtime_ns
-    except OSError:
-        raise ConfigError(f"{p}: no such surfaces file") from None
-    return _load_surfaces_cached(str(p), mtime)
+    return _load_surfaces_cached(str(p), _version(p, "surfaces file"))
 
 
 @lru_cache(maxsize=16)
-def _load_surfaces_cached(path: str, mtime_ns: int) -> dict[str, Surface]:
+def _load_surfaces_cached(path: str, version: tuple[int, int]) -> dict[str, Surface]:
     p = Path(path)
     data = _load_yaml(p)
     r = _Reader(data, str(p))
