@@ -10,11 +10,12 @@ from conftest import REPO
 from microwalk_ros.cli.main import main
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import tripod
-from microwalk_ros.core.robot import RunParams, mode_parameters
+from microwalk_ros.core.modes import leg_modes
+from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, mode_parameters
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.diagnosis.measurements import load as load_set
 from microwalk_ros.io.config import load_robot, load_surfaces, surface
-from microwalk_ros.studies.conditions import variants
+from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
 
 PAPER_ROBOT = (REPO / "config" / "robots" / "proto_80mm.yaml").read_text()
 BEAM_THEORY = next(line for line in PAPER_ROBOT.splitlines(keepends=True) if "higher_modes:" in line)
@@ -110,6 +111,51 @@ def test_feet_may_stand_out_by_pair(tmp_path, capsys):
     edit(path, PAPER_ROBOT.replace("{value: 35.9, unit: mm,", "{value: [35.9, 45.0], unit: mm,"))
     assert main(["simulate", "--robot", str(path), "--duration", "0.1"]) == 2
     assert "legs.lateral: value must have 3 entries (one per pair), got 2" in capsys.readouterr().err
+
+
+def with_masses(tmp_path: Path, modal, pulse, participation, unit: str = "kg") -> Path:
+    """The paper's 80 mm robot with its legs' effective masses given (as from FEA) instead of beam theory's."""
+    entry = "  effective_masses:\n" + "".join(
+        f"    {key}: {{value: {[float(x) for x in values]}, unit: {unit}, source: FEA}}\n"
+        for key, values in (("modal", modal), ("pulse", pulse), ("participation", participation))
+    )
+    path = tmp_path / "fea.yaml"
+    path.write_text(PAPER_ROBOT.replace(BEAM_THEORY, BEAM_THEORY + entry))
+    return path
+
+
+def test_effective_masses_from_the_config_replace_beam_theory(tmp_path, capsys):
+    """Beam theory's own masses given in the config reproduce the run exactly; others set the
+    leg's sag under its own weight (g p / m k per mode); a mode without masses cannot run."""
+    paper = load_robot("proto_80mm")
+    beam = leg_modes(2, paper.params.leg_beam_mass_kg, paper.params.foot_mass_kg)
+    same = load_robot(with_masses(tmp_path, beam.modal_mass_kg, beam.pulse_mass_kg, beam.participation_mass_kg))
+    cond, num = Condition(120, 30), Numerics(duration_s=0.6, transient_s=0.2)
+    assert simulate(same, cond, num)[0] == simulate(paper, cond, num)[0]
+    modal, participation = 1.3 * beam.modal_mass_kg, 0.9 * beam.participation_mass_kg
+    fea = load_robot(with_masses(tmp_path, modal, beam.pulse_mass_kg, participation)).params
+    run = RunParams(load_surfaces()["wood"], dofs="held", ground=False, time_step_s=10e-6)
+    sim = Simulation(fea, run)
+    sim.run(0.5)
+    k, _, _ = mode_parameters(fea, 2)
+    sag = -GRAVITY_M_S2 * np.sum(participation / modal / k[0])
+    assert sim.run(0.01).feet[-1, 0, kernel.F_Z_REL] == pytest.approx(sag, rel=1e-3)
+    assert sag != pytest.approx(
+        -GRAVITY_M_S2 * np.sum(beam.participation_mass_kg / beam.modal_mass_kg / k[0]), rel=0.05
+    )
+    path = with_masses(tmp_path, modal, beam.pulse_mass_kg, participation)
+    assert main(["simulate", "--robot", str(path), "--modes", "3", "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "gives effective masses for 2 mode(s); n_modes 3" in err and len(err.strip().splitlines()) == 1
+
+
+def test_effective_masses_that_claim_more_than_the_leg_are_refused(tmp_path, capsys):
+    beam = leg_modes(2, 0.30e-3, 0.08e-3)
+    path = with_masses(tmp_path, beam.modal_mass_kg, beam.pulse_mass_kg, 1.2 * beam.participation_mass_kg)
+    assert main(["simulate", "--robot", str(path), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "legs.effective_masses: the modes carry participation^2 / modal" in err
+    assert "not less than the leg's mass (0.38 g" in err
 
 
 @pytest.mark.parametrize(

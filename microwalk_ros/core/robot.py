@@ -17,7 +17,7 @@ from typing import Literal
 import numpy as np
 
 from . import kernel
-from .modes import leg_modes
+from .modes import LegModes, leg_modes
 from .oscillator import propagators
 
 GRAVITY_M_S2 = 9.80665
@@ -71,6 +71,9 @@ class RobotParams:
     # measured higher modes (2, 3, ...): (legs, given modes); modes beyond them follow beam theory
     higher_mode_stiffness_per_mass: np.ndarray | None = None  # None: beam theory
     higher_mode_damping_per_mass: np.ndarray | None = None  # None: the first mode's damping ratio
+    # (3, modes) kg: modal (m_imp), pulse (m_pls) and participation masses of modes 1, 2, ... (e.g.
+    # from FEA); None: from the mode shapes of a clamped beam with its foot (Eqs. 1-3)
+    effective_masses_kg: np.ndarray | None = None
 
     @property
     def n_legs(self) -> int:
@@ -221,7 +224,7 @@ def mode_parameters(robot: RobotParams, n_modes: int) -> tuple[np.ndarray, np.nd
     those beyond follow Euler-Bernoulli frequency ratios of the leg with its foot from the
     first mode. A higher mode without a given damping has the first mode's damping ratio.
     """
-    shapes = leg_modes(n_modes, robot.leg_beam_mass_kg, robot.foot_mass_kg)
+    shapes = leg_masses(robot, n_modes)
     k1 = np.asarray(robot.first_mode_stiffness_per_mass, dtype=float)
     b1 = np.asarray(robot.first_mode_damping_per_mass, dtype=float)
     omega1 = np.sqrt(k1)
@@ -241,6 +244,24 @@ def mode_parameters(robot: RobotParams, n_modes: int) -> tuple[np.ndarray, np.nd
         else:
             b[:, i] = 2 * zeta1 * np.sqrt(k[:, i])
     return k, b, shapes
+
+
+def leg_masses(robot: RobotParams, n_modes: int) -> LegModes:
+    """The effective masses of the first ``n_modes`` leg modes: the robot's own, or beam theory's (Eqs. 1-3).
+
+    Beam theory's eigenvalues are kept either way: they set the frequencies of the higher
+    modes the robot does not give.
+    """
+    shapes = leg_modes(n_modes, robot.leg_beam_mass_kg, robot.foot_mass_kg)
+    given = robot.effective_masses_kg
+    if given is None:
+        return shapes
+    if given.shape[1] < n_modes:
+        raise ValueError(
+            f"robot {robot.name!r} gives effective masses for {given.shape[1]} mode(s); "
+            f"n_modes {n_modes} needs them for every mode (n_modes <= {given.shape[1]})"
+        )
+    return LegModes(shapes.beta, *(np.array(given[row, :n_modes]) for row in range(3)))
 
 
 def assemble(robot: RobotParams, run: RunParams) -> Model:

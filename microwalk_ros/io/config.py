@@ -15,7 +15,6 @@ import numpy as np
 import yaml
 
 from ..core.calibration import gain_for_free_amplitude
-from ..core.modes import leg_modes
 from ..core.robot import RobotParams, Surface, mode_parameters
 from .units import to_si
 
@@ -30,8 +29,10 @@ ROBOT_FIELDS = {
         "": "format name description mass chassis legs actuator air_drag variation nominal_drive time_step effects",
         "mass": "total leg_beam foot",
         "chassis": "size",
-        "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance",
+        "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance "
+        "effective_masses",
         "legs.higher_modes": "frequency stiffness damping_ratio damping source",
+        "legs.effective_masses": "modal pulse participation source",
         "actuator": "gain calibration scaled_from vertical_over_forward forward_sign",
         "actuator.calibration": "free_vertical_amplitude amplitude",
         "actuator.scaled_from": "robot factor",
@@ -175,7 +176,7 @@ class _Reader:
         self._checked(node, raw, si, minimum, exclusive, maximum)
         return float(si) if length is None else si
 
-    def per_mode(self, key: str, n_legs: int, *, minimum: float, exclusive: bool = True) -> np.ndarray:
+    def per_mode(self, key: str, n_legs: int, *, minimum: float | None, exclusive: bool = True) -> np.ndarray:
         """A per-mode entry in SI, (legs, modes): ``value`` lists the modes, each one number or one per leg."""
         node, raw, factor = self._entry(key, True)
         modes = raw if isinstance(raw, list) else [raw]
@@ -190,10 +191,8 @@ class _Reader:
             if arr.ndim == 0:
                 arr = np.full(n_legs, float(arr))
             if arr.shape != (n_legs,):
-                raise node.fail(
-                    f"value[{i}] must be a number or {n_legs} numbers (one per leg), got {mode!r}; "
-                    "value lists the modes (2, 3, ...)"
-                )
+                what = "a number" if n_legs == 1 else f"a number or {n_legs} numbers (one per leg)"
+                raise node.fail(f"value[{i}] must be {what}, got {mode!r}; value lists the modes")
             out[:, i] = factor * arr
         self._checked(node, raw, out, minimum, exclusive, None)
         return out
@@ -287,6 +286,7 @@ def _parse_robot(path: Path) -> RobotConfig:
     b1 = legs.quantity("first_mode_damping", minimum=0, exclusive=True, length=n_legs)
     clearance = legs.quantity("foot_clearance", minimum=0, maximum=0.01, length=n_legs)
     higher_k, higher_b = _higher_modes(legs.child("higher_modes", required=False), n_legs, k1)
+    masses = _effective_masses(legs.child("effective_masses", required=False), beam + foot)
     act = r.child("actuator")
     ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True, length=n_legs)  # measured per leg
     sign_node = act.child("forward_sign")
@@ -311,6 +311,7 @@ def _parse_robot(path: Path) -> RobotConfig:
         drag_coefficient_kg_m=drag,
         higher_mode_stiffness_per_mass=higher_k,
         higher_mode_damping_per_mass=higher_b,
+        effective_masses_kg=masses,
     )
     gain = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
@@ -387,6 +388,33 @@ def _higher_modes(node: _Reader | None, n_legs: int, first_k: np.ndarray) -> tup
     return stiffness, damping
 
 
+def _effective_masses(node: _Reader | None, leg_mass_kg: float) -> np.ndarray | None:
+    """The leg modes' effective masses as the config gives them, (3, modes): modal, pulse, participation.
+
+    The modes' momentum shares ``participation^2 / modal`` add up to less than the leg's
+    mass (the rest is in the modes not simulated); a set that claims more has no positive
+    definite mass matrix, whatever the model does with it.
+    """
+    if node is None:
+        return None
+    node.only(*ROBOT_FIELDS["legs.effective_masses"])
+    modal = node.per_mode("modal", 1, minimum=0.0)[0]
+    pulse = node.per_mode("pulse", 1, minimum=None)[0]  # signed: a uniform force drives some modes backwards
+    participation = node.per_mode("participation", 1, minimum=None)[0]
+    for key, values in (("pulse", pulse), ("participation", participation)):
+        if values.shape != modal.shape:
+            raise node.child(key).fail(f"value lists {values.size} modes, modal {modal.size}: give one per mode")
+        if not np.all(values != 0.0):
+            raise node.child(key).fail("value must be non-zero for every mode")
+    share = float(np.sum(participation**2 / modal))
+    if share >= leg_mass_kg:
+        raise node.fail(
+            f"the modes carry participation^2 / modal = {share * 1e3:.4g} g of momentum, not less than the "
+            f"leg's mass ({leg_mass_kg * 1e3:.4g} g, mass.leg_beam + mass.foot)"
+        )
+    return np.array([modal, pulse, participation])
+
+
 def _actuator_gain(act: _Reader, params: RobotParams) -> float:
     """First-mode actuator gain: given, calibrated to a free amplitude, or scaled."""
     ways = [key for key in ("gain", "calibration", "scaled_from") if key in act.data]
@@ -394,8 +422,8 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
         raise act.fail(f"needs exactly one of 'gain', 'calibration' or 'scaled_from', got {', '.join(ways) or 'none'}")
     if ways[0] == "gain":
         return act.quantity("gain", minimum=0, exclusive=True)
-    k, b, _ = mode_parameters(params, 2)
-    shapes = leg_modes(2, params.leg_beam_mass_kg, params.foot_mass_kg)
+    given = params.effective_masses_kg
+    k, b, shapes = mode_parameters(params, 2 if given is None else min(2, given.shape[1]))
     relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg
     if ways[0] == "calibration":
         cal = act.child("calibration")
