@@ -158,6 +158,35 @@ def test_effective_masses_that_claim_more_than_the_leg_are_refused(tmp_path, cap
     assert "not less than the leg's mass (0.38 g" in err
 
 
+def test_a_leg_beam_given_by_its_layers_is_its_mass(tmp_path, capsys):
+    """rho A L over the layers (Eqs. 1-3 scale with it): a PLA frame with its PZT strip weighs what
+    the sum says, and the robot runs as the same robot given that mass."""
+    mass_line = next(x for x in PAPER_ROBOT.splitlines(keepends=True) if "leg_beam:" in x)
+    layers = (
+        "  beam:\n    length: {value: 27.9, unit: mm, source: Table 2}\n"
+        "    width: {value: [3.5, 3.2], unit: mm, source: Table 2}\n"
+        "    thickness: {value: [2.0, 0.48], unit: mm, source: Table 2}\n"
+        "    density: {value: [0.6, 7.8], unit: g/cm^3, source: 'PLA at 50 % infill, PZT'}\n"
+    )
+    layered = tmp_path / "layered.yaml"
+    layered.write_text(PAPER_ROBOT.replace(mass_line, "").replace("legs:\n", "legs:\n" + layers))
+    beam_kg = 27.9e-3 * (3.5e-3 * 2.0e-3 * 600 + 3.2e-3 * 0.48e-3 * 7800)
+    assert load_robot(layered).params.leg_beam_mass_kg == pytest.approx(beam_kg, rel=1e-12)
+    by_mass = tmp_path / "by_mass.yaml"
+    by_mass.write_text(PAPER_ROBOT.replace(mass_line, f"  leg_beam: {{value: {beam_kg!r}, unit: kg, source: x}}\n"))
+    cond, num = Condition(120, 30), Numerics(duration_s=0.6, transient_s=0.2)
+    assert simulate(load_robot(layered), cond, num)[0].forward_velocity_mm_s == pytest.approx(
+        simulate(load_robot(by_mass), cond, num)[0].forward_velocity_mm_s, rel=1e-9
+    )
+    both = tmp_path / "both.yaml"
+    both.write_text(PAPER_ROBOT.replace("legs:\n", "legs:\n" + layers))
+    assert main(["simulate", "--robot", str(both), "--duration", "1"]) == 2
+    assert "mass: needs exactly one of 'leg_beam' (a mass) or legs.beam" in capsys.readouterr().err
+    edit(layered, layered.read_text().replace("value: [0.6, 7.8]", "value: [0.6, 7.8, 1.0]"))
+    assert main(["simulate", "--robot", str(layered), "--duration", "1"]) == 2
+    assert "legs.beam.width: value lists 2 layers, another field 3" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "change,needle",
     [

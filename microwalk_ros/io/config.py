@@ -30,7 +30,8 @@ ROBOT_FIELDS = {
         "mass": "total leg_beam foot",
         "chassis": "size",
         "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance "
-        "effective_masses",
+        "effective_masses beam",
+        "legs.beam": "length width thickness density",
         "legs.higher_modes": "frequency stiffness damping_ratio damping source",
         "legs.effective_masses": "modal pulse participation source",
         "actuator": "gain calibration scaled_from vertical_over_forward forward_sign",
@@ -176,6 +177,18 @@ class _Reader:
         self._checked(node, raw, si, minimum, exclusive, maximum)
         return float(si) if length is None else si
 
+    def layers(self, key: str) -> np.ndarray:
+        """A positive entry in SI given for each layer of a beam: one number, or a list."""
+        node, raw, factor = self._entry(key, True)
+        try:
+            arr = np.atleast_1d(np.asarray(raw, dtype=float))
+        except (TypeError, ValueError):
+            arr = np.empty((0, 0))
+        if arr.ndim != 1 or arr.size == 0:
+            raise node.fail(f"value must be a number or a list of numbers (one per layer), got {raw!r}")
+        self._checked(node, raw, factor * arr, 0.0, True, None)
+        return factor * arr
+
     def per_mode(self, key: str, n_legs: int, *, minimum: float | None, exclusive: bool = True) -> np.ndarray:
         """A per-mode entry in SI, (legs, modes): ``value`` lists the modes, each one number or one per leg."""
         node, raw, factor = self._entry(key, True)
@@ -259,7 +272,7 @@ def _parse_robot(path: Path) -> RobotConfig:
     name = str(data.get("name") or path.stem)
     mass = r.child("mass")
     total = mass.quantity("total", minimum=0, exclusive=True)
-    beam = mass.quantity("leg_beam", minimum=0, exclusive=True)
+    beam = _beam_mass(mass, r.child("legs").child("beam", required=False))
     foot = mass.quantity("foot", minimum=0)
     legs = r.child("legs")
     pairs_node = legs.child("pairs")
@@ -346,6 +359,27 @@ def _parse_robot(path: Path) -> RobotConfig:
         path=path,
         effects=tuple(effects),
     )
+
+
+def _beam_mass(mass: _Reader, geometry: _Reader | None) -> float:
+    """One leg beam's mass: given (``mass.leg_beam``), or ``rho A L`` of its layers (``legs.beam``).
+
+    The mode shapes' effective masses (Eqs. 1-3) scale with ``rho A L``; a layered beam
+    (a frame with its piezo strip) adds ``width x thickness x density`` over its layers.
+    """
+    if (geometry is None) == ("leg_beam" not in mass.data):
+        raise mass.fail("needs exactly one of 'leg_beam' (a mass) or legs.beam (length, width, thickness, density)")
+    if geometry is None:
+        return mass.quantity("leg_beam", minimum=0, exclusive=True)
+    geometry.only(*ROBOT_FIELDS["legs.beam"])
+    length = geometry.quantity("length", minimum=0, exclusive=True)
+    layers = {key: geometry.layers(key) for key in ("width", "thickness", "density")}
+    counts = {key: values.size for key, values in layers.items()}
+    n_layers = max(counts.values())
+    for key, count in counts.items():
+        if count not in (1, n_layers):
+            raise geometry.child(key).fail(f"value lists {count} layers, another field {n_layers}: give one per layer")
+    return float(length * np.sum(layers["width"] * layers["thickness"] * layers["density"]))
 
 
 def _higher_modes(node: _Reader | None, n_legs: int, first_k: np.ndarray) -> tuple:

@@ -23,6 +23,8 @@ TO_SI = {
     "Ns/m/kg": 1.0,  # Table 3: normalised damping, 1/s
     "1/s": 1.0,
     "kg/m": 1.0,
+    "kg/m^3": 1.0,
+    "g/cm^3": 1e3,
     "m/s^2/V": 1.0,
 }
 
