@@ -293,3 +293,45 @@ def test_unknown_surfaces_point_to_the_shipped_ones_and_to_a_file_of_ones_own(tm
     assert "known: metal, wood, or FILE.yaml:NAME" in capsys.readouterr().err
     assert main(["simulate", "--surface", f"{tmp_path / 'none.yaml'}:ice", "--duration", "0.1"]) == 2
     assert "none.yaml: no such surfaces file" in capsys.readouterr().err
+
+
+def test_the_data_sheet_shows_what_the_model_derives(capsys):
+    """`microwalk robot`: the 80 mm legs' resonances are Table 3's, the calibrated gain gives
+    the paper's 166 um free deflection near resonance (the legs' mean), four feet carry the
+    resting robot (Fig. 11) and their loads add up to its weight."""
+    import json
+
+    assert main(["robot", "proto_80mm", "--json"]) == 0
+    sheet = json.loads(capsys.readouterr().out)
+    k = np.array([752.0, 752.0, 678.0, 740.0, 1195.0, 645.0]) * 1e3
+    assert np.array(sheet["modes"]["frequency_hz"])[:, 0] == pytest.approx(np.sqrt(k) / (2 * np.pi))
+    assert sheet["modes"]["higher_modes"] == "beam theory"
+    assert np.mean(sheet["free_foot_amplitude_um"]["at_resonance"]) == pytest.approx(166, rel=0.01)
+    assert sheet["resting"]["feet_carrying"] == 4
+    cfg = load_robot("proto_80mm")
+    stiffness, _, masses = mode_parameters(cfg.params, 2)
+    compliance = (1.0 / (masses.modal_mass_kg * stiffness)).sum(axis=1)  # tip deflection per newton
+    ground_force = 1e-6 * np.array(sheet["resting"]["load_deflection_um"]) / compliance
+    assert ground_force.sum() == pytest.approx(cfg.params.total_mass_kg * GRAVITY_M_S2, rel=0.01)
+    assert main(["robot", "proto_80mm", "--modes", "3"]) == 0
+    table = capsys.readouterr().out
+    assert "f3 Hz" in table and "4 of 6 feet carrying it" in table
+
+
+@pytest.mark.parametrize("name", ["proto_80mm", "proto_30mm", "mm_scale"])
+def test_every_shipped_robot_is_driven_near_its_legs_resonance(name):
+    """The paper drives near resonance; a config whose nominal drive is far from its legs'
+    first mode has a wrong stiffness or drive (mm_scale's stiffness was a tenth of its source's)."""
+    from microwalk_ros.studies.datasheet import datasheet
+
+    sheet = datasheet(load_robot(name))
+    assert sheet.nominal_frequency_hz == pytest.approx(np.mean(sheet.resonant_frequency_hz), rel=0.25)
+
+
+def test_the_data_sheet_of_a_robot_of_ones_own_names_its_measured_modes(tmp_path, capsys):
+    path = own_robot(tmp_path, "  higher_modes:\n    frequency: {value: [800], unit: Hz, source: LDV}\n")
+    assert main(["robot", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "higher modes from measured" in out and "    800 " in out
+    assert main(["robot", str(path), "--modes", "0"]) == 2
+    assert "--modes must be an integer >= 1, got 0" in capsys.readouterr().err

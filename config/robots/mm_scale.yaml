@@ -14,9 +14,9 @@ legs:
   forward:      {value: [4.55, 3.9, 3.25, 2.6, 1.95, 1.3, 0.65, 0.0, -0.65, -1.3, -1.95, -2.6, -3.25, -3.9, -4.55], unit: mm, source: "assumed: 15 pairs evenly along the 10 mm body"}
   depth:        {value: 0.07, unit: mm, source: "derived: 70 um foot (Table 2)"}
   first_mode_stiffness:
-    value: 2.0e5
+    value: 2.0e6
     unit: kN/m/kg
-    source: "assumed: thin-film PZT legs of [11] resonate near 10 kHz (k = (2 pi 7.1 kHz)^2 with the foot mass)"
+    source: "assumed: thin-film PZT legs of [11] resonate near 10 kHz, 7.1 kHz with the foot mass: k = (2 pi 7.1 kHz)^2 (until the twelfth session 2.0e5, a tenth of that, 2.25 kHz: found by microwalk robot)"
   first_mode_damping:
     value: 4500
     unit: Ns/m/kg
@@ -24,7 +24,7 @@ legs:
   higher_modes: {value: beam_theory, source: "assumed: Euler-Bernoulli frequency ratio"}
   foot_clearance: {value: 0, unit: um, source: "assumed: no offsets"}
 actuator:
-  gain:          {value: 2.0e3, unit: m/s^2/V, source: "assumed: ~2 um static tip deflection at 10 V for thin-film PZT legs of [11]"}
+  gain:          {value: 400, unit: m/s^2/V, source: "assumed: ~2 um static tip deflection at 10 V for thin-film PZT legs of [11]: gain = 2 um x k / 10 V (until the twelfth session 2.0e3, 100 um with the stiffness then)"}
   vertical_over_forward: {value: 3, unit: "1", source: "assumed: legs designed with 2DOF in series (Fig. 2b) have comparable in-plane and vertical motion"}
   forward_sign:  {value: 1, unit: "1", source: "assumed, as for the prototypes"}
 air_drag:        {value: 6e-7, unit: kg/m, source: "derived: 0.5 rho_air C_d A with C_d = 1.2, 2x10 mm body"}

@@ -191,6 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--seed", type=_integer("--seed", 0), default=0)
     bm.add_argument("--conditions", type=int, default=30, choices=(12, 30))
     bm.add_argument("--out", type=Path, required=True)
+    rb = sub.add_parser("robot", help="the data sheet of a robot: what the model derives from its config")
+    rb.add_argument("robot", help="a config name (proto_80mm, ...) or the path of a robot YAML")
+    rb.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
+    rb.add_argument("--surface", default="wood", help=SURFACE_HELP + "; the robot rests on it")
+    rb.add_argument("--json", action="store_true", help="print the data sheet as JSON")
     bag = sub.add_parser("bag", help="inspect or repair rosbag2 MCAP bags")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=_Parser)
     info = bag_sub.add_parser("info", help="topics and message counts")
@@ -416,6 +421,48 @@ def _warning_line(message, category, filename, lineno, file=None, line=None) -> 
     print(f"microwalk: warning: {message}", file=sys.stderr)
 
 
+def cmd_robot(args) -> int:
+    from ..io.config import load_robot
+    from ..studies.datasheet import datasheet
+
+    sheet = datasheet(load_robot(args.robot), args.modes, args.surface)
+    if args.json:
+        print(json.dumps(sheet.as_dict(), indent=2))
+        return 0
+    d = sheet
+    modes = range(d.mode_frequency_hz.shape[1])
+    print(
+        f"robot {d.name}: {d.n_legs} legs, {1e3 * d.total_mass_kg:.4g} g "
+        f"(chassis {1e3 * d.chassis_mass_kg:.4g} g, each leg {1e3 * d.leg_mass_kg:.4g} g)"
+    )
+    print(
+        f"nominal drive {d.nominal_frequency_hz:g} Hz {d.nominal_amplitude_v:g} V, time step {d.time_step_s:g} s "
+        f"({1.0 / (d.nominal_frequency_hz * d.time_step_s):.0f} steps per period)"
+    )
+    print(f"higher modes from {d.higher_modes}; effective masses from {d.effective_masses} (g, per mode):")
+    for label, values in (
+        ("modal", d.modal_mass_kg),
+        ("pulse", d.pulse_mass_kg),
+        ("participation", d.participation_mass_kg),
+    ):
+        print(f"  {label:14s}" + "".join(f"{1e3 * v:11.4g}" for v in values))
+    head = "".join(f"  f{i + 1} Hz  zeta{i + 1}" for i in modes)
+    print(f"leg{head}  gain m/s2/V   z/y   free um  peak um    at Hz  load um")
+    for j in range(d.n_legs):
+        cells = "".join(f"{d.mode_frequency_hz[j, i]:7.0f} {d.damping_ratio[j, i]:6.3f}" for i in modes)
+        print(
+            f"{j + 1:3d}{cells}  {d.actuator_gain_m_s2_per_v[j]:11.4g} {d.vertical_over_forward[j]:5.3g} "
+            f"{1e6 * d.free_amplitude_m[j]:9.1f} {1e6 * d.resonant_amplitude_m[j]:8.1f} "
+            f"{d.resonant_frequency_hz[j]:8.0f} {1e6 * d.load_deflection_m[j]:8.2f}"
+        )
+    print(
+        f"free: a held leg's foot (half peak to peak) at the nominal drive; peak: at the nominal voltage at its own "
+        f"resonance; load: the foot pushed up by the ground with the robot at rest on {args.surface}, "
+        f"{d.feet_carrying} of {d.n_legs} feet carrying it"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -434,6 +481,7 @@ def main(argv: list[str] | None = None) -> int:
             "diagnose": cmd_diagnose,
             "predict": cmd_predict,
             "diagnose-benchmark": cmd_benchmark,
+            "robot": cmd_robot,
         }[args.command]
         return handler(args)
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
