@@ -37,6 +37,8 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--gait", "crawl"], "--gait must be one of tripod, in_phase, got 'crawl'"),
         (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
         (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
+        (["sweep", "--vary", "gait=tripod,crawl", "--out", "/tmp/x"], "unknown gait 'crawl'; allowed: tripod"),
+        (["sweep", "--vary", "surface=wood,ice", "--out", "/tmp/x"], "unknown surface 'ice'; known: metal, wood"),
         (["simulate", "--effect", "os:path"], "effect 'os:path': path is not a microwalk_ros.studies.effects.Effect"),
         (
             ["simulate", "--effect", "collections:OrderedDict"],
@@ -152,6 +154,20 @@ def test_sweep_writes_csv_and_plot(tmp_path):
     assert {float(r["frequency_hz"]) for r in rows} == {120.0, 140.0}
     assert all(float(r["forward_velocity_mm_s_std"]) >= 0 for r in rows)
     assert {r["gait"] for r in rows} == {"tripod"}  # the drive is recorded with each row
+    assert (out / "sweep.png").stat().st_size > 10_000
+
+
+def test_sweep_over_surfaces_by_name_including_ones_own(tmp_path):
+    """Fig. 10 compares wood and metal: surfaces (and gaits) are swept by name, a file's included."""
+    lab = tmp_path / "lab.yaml"
+    lab.write_text("format: microwalk-surfaces/1\nsurfaces:\n  glass: {cof: 0.05, cor: 0.8, source: x}\n")
+    out = tmp_path / "sweep"
+    args = ["sweep", "--vary", f"surface=wood,metal,{lab}:glass", "--vary", "amplitude=30", "--mc", "0"]
+    assert main([*args, "--duration", "1.0", "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out / "sweep.csv")))
+    assert [r["surface"] for r in rows] == ["wood", "metal", f"{lab}:glass"]
+    speeds = [float(r["forward_velocity_mm_s_mean"]) for r in rows]
+    assert len(set(speeds)) == 3  # three grounds, three speeds
     assert (out / "sweep.png").stat().st_size > 10_000
 
 

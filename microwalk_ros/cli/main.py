@@ -301,7 +301,7 @@ def cmd_sweep(args) -> int:
     cfg = _load(args)
     ranges = [parse_range(v) for v in args.vary]
     if args.frequency is None and any(n == "frequency" for n, _ in ranges):
-        args.frequency = float(max(v.max() for n, v in ranges if n == "frequency"))
+        args.frequency = float(max(max(v) for n, v in ranges if n == "frequency"))
     base, num = _condition(args, cfg)
     conds = grid(base, ranges)
     for c in conds:
@@ -320,7 +320,8 @@ def cmd_sweep(args) -> int:
         print(f"microwalk: {stop}; their results -> {args.out / 'sweep.csv'}", file=sys.stderr)
         return 130
     write_csv(rows, args.out / "sweep.csv")
-    plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {args.surface}, MC {args.mc}")
+    ground = "surfaces varied" if any(n == "surface" for n, _ in ranges) else args.surface
+    plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {ground}, MC {args.mc}")
     print(f"{len(rows)} conditions x {max(args.mc, 1)} variants -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
     return 0
 

@@ -11,11 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.config import RobotConfig
+from ..core.actuation import GAITS
+from ..io.config import RobotConfig, surface
 from .conditions import Condition, Numerics, simulate, variants
 
-SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor")
+CATEGORICAL = ("surface", "gait")  # swept by name: V1,V2,... (Fig. 10's wood against metal)
+SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor") + CATEGORICAL
 _FIELD = {
+    "surface": "surface",
+    "gait": "gait",
     "frequency": "frequency_hz",
     "amplitude": "amplitude_v",
     "offset": "offset_v",
@@ -35,8 +39,11 @@ SCALAR_SUMMARIES = (
 LEG_SUMMARIES = ("foot_z_amplitude_um", "contact_duty", "impacts_per_cycle")
 
 
-def parse_range(spec: str) -> tuple[str, np.ndarray]:
-    """``name=start:stop:step`` (stop included) or ``name=v1,v2,...`` -> (name, values)."""
+def parse_range(spec: str) -> tuple[str, np.ndarray | list[str]]:
+    """``name=start:stop:step`` (stop included) or ``name=v1,v2,...`` -> (name, values).
+
+    ``surface`` and ``gait`` take names (``surface=wood,metal,lab.yaml:rubber``), each checked now.
+    """
     if "=" not in spec:
         raise ValueError(
             f"--vary {spec!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,...; NAME one of {', '.join(SWEEPABLE)}"
@@ -45,6 +52,16 @@ def parse_range(spec: str) -> tuple[str, np.ndarray]:
     name = name.strip()
     if name not in SWEEPABLE:
         raise ValueError(f"--vary {spec!r}: unknown variable {name!r}; allowed: {', '.join(SWEEPABLE)}")
+    if name in CATEGORICAL:
+        names = [v.strip() for v in rng.split(",") if v.strip()]
+        if not names:
+            raise ValueError(f"--vary {spec!r}: give {name} names as V1,V2,...")
+        for value in names:
+            if name == "gait" and value not in GAITS:
+                raise ValueError(f"--vary {spec!r}: unknown gait {value!r}; allowed: {', '.join(GAITS)}")
+            if name == "surface":
+                surface(value)  # ConfigError naming the known ones
+        return name, names
     try:
         if ":" in rng:
             start, stop, step = (float(p) for p in rng.split(":"))
@@ -72,7 +89,8 @@ def grid(base: Condition, ranges: list[tuple[str, np.ndarray]]) -> list[Conditio
         raise ValueError(f"--vary names a variable twice: {names}")
     out = []
     for combo in itertools.product(*[vals for _, vals in ranges]):
-        out.append(replace(base, **{_FIELD[n]: float(v) for n, v in zip(names, combo, strict=True)}))
+        values = {_FIELD[n]: v if n in CATEGORICAL else float(v) for n, v in zip(names, combo, strict=True)}
+        out.append(replace(base, **values))
     return out
 
 
@@ -164,7 +182,7 @@ def write_csv(rows: list[SweepRow], path: Path) -> None:
 
 
 def plot(rows: list[SweepRow], varied: list[str], path: Path, title: str) -> None:
-    """Forward speed against the first varied variable, one line per value of the second."""
+    """Forward speed against the first varied variable, one line (or marker set, by name) per value of the others."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,8 +198,9 @@ def plot(rows: list[SweepRow], varied: list[str], path: Path, title: str) -> Non
         xs = [getattr(r.condition, x_name) for r in rs]
         m = [r.stats["forward_velocity_mm_s"][0] for r in rs]
         s = [r.stats["forward_velocity_mm_s"][1] for r in rs]
-        label = ", ".join(f"{k}={v:g}" for k, v in key) or "simulation"
-        ax.errorbar(xs, m, yerr=s, marker="o", ms=3, capsize=3, label=label)
+        label = ", ".join(f"{k}={v if isinstance(v, str) else format(v, 'g')}" for k, v in key) or "simulation"
+        style = "none" if varied[0] in CATEGORICAL else "-"  # names on the axis: no line between them
+        ax.errorbar(xs, m, yerr=s, marker="o", ms=3, capsize=3, ls=style, label=label)
     ax.axhline(0.0, color="0.7", lw=0.8)
     ax.set_xlabel(x_name)
     ax.set_ylabel("average forward velocity (mm/s)")
