@@ -162,7 +162,7 @@ def check(args: argparse.Namespace, out: Path) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     ap = _Parser(prog="bringup", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
-    ap.add_argument("--surface", default="wood", help="surface from config/surfaces.yaml")
+    ap.add_argument("--surface", default="wood", help="surface: a name from config/surfaces.yaml, or FILE.yaml:NAME")
     ap.add_argument("--frequency", type=float, default=130.0, help="drive frequency (Hz, > 0)")
     ap.add_argument("--amplitude", type=float, default=30.0, help="square-wave amplitude (V, 0 to max_voltage)")
     ap.add_argument("--duration", type=float, default=10.0, help="wall-clock seconds to run (> 0)")
