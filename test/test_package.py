@@ -19,6 +19,20 @@ def test_model_core_imports_no_ros():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_the_readmes_python_example_runs_without_ros():
+    """The README's library example is code a user copies: it must run as written, without ROS."""
+    text = (REPO / "README.md").read_text()
+    section = text[text.index("## Python library") :]
+    code = section[section.index("```python\n") + len("```python\n") : section.index("\n```\n")]
+    check = "\nimport sys; bad = [m for m in sys.modules if m.startswith(('rclpy', 'rosidl'))]; assert not bad, bad\n"
+    r = subprocess.run([sys.executable, "-c", code + check], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    speed, spread, sheet = r.stdout.splitlines()[:3]
+    assert speed.endswith("]") and " mm/s, feet in contact [" in speed
+    assert float(speed.split()[0]) > 1.0  # the 80 mm robot walks at 120 Hz, 30 V
+    assert spread.startswith("[") and "[" in sheet
+
+
 @pytest.mark.skipif(shutil.which("colcon") is None, reason="colcon not installed")
 def test_colcon_build_installs_executables(tmp_path):
     ws = tmp_path / "ws"
