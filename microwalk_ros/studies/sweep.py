@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.actuation import GAITS
 from ..io.config import RobotConfig, surface
 from .conditions import Condition, Numerics, simulate, variants
 
@@ -56,10 +55,8 @@ def parse_range(spec: str) -> tuple[str, np.ndarray | list[str]]:
         names = [v.strip() for v in rng.split(",") if v.strip()]
         if not names:
             raise ValueError(f"--vary {spec!r}: give {name} names as V1,V2,...")
-        for value in names:
-            if name == "gait" and value not in GAITS:
-                raise ValueError(f"--vary {spec!r}: unknown gait {value!r}; allowed: {', '.join(GAITS)}")
-            if name == "surface":
+        if name == "surface":  # (a gait is checked by the Condition it makes)
+            for value in names:
                 surface(value)  # ConfigError naming the known ones
         return name, names
     try:
