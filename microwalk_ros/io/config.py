@@ -270,11 +270,10 @@ def _parse_robot(path: Path) -> RobotConfig:
         if section in data:
             r.child(section).only(*ROBOT_FIELDS[section])
     name = str(data.get("name") or path.stem)
-    mass = r.child("mass")
+    mass, legs = r.child("mass"), r.child("legs")
     total = mass.quantity("total", minimum=0, exclusive=True)
-    beam = _beam_mass(mass, r.child("legs").child("beam", required=False))
+    beam = _beam_mass(mass, legs.child("beam", required=False))
     foot = mass.quantity("foot", minimum=0)
-    legs = r.child("legs")
     pairs_node = legs.child("pairs")
     pairs = pairs_node.data
     if not isinstance(pairs, int) or pairs < 1:
