@@ -1,6 +1,7 @@
 """Time-step convergence: forward speed at each time step against a 1 us reference.
 
     python bench/convergence.py [--duration 5] [--variants 16]
+    python bench/convergence.py --robot my_robot.yaml [--frequency F] [--amplitude A] [--variants 4]
 
 The robot configs' time steps are chosen from this table: the largest step whose speed
 stays within 2 % of the 1 us run for every listed condition. The Monte Carlo variants
@@ -53,11 +54,52 @@ def _row(cfg, cond, steps, duration) -> str:
     return _cells(steps, [simulate(cfg, cond, n)[0].forward_velocity_mm_s for n in num])
 
 
+def _variant_lines(cfg, cond, steps, robots, duration) -> None:
+    """The robots' speeds at each step against the first (the reference), and how many converge."""
+    speeds = {dt: batch_speeds(cfg, [cond], Numerics(duration_s=duration, time_step_s=dt), robots)[0] for dt in steps}
+    ref = speeds[steps[0]]
+    label = f"{cfg.params.name} {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V"
+    if len(robots) <= ROWS_UP_TO:
+        for i in range(len(robots)):
+            row = _cells(steps, [speeds[dt][i] for dt in steps])
+            print(f"{label} {'nominal' if i == 0 else f'variant {i - 1}'}: {row}", flush=True)
+    for dt in steps[1:]:
+        err = speeds[dt] - ref
+        rel = 100 * err / ref
+        print(
+            f"{label} {dt * 1e6:g} us, {len(robots)} robots: {np.sum(abs(rel) < 2)} within 2 %, "
+            f"{np.sum((abs(rel) < 2) | (abs(err) < RESOLUTION_MM_S))} within 2 % or {RESOLUTION_MM_S} mm/s; "
+            f"median {np.median(rel):+.2f} %, worst {rel[np.argmax(abs(rel))]:+.2f} %, mean speed "
+            f"{100 * (speeds[dt].mean() - ref.mean()) / ref.mean():+.2f} %",
+            flush=True,
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--variants", type=int, default=16, help="Monte Carlo variants beside the nominal robot")
+    ap.add_argument(
+        "--robot",
+        help="check this robot instead (config name or robot YAML): its nominal drive at the reference step, "
+        "half its config's step, the step and twice it, for the nominal robot and its variants",
+    )
+    ap.add_argument("--frequency", type=float, help="with --robot: drive frequency (Hz); default: nominal")
+    ap.add_argument("--amplitude", type=float, help="with --robot: amplitude (V); default: nominal")
+    ap.add_argument("--surface", default="wood", help="with --robot: surface name or FILE.yaml:NAME")
+    ap.add_argument("--reference", type=float, default=1e-6, help="with --robot: reference time step (s)")
     args = ap.parse_args()
+    if args.robot:
+        cfg = load_robot(args.robot)
+        cond = Condition(
+            args.frequency or cfg.nominal_frequency_hz,
+            cfg.nominal_amplitude_v if args.amplitude is None else args.amplitude,
+            surface=args.surface,
+        )
+        dt = cfg.time_step_s
+        steps = (min(args.reference, dt / 4), dt / 2, dt, 2 * dt)
+        _variant_lines(cfg, cond, steps, [cfg.params] + variants(cfg, args.variants, seed=0), args.duration)
+        return
     for robot, (conds, steps) in CASES.items():
         cfg = load_robot(robot)
         for cond in conds:
@@ -69,25 +111,7 @@ def main() -> None:
     cfg = load_robot("proto_80mm")
     robots = [cfg.params] + variants(cfg, args.variants, seed=0)
     for cond, steps in VARIANT_CASES:
-        speeds = {
-            dt: batch_speeds(cfg, [cond], Numerics(duration_s=args.duration, time_step_s=dt), robots)[0] for dt in steps
-        }
-        ref = speeds[steps[0]]
-        label = f"proto_80mm {cond.frequency_hz:5g} Hz {cond.amplitude_v:3g} V"
-        if len(robots) <= ROWS_UP_TO:
-            for i in range(len(robots)):
-                row = _cells(steps, [speeds[dt][i] for dt in steps])
-                print(f"{label} {'nominal' if i == 0 else f'variant {i - 1}'}: {row}", flush=True)
-        for dt in steps[1:]:
-            err = speeds[dt] - ref
-            rel = 100 * err / ref
-            print(
-                f"{label} {dt * 1e6:g} us, {len(robots)} robots: {np.sum(abs(rel) < 2)} within 2 %, "
-                f"{np.sum((abs(rel) < 2) | (abs(err) < RESOLUTION_MM_S))} within 2 % or {RESOLUTION_MM_S} mm/s; "
-                f"median {np.median(rel):+.2f} %, worst {rel[np.argmax(abs(rel))]:+.2f} %, mean speed "
-                f"{100 * (speeds[dt].mean() - ref.mean()) / ref.mean():+.2f} %",
-                flush=True,
-            )
+        _variant_lines(cfg, cond, steps, robots, args.duration)
 
 
 if __name__ == "__main__":
