@@ -38,6 +38,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["sweep", "--vary", "voltage=1:2:1", "--out", "/tmp/x"], "unknown variable 'voltage'"),
         (["sweep", "--vary", "frequency=200:100:5", "--out", "/tmp/x"], "STOP >= START"),
         (["sweep", "--vary", "gait=tripod,crawl", "--out", "/tmp/x"], "unknown gait 'crawl'; allowed: tripod"),
+        (["sweep", "--vary", "vertical_over_forward=0,10", "--out", "/tmp/x"], "vertical_over_forward must be > 0"),
         (["sweep", "--vary", "surface=wood,ice", "--out", "/tmp/x"], "unknown surface 'ice'; known: metal, wood"),
         (["simulate", "--effect", "os:path"], "effect 'os:path': path is not a microwalk_ros.studies.effects.Effect"),
         (

@@ -52,6 +52,19 @@ def test_vertical_over_forward_ratio_is_ten(proto_80mm):
     assert z / y == pytest.approx(RESULTS["yz_motion_ratio_80mm"]["z_over_y"], rel=0.05)
 
 
+def test_more_axial_motion_walks_faster(proto_80mm):
+    """Fig. 12 (140 Hz, metal): "given a fixed vertical motion, an increase in axial motion is
+    correlated with an increase in the robot's forward velocity". The Monte Carlo mean of five
+    robots at z/y ratios 20, 10 and 5 rises by more than its spread each time."""
+    from microwalk_ros.studies.conditions import batch_speeds
+
+    robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
+    conds = [Condition(140, 30, surface="metal", vertical_over_forward=r) for r in (20.0, 10.0, 5.0)]
+    speeds = batch_speeds(proto_80mm, conds, Numerics(duration_s=2.0), robots)
+    mean, spread = speeds.mean(axis=1), speeds.std(axis=1)
+    assert np.all(np.diff(mean) > spread[1:])
+
+
 @pytest.mark.xfail(
     reason="30 mm actuator gain is derived by L^2/t^2 scaling from the 80 mm calibration (the paper "
     "states no 30 mm leg amplitude); with it the body flies most of the time and walks ~15 mm/s, "

@@ -27,6 +27,7 @@ class Condition:
     cof: float | None = None  # override the surface's coefficient of friction
     cor: float | None = None  # override its coefficient of restitution
     gait: str = "tripod"  # leg phasing, a key of actuation.GAITS
+    vertical_over_forward: float | None = None  # override every leg's z/y actuation ratio (Fig. 12)
 
     def __post_init__(self) -> None:
         if self.gait not in GAITS:
@@ -37,6 +38,8 @@ class Condition:
             raise ValueError(f"amplitude must be >= 0 V, got {self.amplitude_v}")
         if self.payload_ratio < 1.0:
             raise ValueError(f"payload_ratio must be >= 1 (total over robot mass), got {self.payload_ratio}")
+        if self.vertical_over_forward is not None and not self.vertical_over_forward > 0:
+            raise ValueError(f"vertical_over_forward must be > 0, got {self.vertical_over_forward}")
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,10 @@ def experiment(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotPar
     """
     from .effects import Experiment, apply_all, from_config
 
-    exp = Experiment(robot or cfg.params, run_params(cfg, cond, num), cond)
+    robot = robot or cfg.params
+    if cond.vertical_over_forward is not None:  # Fig. 12: the same vertical motion, more or less forward
+        robot = replace(robot, forward_per_vertical=np.sign(robot.forward_per_vertical) / cond.vertical_over_forward)
+    exp = Experiment(robot, run_params(cfg, cond, num), cond)
     return apply_all(exp, from_config(cfg.effects) + list(effects))
 
 

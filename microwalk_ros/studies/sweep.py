@@ -15,8 +15,10 @@ from ..io.config import RobotConfig, surface
 from .conditions import Condition, Numerics, simulate, variants
 
 CATEGORICAL = ("surface", "gait")  # swept by name: V1,V2,... (Fig. 10's wood against metal)
-SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor") + CATEGORICAL
+SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor", "vertical_over_forward")
+SWEEPABLE += CATEGORICAL
 _FIELD = {
+    "vertical_over_forward": "vertical_over_forward",
     "surface": "surface",
     "gait": "gait",
     "frequency": "frequency_hz",
