@@ -438,7 +438,7 @@ def cmd_robot(args) -> int:
     )
     print(
         f"nominal drive {d.nominal_frequency_hz:g} Hz {d.nominal_amplitude_v:g} V, time step {d.time_step_s:g} s "
-        f"({1.0 / (d.nominal_frequency_hz * d.time_step_s):.0f} steps per period)"
+        f"({d.steps_per_period:.0f} steps per period)"
     )
     print(f"higher modes from {d.higher_modes}; effective masses from {d.effective_masses} (g, per mode):")
     for label, values in (

@@ -177,19 +177,19 @@ class _Reader:
         self._checked(node, raw, si, minimum, exclusive, maximum)
         return float(si) if length is None else si
 
-    def layers(self, key: str) -> np.ndarray:
-        """A positive entry in SI given for each layer of a beam: one number, or a list."""
+    def series(self, key: str, per: str, *, minimum: float | None, exclusive: bool = True) -> np.ndarray:
+        """An entry in SI given for each of a list of items (beam layers, modes): one number, or a list."""
         node, raw, factor = self._entry(key, True)
         try:
             arr = np.atleast_1d(np.asarray(raw, dtype=float))
         except (TypeError, ValueError):
             arr = np.empty((0, 0))
         if arr.ndim != 1 or arr.size == 0:
-            raise node.fail(f"value must be a number or a list of numbers (one per layer), got {raw!r}")
-        self._checked(node, raw, factor * arr, 0.0, True, None)
+            raise node.fail(f"value must be a number or a list of numbers (one per {per}), got {raw!r}")
+        self._checked(node, raw, factor * arr, minimum, exclusive, None)
         return factor * arr
 
-    def per_mode(self, key: str, n_legs: int, *, minimum: float | None, exclusive: bool = True) -> np.ndarray:
+    def per_mode(self, key: str, n_legs: int, *, minimum: float, exclusive: bool = True) -> np.ndarray:
         """A per-mode entry in SI, (legs, modes): ``value`` lists the modes, each one number or one per leg."""
         node, raw, factor = self._entry(key, True)
         modes = raw if isinstance(raw, list) else [raw]
@@ -204,8 +204,10 @@ class _Reader:
             if arr.ndim == 0:
                 arr = np.full(n_legs, float(arr))
             if arr.shape != (n_legs,):
-                what = "a number" if n_legs == 1 else f"a number or {n_legs} numbers (one per leg)"
-                raise node.fail(f"value[{i}] must be {what}, got {mode!r}; value lists the modes")
+                raise node.fail(
+                    f"value[{i}] must be a number or {n_legs} numbers (one per leg), got {mode!r}; "
+                    "value lists the modes"
+                )
             out[:, i] = factor * arr
         self._checked(node, raw, out, minimum, exclusive, None)
         return out
@@ -372,7 +374,7 @@ def _beam_mass(mass: _Reader, geometry: _Reader | None) -> float:
         return mass.quantity("leg_beam", minimum=0, exclusive=True)
     geometry.only(*ROBOT_FIELDS["legs.beam"])
     length = geometry.quantity("length", minimum=0, exclusive=True)
-    layers = {key: geometry.layers(key) for key in ("width", "thickness", "density")}
+    layers = {key: geometry.series(key, "layer", minimum=0.0) for key in ("width", "thickness", "density")}
     counts = {key: values.size for key, values in layers.items()}
     n_layers = max(counts.values())
     for key, count in counts.items():
@@ -431,9 +433,9 @@ def _effective_masses(node: _Reader | None, leg_mass_kg: float) -> np.ndarray | 
     if node is None:
         return None
     node.only(*ROBOT_FIELDS["legs.effective_masses"])
-    modal = node.per_mode("modal", 1, minimum=0.0)[0]
-    pulse = node.per_mode("pulse", 1, minimum=None)[0]  # signed: a uniform force drives some modes backwards
-    participation = node.per_mode("participation", 1, minimum=None)[0]
+    modal = node.series("modal", "mode", minimum=0.0)
+    pulse = node.series("pulse", "mode", minimum=None)  # signed: a uniform force drives some modes backwards
+    participation = node.series("participation", "mode", minimum=None)
     for key, values in (("pulse", pulse), ("participation", participation)):
         if values.shape != modal.shape:
             raise node.child(key).fail(f"value lists {values.size} modes, modal {modal.size}: give one per mode")

@@ -51,6 +51,11 @@ class Datasheet:
     nominal_amplitude_v: float
     time_step_s: float
 
+    @property
+    def steps_per_period(self) -> float:
+        """Time steps per period of the nominal drive."""
+        return 1.0 / (self.nominal_frequency_hz * self.time_step_s)
+
     def as_dict(self) -> dict:
         """JSON-ready, in the units people quote: g, Hz, um, m/s^2/V."""
         return {
@@ -87,7 +92,7 @@ class Datasheet:
             },
             "nominal_drive": {"frequency_hz": self.nominal_frequency_hz, "amplitude_v": self.nominal_amplitude_v},
             "time_step_s": self.time_step_s,
-            "steps_per_period": 1.0 / (self.nominal_frequency_hz * self.time_step_s),
+            "steps_per_period": self.steps_per_period,
         }
 
 
