@@ -215,11 +215,11 @@ def test_paper_measurements_are_diagnosed(tmp_path):
     assert numerics["fit_time_step_s"] == pytest.approx(2 * numerics["gap_time_step_s"])
 
 
-def test_fits_fall_back_to_the_converged_step_when_the_coarse_one_is_not_close_enough():
-    """The coarse fit step is used only where its correction is small against the spread."""
+def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
+    """The coarse step and short window are used only where their correction is small against the spread."""
     import numpy as np
 
-    from microwalk_ros.diagnosis.diagnose import Settings, _fit_step
+    from microwalk_ros.diagnosis.diagnose import Settings, _fit_numerics
     from microwalk_ros.studies.conditions import batch_speeds
 
     cfg = load_robot("proto_80mm")
@@ -227,13 +227,19 @@ def test_fits_fall_back_to_the_converged_step_when_the_coarse_one_is_not_close_e
     num = Numerics(duration_s=1.5, transient_s=0.4)
     nominal = batch_speeds(cfg, conds, num, [cfg.params])[:, 0]
     wide, narrow = np.full(2, 1.0), np.full(2, 1e-6)
-    fit_num, correction, info = _fit_step(cfg, conds, num, nominal, wide, Settings())
+    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, Settings())
     assert fit_num.time_step_s == pytest.approx(2 * cfg.time_step_s) and "fallback" not in info
+    assert fit_num.transient_s == num.transient_s and fit_num.duration_s == pytest.approx(0.4 + 0.6)
+    assert info["fit_duration_s"] == pytest.approx(1.0) and info["gap_duration_s"] == 1.5
     coarse = batch_speeds(cfg, conds, fit_num, [cfg.params])[:, 0]
     assert np.allclose(coarse + correction, nominal, atol=1e-6)  # the correction restores the converged speeds
-    fit_num, correction, info = _fit_step(cfg, conds, num, nominal, narrow, Settings())
-    assert (fit_num.time_step_s or cfg.time_step_s) == cfg.time_step_s and "step correction" in info["fallback"]
-    assert not correction.any()
+    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, narrow, Settings())
+    assert (fit_num.time_step_s or cfg.time_step_s) == cfg.time_step_s and fit_num.duration_s == num.duration_s
+    assert "numerics correction" in info["fallback"] and not correction.any()
+    same, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, Settings(fit_step_factor=1.0, fit_average_s=None))
+    assert same == num and not correction.any() and "fallback" not in info  # nothing to correct
+    with pytest.raises(ValueError, match="fit_average_s must be > 0"):
+        _fit_numerics(cfg, conds, num, nominal, wide, Settings(fit_average_s=0.0))
 
 
 @pytest.fixture(scope="module")

@@ -27,11 +27,13 @@
 Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
 parameter whose interval spans most of its bounds is reported as not identifiable.
 
-The gap is measured at the robot's converged time step. The fits, nine tenths of the
-work, run at ``fit_step_factor`` times that step, each speed corrected by the nominal
-robot's difference between the two steps at the same condition (the discretisation error
-depends on the drive, hardly on the effect). Where that correction is not small against
-the measurement spread the fits fall back to the converged step.
+The gap is measured at the robot's converged time step, its speeds averaged over
+``duration_s - transient_s``. The fits, nine tenths of the work, run at ``fit_step_factor``
+times that step and average over ``fit_average_s`` after the same transient, each speed
+corrected by the nominal robot's difference between the two numerics at the same condition
+(the discretisation error and the short window's phase of a slow beat depend on the drive,
+hardly on the effect). Where that correction is not small against the measurement spread
+the fits fall back to the gap's numerics.
 """
 
 from __future__ import annotations
@@ -71,7 +73,8 @@ class Settings:
     floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
     pair_margin: float = 0.15  # a pair is named only if it shrinks this much more than either alone
     fit_step_factor: float = 2.0  # fits run at this multiple of the robot's time step (1: the same step)
-    max_step_correction: float = 0.5  # RMS step correction / spread above which fits use the converged step
+    fit_average_s: float | None = 0.6  # fits average the speed this long after the transient (None: as the gap)
+    max_step_correction: float = 0.5  # RMS numerics correction / spread above which fits use the gap's numerics
     calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
     gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
     null_margin: float = 0.1  # no verdict if the gain alone shrinks the held-out gap this much more than the best
@@ -204,13 +207,22 @@ class _Problem:
         self._dense: tuple[np.ndarray, np.ndarray] | None = None
 
     def speeds(self, theta: tuple, mask: np.ndarray | None = None) -> np.ndarray:
+        """Speeds at ``theta`` of the conditions in ``mask`` (all by default).
+
+        Only the conditions not simulated yet at ``theta`` are simulated: a fold's search
+        needs its training conditions alone, and the held-out ones only at its optimum.
+        A condition's speed does not depend on what it is batched with.
+        """
         key = tuple(round(float(t), 9) for t in theta)
-        if key not in self.cache:
+        v = self.cache.setdefault(key, np.full(len(self.conds), np.nan))
+        wanted = np.ones(len(self.conds), bool) if mask is None else mask
+        missing = np.flatnonzero(wanted & np.isnan(v))
+        if missing.size:
             values = dict(zip(self.names, key, strict=True))
-            raw = batch_speeds(self.cfg, self.conds, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
-            self.cache[key] = raw + self.step_correction
-        v = self.cache[key]
-        return v if mask is None else v[mask]
+            subset = [self.conds[i] for i in missing]
+            raw = batch_speeds(self.cfg, subset, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
+            v[missing] = raw + np.broadcast_to(self.step_correction, v.shape)[missing]
+        return v.copy() if mask is None else v[mask]
 
     def dense(self) -> tuple[np.ndarray, np.ndarray] | None:
         """A dense sample of the unit cube and its interpolated speeds (amplitude-only effects)."""
@@ -352,13 +364,13 @@ class _Data:
 
     cfg: object  # the robot config
     mset: MeasurementSet
-    num: Numerics  # the fits' numerics (time step: see ``fit_step``)
+    num: Numerics  # the fits' numerics (time step and duration: see ``_fit_numerics``)
     meas: np.ndarray  # measured speeds (mm/s)
     cov: np.ndarray  # residual covariance (mm/s)^2
     nominal: np.ndarray  # the nominal robot's speeds
     folds: list  # (label, held-out mask)
     settings: Settings
-    step_correction: np.ndarray  # converged-step speed minus fit-step speed, nominal robot (mm/s)
+    step_correction: np.ndarray  # the gap's speed minus the fits' numerics' speed, nominal robot (mm/s)
     table: _AmplitudeTable  # speeds over drive amplitude, for amplitude-only effects
 
 
@@ -445,15 +457,32 @@ def _calibrated(single: EffectResult, effect: Effect, gain: RobotGain, fold_best
     return cal, speeds
 
 
-def _fit_step(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray, settings: Settings):
-    """The fits' numerics and per-condition step correction, or the converged step's if too coarse."""
+def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray, settings: Settings):
+    """The fits' numerics (coarser step, shorter window) and per-condition correction to the gap's.
+
+    Falls back to the gap's numerics where the correction is not small against the spread.
+    """
     base_dt = num.time_step_s or cfg.time_step_s
-    info = {"gap_time_step_s": base_dt, "fit_time_step_s": base_dt, "step_correction_rms_mm_s": 0.0}
-    if settings.fit_step_factor <= 1.0:
+    info = {
+        "gap_time_step_s": base_dt,
+        "fit_time_step_s": base_dt,
+        "gap_duration_s": num.duration_s,
+        "fit_duration_s": num.duration_s,
+        "transient_s": num.transient_s,
+        "step_correction_rms_mm_s": 0.0,
+    }
+    window = num.duration_s - num.transient_s
+    if settings.fit_average_s is not None:
+        if settings.fit_average_s <= 0.0:
+            raise ValueError(f"fit_average_s must be > 0 s or None, got {settings.fit_average_s}")
+        window = min(window, settings.fit_average_s)
+    fit = replace(
+        num, time_step_s=base_dt * max(settings.fit_step_factor, 1.0), duration_s=num.transient_s + window
+    )
+    if fit == replace(num, time_step_s=base_dt):
         return num, np.zeros(len(conds)), info
-    coarse = replace(num, time_step_s=base_dt * settings.fit_step_factor)
     try:
-        correction = nominal - batch_speeds(cfg, conds, coarse, [cfg.params])[:, 0]
+        correction = nominal - batch_speeds(cfg, conds, fit, [cfg.params])[:, 0]
     except ValueError as exc:  # the coarse step cannot resolve a drive
         info["fallback"] = str(exc)
         return num, np.zeros(len(conds)), info
@@ -461,10 +490,11 @@ def _fit_step(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray,
     relative = float(np.sqrt(np.mean((correction / sigma) ** 2)))
     info["step_correction_rms_mm_s"] = rms
     if relative > settings.max_step_correction:
-        info["fallback"] = f"step correction {relative:.2f} of the spread > {settings.max_step_correction:g}"
+        info["fallback"] = f"numerics correction {relative:.2f} of the spread > {settings.max_step_correction:g}"
         return num, np.zeros(len(conds)), info
-    info["fit_time_step_s"] = coarse.time_step_s
-    return coarse, correction, info
+    info["fit_time_step_s"] = fit.time_step_s
+    info["fit_duration_s"] = fit.duration_s
+    return fit, correction, info
 
 
 def _fit_pair(ra: EffectResult, rb: EffectResult, objects: dict, fold_bests: dict, data: _Data):
@@ -513,7 +543,7 @@ def diagnose(
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     significant = p_value < settings.alpha
     folds = _folds(mset)
-    fit_num, step_correction, fit_step = _fit_step(cfg, conds, num, nominal, sigma, settings)
+    fit_num, step_correction, fit_numerics = _fit_numerics(cfg, conds, num, nominal, sigma, settings)
     table = _AmplitudeTable(cfg, conds, fit_num, step_correction)
     data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, step_correction, table)
     objects: dict[str, Effect] = {e.name: e for e in effects}
@@ -608,7 +638,7 @@ def diagnose(
         "robot": mset.robot,
         "surface": mset.surface,
         "settings": asdict(settings),
-        "numerics": fit_step,
+        "numerics": fit_numerics,
         "gap": {
             "significant": significant,
             "chi2": chi2,

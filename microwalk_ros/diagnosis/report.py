@@ -77,9 +77,11 @@ def spectra_plot(entries: list[dict], spectra: list[dict], path: Path) -> None:
 def _numerics_line(n: dict | None) -> str:
     if not n:
         return ""
+    gap_s, fit_s = n["gap_duration_s"] - n["transient_s"], n["fit_duration_s"] - n["transient_s"]
     line = (
-        f"Gap at time step {1e6 * n['gap_time_step_s']:g} us, fits at {1e6 * n['fit_time_step_s']:g} us "
-        f"(step correction RMS {n['step_correction_rms_mm_s']:.3f} mm/s)"
+        f"Gap at time step {1e6 * n['gap_time_step_s']:g} us averaged over {gap_s:g} s, "
+        f"fits at {1e6 * n['fit_time_step_s']:g} us over {fit_s:g} s "
+        f"(numerics correction RMS {n['step_correction_rms_mm_s']:.3f} mm/s)"
     )
     return line + (f"; {n['fallback']}." if n.get("fallback") else ".")
 
