@@ -236,7 +236,8 @@ def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
     fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, narrow, Settings())
     assert (fit_num.time_step_s or cfg.time_step_s) == cfg.time_step_s and fit_num.duration_s == num.duration_s
     assert "numerics correction" in info["fallback"] and not correction.any()
-    same, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, Settings(fit_step_factor=1.0, fit_average_s=None))
+    as_gap = Settings(fit_step_factor=1.0, fit_average_s=None)
+    same, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, as_gap)
     assert same == num and not correction.any() and "fallback" not in info  # nothing to correct
     with pytest.raises(ValueError, match="fit_average_s must be > 0"):
         _fit_numerics(cfg, conds, num, nominal, wide, Settings(fit_average_s=0.0))

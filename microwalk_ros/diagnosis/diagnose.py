@@ -476,9 +476,7 @@ def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndar
         if settings.fit_average_s <= 0.0:
             raise ValueError(f"fit_average_s must be > 0 s or None, got {settings.fit_average_s}")
         window = min(window, settings.fit_average_s)
-    fit = replace(
-        num, time_step_s=base_dt * max(settings.fit_step_factor, 1.0), duration_s=num.transient_s + window
-    )
+    fit = replace(num, time_step_s=base_dt * max(settings.fit_step_factor, 1.0), duration_s=num.transient_s + window)
     if fit == replace(num, time_step_s=base_dt):
         return num, np.zeros(len(conds)), info
     try:
