@@ -202,17 +202,30 @@ def test_predict_rejects_bad_conditions_in_one_line(tmp_path, capsys, table, ext
 
 
 def test_paper_measurements_are_diagnosed(tmp_path):
-    out = tmp_path / "paper"
-    assert main(["diagnose", str(REPO / "data" / "paper_measurements" / "proto_80mm"), "--out", str(out)]) == 0
-    rep = json.loads((out / "report.json").read_text())
+    """The paper's own set, with the fits' shortcut (coarse step, short window) and without it
+    (``--converged-fits``): the shortcut must not change which effect explains the gap best."""
+    paper = REPO / "data" / "paper_measurements" / "proto_80mm"
+    reports = {}
+    for name, extra in (("default", []), ("converged", ["--converged-fits"])):
+        assert main(["diagnose", str(paper), "--out", str(tmp_path / name), *extra]) == 0
+        reports[name] = json.loads((tmp_path / name / "report.json").read_text())
+    rep = reports["default"]
     # the model misses the measured ~3 mm/s above 125 Hz: a gap at the 5 % level, though with four
     # conditions and the leg variants' covariance not at the 1 % the verdict requires
     assert rep["gap"]["p_value"] < 0.05
     assert rep["where"][0]["region"].startswith("frequency_hz >")
     assert rep["effects"][0]["name"] == "chassis_mode"  # the paper's own suspicion ranks first
     assert rep["verdict"]["effect"] in set(BUILTIN) | {"none", "unexplained"}
-    numerics = rep["numerics"]  # the fits ran at the coarse step: its correction is small here
-    assert numerics["fit_time_step_s"] == pytest.approx(2 * numerics["gap_time_step_s"])
+    numerics = rep["numerics"]  # the fits ran at the coarse step and short window: small correction here
+    assert numerics["fit_time_step_s"] == pytest.approx(2 * numerics["gap_time_step_s"]) and "fallback" not in numerics
+    assert numerics["fit_duration_s"] < numerics["gap_duration_s"]
+    converged = reports["converged"]
+    numerics = converged["numerics"]
+    assert numerics["fit_time_step_s"] == numerics["gap_time_step_s"]
+    assert numerics["fit_duration_s"] == numerics["gap_duration_s"] and "fallback" not in numerics
+    assert converged["gap"] == rep["gap"]  # the gap is measured alike
+    assert converged["effects"][0]["name"] == "chassis_mode", [e["name"] for e in converged["effects"]]
+    assert converged["verdict"]["effect"] == rep["verdict"]["effect"]
 
 
 def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():

@@ -11,6 +11,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 SURFACE_HELP = "ground surface: a name from config/surfaces.yaml (wood, metal) or FILE.yaml:NAME from your own file"
@@ -172,6 +173,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dg.add_argument("--mc", type=_integer("--mc", 2), default=4, help="Monte Carlo leg variants for the gap (>= 2)")
     dg.add_argument("--seed", type=_integer("--seed", 0), default=0)
+    dg.add_argument(
+        "--converged-fits",
+        action="store_true",
+        help="fit at the gap's time step and averaging window (about 2x slower; default: a coarser step and "
+        "a shorter window, corrected by the nominal robot)",
+    )
     pr = sub.add_parser("predict", help="predict speeds of a (corrected) model at new conditions")
     pr.add_argument("--model", required=True, help="model.yaml from diagnose, or a robot config name/path")
     pr.add_argument("--conditions", type=Path, required=True, help="CSV with frequency_hz, amplitude_v, ... columns")
@@ -350,9 +357,10 @@ def cmd_diagnose(args) -> int:
     mset = load(args.set)
     effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
     _output_dir(args.out, "the report directory")
-    rep = diagnose(
-        mset, effects, Settings(mc=args.mc, seed=args.seed), progress=lambda m: print(f"diagnose: {m}", file=sys.stderr)
-    )
+    settings = Settings(mc=args.mc, seed=args.seed)
+    if args.converged_fits:  # no correction between numerics: a check of the default's shortcut
+        settings = replace(settings, fit_step_factor=1.0, fit_average_s=None)
+    rep = diagnose(mset, effects, settings, progress=lambda m: print(f"diagnose: {m}", file=sys.stderr))
     report.write(rep, args.out)
     v = rep["verdict"]
     sig = "significant" if rep["gap"]["significant"] else "not significant"
