@@ -168,8 +168,8 @@ class _AmplitudeTable:
     ``AMPLITUDE_RATIO ** k``: one simulation of all conditions per level ``k``, made when a
     query first needs it and shared by every effect that only rescales the amplitude."""
 
-    def __init__(self, cfg, conds, num, step_correction: np.ndarray | float):
-        self.cfg, self.conds, self.num, self.step_correction = cfg, conds, num, step_correction
+    def __init__(self, cfg, conds, num, numerics_correction: np.ndarray | float):
+        self.cfg, self.conds, self.num, self.numerics_correction = cfg, conds, num, numerics_correction
         self.levels: dict[int, np.ndarray] = {}
 
     def speeds(self, scale: np.ndarray) -> np.ndarray:
@@ -182,7 +182,7 @@ class _AmplitudeTable:
             scaled = [replace(c, amplitude_v=c.amplitude_v * AMPLITUDE_RATIO**k) for k in missing for c in self.conds]
             raw = batch_speeds(self.cfg, scaled, self.num, [self.cfg.params])[:, 0].reshape(len(missing), -1)
             for k, row in zip(missing, raw, strict=True):
-                self.levels[k] = row + self.step_correction
+                self.levels[k] = row + self.numerics_correction
         first = min(self.levels)
         table = np.array(
             [self.levels.get(k, np.full(len(self.conds), np.nan)) for k in range(first, max(self.levels) + 1)]
@@ -195,9 +195,9 @@ class _AmplitudeTable:
 class _Problem:
     """Simulated speeds of the nominal robot with an effect, memoised per parameter vector."""
 
-    def __init__(self, cfg, mset, num, effect: Effect, step_correction=0.0, table: _AmplitudeTable | None = None):
+    def __init__(self, cfg, mset, num, effect: Effect, numerics_correction=0.0, table: _AmplitudeTable | None = None):
         self.cfg, self.mset, self.num, self.effect = cfg, mset, num, effect
-        self.step_correction = step_correction
+        self.numerics_correction = numerics_correction
         self.names = list(effect.params)
         self.cache: dict[tuple, np.ndarray] = {}
         self.conds = [r.condition for r in mset.rows]
@@ -221,7 +221,7 @@ class _Problem:
             values = dict(zip(self.names, key, strict=True))
             subset = [self.conds[i] for i in missing]
             raw = batch_speeds(self.cfg, subset, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
-            v[missing] = raw + np.broadcast_to(self.step_correction, v.shape)[missing]
+            v[missing] = raw + np.broadcast_to(self.numerics_correction, v.shape)[missing]
         return v.copy() if mask is None else v[mask]
 
     def dense(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -370,7 +370,7 @@ class _Data:
     nominal: np.ndarray  # the nominal robot's speeds
     folds: list  # (label, held-out mask)
     settings: Settings
-    step_correction: np.ndarray  # the gap's speed minus the fits' numerics' speed, nominal robot (mm/s)
+    numerics_correction: np.ndarray  # the gap's speed minus the fits' numerics' speed, nominal robot (mm/s)
     table: _AmplitudeTable  # speeds over drive amplitude, for amplitude-only effects
 
 
@@ -381,7 +381,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
     speeds of the fit on all conditions.
     """
     meas, cov, nominal, folds = data.meas, data.cov, data.nominal, data.folds
-    problem = _Problem(data.cfg, data.mset, data.num, effect, data.step_correction, data.table)
+    problem = _Problem(data.cfg, data.mset, data.num, effect, data.numerics_correction, data.table)
     d = len(effect.params)
     if budget is None:  # a search from the amplitude table's best points needs fewer simulations
         if fold_starts is not None:
@@ -541,9 +541,9 @@ def diagnose(
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     significant = p_value < settings.alpha
     folds = _folds(mset)
-    fit_num, step_correction, fit_numerics = _fit_numerics(cfg, conds, num, nominal, sigma, settings)
-    table = _AmplitudeTable(cfg, conds, fit_num, step_correction)
-    data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, step_correction, table)
+    fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, conds, num, nominal, sigma, settings)
+    table = _AmplitudeTable(cfg, conds, fit_num, numerics_correction)
+    data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, numerics_correction, table)
     objects: dict[str, Effect] = {e.name: e for e in effects}
     results: list[EffectResult] = []
     fold_bests: dict[str, list] = {}
