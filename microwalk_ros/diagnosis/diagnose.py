@@ -79,6 +79,10 @@ class Settings:
     gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
     null_margin: float = 0.1  # no verdict if the gain alone shrinks the held-out gap this much more than the best
 
+    def __post_init__(self) -> None:
+        if self.fit_average_s is not None and not self.fit_average_s > 0.0:
+            raise ValueError(f"fit_average_s must be > 0 s or None, got {self.fit_average_s}")
+
 
 @dataclass
 class EffectResult:
@@ -473,8 +477,6 @@ def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndar
     }
     window = num.duration_s - num.transient_s
     if settings.fit_average_s is not None:
-        if settings.fit_average_s <= 0.0:
-            raise ValueError(f"fit_average_s must be > 0 s or None, got {settings.fit_average_s}")
         window = min(window, settings.fit_average_s)
     fit = replace(num, time_step_s=base_dt * max(settings.fit_step_factor, 1.0), duration_s=num.transient_s + window)
     if fit == replace(num, time_step_s=base_dt):
