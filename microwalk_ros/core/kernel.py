@@ -17,7 +17,7 @@ One step of length ``dt`` does, in order:
    (Eq. 7) and a Coulomb impulse bounded by ``c_f`` times the normal impulse on the
    tangential velocity (Eq. 8, which this reduces to for equal effective masses). The
    solve is exact, by active sets (each foot pressed and stuck, sliding, or apart; the
-   factorizations of recent statuses kept), with projected Gauss-Seidel as its fallback
+   inverses of recent statuses' systems kept), with projected Gauss-Seidel as its fallback
    and for adhesion. Approaches slower than the resting threshold
    are treated as plastic, so resting contact neither chatters nor loops (no Zeno), and
    a position projection that moves no velocity removes penetration beyond the slop.
@@ -69,7 +69,7 @@ PGS_TOLERANCE = 1e-7  # m/s
 # with the friction impulse at +c_f or -c_f times the normal one
 ST_OFF, ST_STICK, ST_SLIDE_POS, ST_SLIDE_NEG, ST_APART = -1, 0, 1, 2, 3  # APART: active, no impulse
 EXACT_ATTEMPTS = 4  # active-set corrections before the contact solve falls back to Gauss-Seidel
-EXACT_SLOTS = 16  # factorizations kept, one per status of the feet (a gait cycles through a few)
+EXACT_SLOTS = 16  # systems kept (inverted), one per status of the feet (a gait cycles through a few)
 EXACT_LAST_STATUS = 9  # index in exact_workspace: each foot's status in the last solve (the next guess)
 
 
@@ -255,14 +255,14 @@ def _body_motion(tau, mode_par, jac_t, g1, g2, acc, x, v, xs, vs, x_out, v_out, 
         v_out[n_body + c] = vs[c] - g2[c] * ja
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, fastmath=True, inline="always")
 def _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, col, rhs, acc):
     """The body over the configured step (Eqs. 9-12), from its cached matrix ``a_eff_inv``.
 
-    Its own function (inlined into the large step loop, its array pointers spilled to the
-    stack), column by column over the modes' body Jacobian transposed (``jac_t``, body
-    coordinate by column): every loop over the columns is contiguous and vectorises (the
-    loops grouped by (leg, axis) it replaced took a quarter of a step).
+    Column by column over the modes' body Jacobian transposed (``jac_t``, body coordinate
+    by column): every loop over the columns is contiguous and vectorises (the loops grouped
+    by (leg, axis) it replaced took a quarter of a step). Inlined: as a function of its own
+    (called with some 100 scalar arguments) the step was 7-8 % slower.
     """
     n_body = jac_t.shape[0]
     _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs)
@@ -445,20 +445,21 @@ def _lu_solve(a, m, piv, b):
 
 @nb.njit(cache=True)
 def exact_workspace(n_legs: int) -> tuple:
-    """The arrays :func:`_exact_contacts` keeps between solves: the feet's statuses and the kept factorizations."""
+    """The arrays :func:`_exact_contacts` keeps between solves: the feet's statuses and the kept inverses."""
     return (
         np.zeros(n_legs, dtype=np.int8),  # status of each foot in the solve at hand
         np.zeros((EXACT_SLOTS, n_legs), dtype=np.int8),  # the status each slot was factored for
         np.full(EXACT_SLOTS, -1, dtype=np.int64),  # its hash (-1: empty)
         np.zeros(1, dtype=np.int64),  # the slot to fill next (the oldest)
-        np.zeros((EXACT_SLOTS, 2 * n_legs, 2 * n_legs)),  # LU factors
-        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),  # pivots
+        np.zeros((EXACT_SLOTS, 2 * n_legs, 2 * n_legs)),  # the inverse of each slot's system
+        np.zeros((2 * n_legs, 2 * n_legs)),  # a system being inverted: its LU factors
         np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),  # the contact row of each unknown
         np.zeros(EXACT_SLOTS, dtype=np.int64),  # the number of unknowns
-        np.zeros(2 * n_legs),  # right-hand side and solution
+        np.zeros((3, 2 * n_legs)),  # right-hand side, solution, a column of the inverse
         np.full(n_legs, ST_OFF, dtype=np.int8),  # each foot's status in the last solve: the next guess
         np.zeros(2 * n_legs, dtype=np.int64),  # assembly: the row a sliding foot's friction is on
         np.zeros(2 * n_legs),  # assembly: its share of the normal impulse
+        np.zeros(2 * n_legs, dtype=np.int64),  # the pivots of the system being inverted
     )
 
 
@@ -471,14 +472,17 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     foot's tangential row rest, a sliding foot's friction impulse is +-c_f times its normal
     one, and a foot apart takes no impulse. That is a linear system in the Delassus matrix.
     The status changes a few times a cycle and returns to a few patterns, so the
-    factorizations of the last ``EXACT_SLOTS`` statuses are kept, and a step mostly costs
-    two triangular solves instead of Gauss-Seidel sweeps (3.8 feet, 3 sweeps at 130 Hz).
+    inverses of the last ``EXACT_SLOTS`` statuses' systems are kept, and a step mostly costs
+    one small matrix product instead of Gauss-Seidel sweeps (3.8 feet, 3 sweeps at 130 Hz)
+    or two triangular solves (whose chains of dependent divisions took a third of the contact
+    solve).
     The solution stands if it is what the status assumed: no foot pulled, every stuck foot
     inside its friction cone, every sliding foot's friction opposing its slip, no foot apart
     approaching. Otherwise every foot that broke its status takes the other one and the
     system is solved again, ``EXACT_ATTEMPTS`` times at most.
     """
-    status, slot_status, slot_key, slot_next, slot_lu, slot_piv, slot_unknown, slot_m, rhs, last, carried, coef = exact
+    status, slot_status, slot_key, slot_next, slot_inv, lu, slot_unknown, slot_m, vectors, last, carried, coef, piv = exact
+    rhs, solution, column = vectors[0], vectors[1], vectors[2]
     n_legs = status.shape[0]
     n_rows = 2 * n_legs
     n_slots = slot_key.shape[0]
@@ -515,7 +519,6 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                     if status[j] == ST_STICK:
                         unknown[m] = 2 * j + 1
                         m += 1
-            lu = slot_lu[slot]
             for c in range(m):  # a sliding foot's normal impulse carries its friction, +-c_f of it
                 k = unknown[c]
                 st = status[k // 2]
@@ -526,26 +529,36 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                 d_row = delassus[unknown[r]]
                 for c in range(m):
                     lu[r, c] = d_row[unknown[c]] + coef[c] * d_row[carried[c]]
-            if not _lu_factor(lu, m, slot_piv[slot]):
+            if not _lu_factor(lu, m, piv):
                 return False
+            inverse = slot_inv[slot]
+            for c in range(m):  # kept as its inverse: a solve is then one product, no chain of divisions
+                for r in range(m):
+                    column[r] = 1.0 if r == c else 0.0
+                _lu_solve(lu, m, piv, column)
+                for r in range(m):
+                    inverse[r, c] = column[r]
             for j in range(n_legs):
                 slot_status[slot, j] = status[j]
             slot_key[slot] = key
             slot_m[slot] = m
         m = slot_m[slot]
         unknown = slot_unknown[slot]
-        lu = slot_lu[slot]
-        piv = slot_piv[slot]
+        inverse = slot_inv[slot]
         for r in range(m):
             row = unknown[r]
             rhs[r] = (target[row // 2] if row % 2 == 0 else 0.0) - vfeet[row]
-        _lu_solve(lu, m, piv, rhs)
+        for r in range(m):
+            total = 0.0
+            for c in range(m):
+                total += inverse[r, c] * rhs[c]
+            solution[r] = total
         for a in range(n_active):
             j = active_list[a]
             lam[2 * j] = 0.0
             lam[2 * j + 1] = 0.0
         for r in range(m):
-            lam[unknown[r]] = rhs[r]
+            lam[unknown[r]] = solution[r]
         for a in range(n_active):
             j = active_list[a]
             st = status[j]
@@ -680,8 +693,6 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             n_active += 1
             vfeet[2 * j] = vz
             vfeet[2 * j + 1] = vy
-            inv_diag[2 * j] = 1.0 / delassus[2 * j, 2 * j]  # one division per row, not per sweep
-            inv_diag[2 * j + 1] = 1.0 / delassus[2 * j + 1, 2 * j + 1]
             v_before[j] = vz
             target[j] = -cr * vz if vz < -v_rest else 0.0
             tau[j] = _lesser(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
@@ -841,7 +852,9 @@ def advance(
     scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff, col)
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
-    inv_diag = np.zeros(2 * n_legs)
+    inv_diag = np.empty(2 * n_legs)
+    for k in range(2 * n_legs):  # the Delassus matrix is constant: its diagonal inverted once, not per step
+        inv_diag[k] = 1.0 / delassus[k, k]
     exact = exact_workspace(n_legs)
     work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact)
     recording = (rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map)
