@@ -481,7 +481,8 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     approaching. Otherwise every foot that broke its status takes the other one and the
     system is solved again, ``EXACT_ATTEMPTS`` times at most.
     """
-    status, slot_status, slot_key, slot_next, slot_inv, lu, slot_unknown, slot_m, vectors, last, carried, coef, piv = exact
+    status, slot_status, slot_key, slot_next, slot_inv, lu, slot_unknown, slot_m = exact[:8]
+    vectors, last, carried, coef, piv = exact[8:]
     rhs, solution, column = vectors[0], vectors[1], vectors[2]
     n_legs = status.shape[0]
     n_rows = 2 * n_legs
