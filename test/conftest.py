@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -11,7 +13,10 @@ import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(20 + os.getpid() % 80))
-os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="microwalk-roslog-"))
+if "ROS_LOG_DIR" not in os.environ:  # a log dir of this run's own, removed when it ends
+    _log_dir = tempfile.mkdtemp(prefix="microwalk-roslog-")
+    os.environ["ROS_LOG_DIR"] = _log_dir
+    atexit.register(shutil.rmtree, _log_dir, ignore_errors=True)
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 from microwalk_ros.io.config import load_robot  # noqa: E402
