@@ -474,8 +474,8 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     The status changes a few times a cycle and returns to a few patterns, so the
     inverses of the last ``EXACT_SLOTS`` statuses' systems are kept, and a step mostly costs
     one small matrix product instead of Gauss-Seidel sweeps (3.8 feet, 3 sweeps at 130 Hz)
-    or two triangular solves (whose chains of dependent divisions took a third of the contact
-    solve).
+    or two triangular solves, whose back substitution is a chain of dependent divisions (a
+    step taken apart: the solve's usual path about 195 ns with them, 66 ns without).
     The solution stands if it is what the status assumed: no foot pulled, every stuck foot
     inside its friction cone, every sliding foot's friction opposing its slip, no foot apart
     approaching. Otherwise every foot that broke its status takes the other one and the
