@@ -24,7 +24,9 @@ from ..core.summary import footfalls
 from ..io.bag import Qos
 
 NAMESPACE = "/microwalk"
-SENSOR_QOS = Qos(reliability="reliable", durability="volatile", depth=100)
+# depth 1000: a reliable writer drops what its history no longer holds, so a reader stalled
+# longer than the depth's worth of messages (100: 0.07 s at 1.5 kHz, a VM stall) lost some
+SENSOR_QOS = Qos(reliability="reliable", durability="volatile", depth=1000)
 LATCHED_QOS = Qos(reliability="reliable", durability="transient_local", depth=1)
 
 
