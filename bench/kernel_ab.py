@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numba
+import speed  # bench/speed.py, beside this script: its cases' converged time steps
 
 import microwalk_ros.core.batch as batch_module
 import microwalk_ros.core.simulation as simulation_module
@@ -33,12 +34,13 @@ from microwalk_ros.io.config import load_robot, surface
 from microwalk_ros.studies.conditions import variants
 
 ROOT = Path(__file__).resolve().parents[1]
-# name: robot, drive (Hz, V), time step (s), simulated seconds per turn, batch size (0: one robot)
+_P110, _P130, _P30 = (case[:3] for case in speed.CASES)  # robot, drive (Hz, V), converged time step (s)
+# name: robot, drive, time step, simulated seconds per turn, batch size (0: one robot)
 CASES = {
-    "110hz": ("proto_80mm", (110.0, 30.0), 80e-6, 1.5, 0),
-    "130hz": ("proto_80mm", (130.0, 30.0), 25e-6, 0.5, 0),
-    "30mm": ("proto_30mm", (1400.0, 15.0), 10e-6, 0.3, 0),
-    "batch130": ("proto_80mm", (130.0, 30.0), 25e-6, 1.0, 256),
+    "110hz": (*_P110, 1.5, 0),
+    "130hz": (*_P130, 0.5, 0),
+    "30mm": (*_P30, 0.3, 0),
+    "batch130": (*_P130, 1.0, 256),
 }
 
 
