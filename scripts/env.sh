@@ -21,5 +21,8 @@ fi
 export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
-export ROS_LOG_DIR="${ROS_LOG_DIR:-$(mktemp -d -t microwalk-roslog-XXXXXX)}"
+# the nodes' logs: one directory per user (rclpy adds a file per process), not a new one
+# each time this is sourced (scripts/test.sh makes its own and removes it)
+export ROS_LOG_DIR="${ROS_LOG_DIR:-${TMPDIR:-/tmp}/microwalk-roslog-$(id -u)}"
+mkdir -p "$ROS_LOG_DIR"
 export MPLBACKEND=Agg

@@ -1,5 +1,6 @@
 """ROS 2 package layout: colcon build installs the executables under lib/microwalk_ros."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -49,3 +50,16 @@ def test_colcon_build_installs_executables(tmp_path):
     assert (
         ws / "install" / "microwalk_ros" / "share" / "ament_index" / "resource_index" / "packages" / "microwalk_ros"
     ).exists()
+
+
+def test_env_script_keeps_one_log_directory_however_often_it_is_sourced(tmp_path):
+    """Every command sources scripts/env.sh; a fresh log directory per run piled up in /tmp."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_LOG_DIR"}
+    env.update(TMPDIR=str(tmp_path), MICROWALK_VENV=sys.prefix)
+    script = f'. "{REPO}/scripts/env.sh" && printf %s "$ROS_LOG_DIR" && printf " %s" "$ROS_AUTOMATIC_DISCOVERY_RANGE"'
+    runs = [
+        subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True, check=True) for _ in range(3)
+    ]
+    seen = {r.stdout for r in runs}
+    assert seen == {f"{tmp_path}/microwalk-roslog-{os.getuid()} LOCALHOST"}
+    assert [p.name for p in tmp_path.iterdir()] == [f"microwalk-roslog-{os.getuid()}"]
