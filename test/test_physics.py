@@ -6,10 +6,10 @@ from conftest import speed
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import SquareWave, tripod
-from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, Surface
+from microwalk_ros.core.robot import GRAVITY_M_S2, ContactSettings, RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import load_robot, robot_names
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, simulate, variants
 
 WOOD = Surface("wood", 0.59, 0.27)
 
@@ -161,8 +161,6 @@ def test_speed_converges_in_the_time_step(robot, cond, dt, pulloff_mn):
 
 
 def test_same_seed_same_result(proto_80mm):
-    from microwalk_ros.studies.conditions import variants
-
     a = variants(proto_80mm, 3, seed=7)
     b = variants(proto_80mm, 3, seed=7)
     c = variants(proto_80mm, 3, seed=8)
@@ -293,3 +291,29 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         kernel._exact_contacts(active.size, active_list, vfeet, target, delassus, friction, inv_diag, again, workspace)
         np.testing.assert_array_equal(again, lam)
     assert solved >= 0.9 * draws * (1 - 0.4**n_legs)
+
+
+def test_resting_threshold_grows_with_the_time_step():
+    """Below ``resting_velocity_m_s`` the floor holds; above, the a dt a pressed foot gains in a step."""
+    contact = ContactSettings()
+    assert contact.resting_threshold_m_s(1e-6) == contact.resting_velocity_m_s
+    assert contact.resting_threshold_m_s(40e-6) == pytest.approx(contact.resting_acceleration_m_s2 * 40e-6)
+    with pytest.raises(ValueError, match="resting_acceleration_m_s2 must be >= 0"):
+        ContactSettings(resting_acceleration_m_s2=-1.0)
+
+
+def test_nominal_drive_converges_at_the_batch_benchmark_step(proto_80mm):
+    """bench/speed.py steps the 130 Hz batch at 30 us: its robots' speeds as a 1 us run gives them.
+
+    Within 2 % or 0.01 mm/s (below what a video tracker resolves), as
+    ``bench/convergence.py`` counts the batch: the drive sits on the model's gait
+    transition, where near-stalled variants (0.2 mm/s here) move by a few um/s with any
+    change of rounding. On the whole batch 249 of 256 are within 2 % at 30 us (244 with the
+    resting threshold fixed at 0.5 mm/s), 254 within 2 % or 0.01 mm/s.
+    """
+    robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
+    cond = [Condition(130, 30)]
+    fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
+    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=30e-6), robots)[0]
+    error = np.abs(coarse - fine)
+    assert np.all((error <= 0.02 * np.abs(fine)) | (error <= 0.01))  # mm/s

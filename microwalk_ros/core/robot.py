@@ -109,14 +109,28 @@ class RobotParams:
 
 @dataclass(frozen=True)
 class ContactSettings:
-    """Numerical contact settings; both are tolerances, not physics."""
+    """Numerical contact settings; all are tolerances, not physics."""
 
-    # Approaches slower than this are plastic (no Zeno). At 2 mm/s the 80 mm robot's
-    # nominal gait converged in the time step only at 10 us (-3.3 % at 20 us against a
-    # 1 us run, whose speed is the same at 0.5 or 2 mm/s); at 0.5 mm/s 20 us is -0.5 %
-    # (python bench/convergence.py). Below g dt it could chatter: 0.2 mm/s at 20 us.
+    # Approaches slower than the resting threshold are plastic (no Zeno bounces). A foot
+    # pressed into the ground gains about a dt of approach speed in a step (the leg's
+    # vibration presses it at some 30 m/s^2 at 130 Hz), which a threshold below that takes
+    # for an impact and bounces; so the threshold grows with the step: the larger of
+    # resting_velocity_m_s and resting_acceleration_m_s2 dt. The 80 mm robot's 130 Hz batch
+    # (256 robots) is within 2 % of its 1 us runs at 30 us for 249 robots, against 244 with
+    # the threshold fixed at 0.5 mm/s (248 at 25 us); 110 Hz at 80 us, all 256 either way;
+    # steps up to 12.5 us keep the floor (python bench/convergence.py). Below g dt it could chatter.
     resting_velocity_m_s: float = 0.5e-3
+    resting_acceleration_m_s2: float = 40.0
     penetration_slop_m: float = 0.2e-6  # penetration left uncorrected
+
+    def __post_init__(self) -> None:
+        for name in ("resting_velocity_m_s", "resting_acceleration_m_s2", "penetration_slop_m"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"contact {name} must be >= 0, got {getattr(self, name)}")
+
+    def resting_threshold_m_s(self, time_step_s: float) -> float:
+        """The approach speed below which an impact is plastic, at this time step."""
+        return max(self.resting_velocity_m_s, self.resting_acceleration_m_s2 * time_step_s)
 
 
 @dataclass(frozen=True)
@@ -351,7 +365,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     scalars[kernel.S_CR] = run.surface.coefficient_of_restitution
     scalars[kernel.S_CF] = run.surface.coefficient_of_friction
     scalars[kernel.S_ADHESION] = run.surface.adhesion_force_n
-    scalars[kernel.S_VREST] = run.contact.resting_velocity_m_s
+    scalars[kernel.S_VREST] = run.contact.resting_threshold_m_s(run.time_step_s)
     scalars[kernel.S_SLOP] = run.contact.penetration_slop_m
     scalars[kernel.S_GROUND] = 1.0 if run.ground else 0.0
     scalars[kernel.S_VERT] = index_of(1)
