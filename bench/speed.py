@@ -9,16 +9,17 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
-110 Hz; at 130 Hz 249 of the 256, five of the seven others near-stalled (0.17-0.35 mm/s)
-and off by 0.004-0.011 mm/s. The 80 mm robot's nominal
+110 Hz; at 130 Hz 249 of the 256, six of the seven others near-stalled (0.17-0.35 mm/s,
+off by 0.004-0.011 mm/s) and one at 2.14 mm/s off by -2.3 %. The 80 mm robot's nominal
 130 Hz / 30 V drive sits on the model's gait transition (the speed falls from 2.6 mm/s at
 120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more slowly: it runs at
-30 us (at 40 us single variants reach +5.6 %; the resting threshold grows with the step,
-``ContactSettings``), beside the 110 Hz gait at 80 us; the batches run both. The first call of each kernel
-compiles it (numba, cached on disk); compile time is excluded by a warm-up run. Each
-figure is measured ``--repeat`` times and the best and the median are printed: on a
-shared virtual machine other tenants only ever slow a run down, so the best is the
-machine's speed (as ``timeit`` reports) and the median what a user typically sees.
+30 us (at 40 us single variants reach +5.6 %; the resting threshold grows with the
+step, ``ContactSettings``), beside the 110 Hz gait at 80 us; the batches run both. The
+first call of each kernel compiles it (numba, cached on disk); compile time is excluded
+by a warm-up run. Each figure is measured ``--repeat`` times and the best and the
+median are printed: on a shared virtual machine other tenants only ever slow a run down,
+so the best is the machine's speed (as ``timeit`` reports) and the median what a user
+typically sees.
 """
 
 from __future__ import annotations
