@@ -58,6 +58,11 @@ def kernel_at(revision: str, workdir: Path):
     spec = importlib.util.spec_from_file_location("kernel_base", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    if not hasattr(module, "HELD"):
+        raise SystemExit(
+            f"kernel_ab: the kernel at {revision!r} predates the held contact response "
+            "(contact_response and delassus gained a leading axis); choose a later revision"
+        )
     return module
 
 

@@ -9,12 +9,12 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
-110 Hz; at 130 Hz 249 of the 256, six of the seven others near-stalled (0.17-0.35 mm/s,
-off by 0.004-0.011 mm/s) and one at 2.14 mm/s off by -2.3 %. The 80 mm robot's nominal
-130 Hz / 30 V drive sits on the model's gait transition (the speed falls from 2.6 mm/s at
-120 Hz to 0.9 mm/s, four feet sliding), where the speed converges more slowly: it runs at
-30 us (at 40 us single variants reach +5.6 %; the resting threshold grows with the
-step, ``ContactSettings``), beside the 110 Hz gait at 80 us; the batches run both. The
+110 Hz; at 130 Hz 254 of the 256, the two others (2.14 and 1.53 mm/s) off by -2.4 and
+-2.0 %. The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
+(the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
+converges more slowly: it runs at 50 us (60 us: 253 of 256), beside the 110 Hz gait at
+80 us (100 us: 252); the batches run both. Until resting feet's contact forces went through
+the leg dampers (``held_force_response`` in ``core/robot.py``) 130 Hz needed 30 us. The
 first call of each kernel compiles it (numba, cached on disk); compile time is excluded
 by a warm-up run. Each figure is measured ``--repeat`` times and the best and the
 median are printed: on a shared virtual machine other tenants only ever slow a run down,
@@ -42,7 +42,7 @@ from microwalk_ros.studies.conditions import variants
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
     ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 255 variants -0.7 to +0.9 %"),
-    ("proto_80mm", (130.0, 30.0), 30e-6, "+0.8 %, 249 of the 256 robots within 2 %"),
+    ("proto_80mm", (130.0, 30.0), 50e-6, "-0.2 %, 254 of the 256 robots within 2 %"),
     ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.9 %"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps

@@ -6,7 +6,7 @@ from conftest import speed
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import SquareWave, tripod
-from microwalk_ros.core.robot import GRAVITY_M_S2, ContactSettings, RunParams, Surface
+from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import load_robot, robot_names
 from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, simulate, variants
@@ -227,15 +227,17 @@ def test_a_robot_held_by_friction_does_not_creep(proto_80mm):
     assert abs(later - settled) < 0.1e-6  # m, over a second: under 0.05 % of the slowest converged gait
 
 
+@pytest.mark.parametrize("kind", [kernel.IMPACT, kernel.HELD], ids=["impact", "held"])
 @pytest.mark.parametrize("friction", [0.0, 0.3, 1.0])
-def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80mm, friction):
+def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80mm, friction, kind):
     """The active-set contact solve's impulses satisfy restitution (Eq. 7) and the friction
     cone (Eq. 8) exactly, agree with projected Gauss-Seidel, and come again from a kept
-    factorization; from any guessed status of the feet."""
+    factorization; from any guessed status of the feet; for an impact and for a force held
+    over a (coarse) step."""
     from microwalk_ros.core.robot import assemble
 
-    model = assemble(proto_80mm.params, RunParams(Surface("test", 0.5, friction)))
-    delassus = model.delassus
+    model = assemble(proto_80mm.params, RunParams(Surface("test", 0.5, friction), time_step_s=80e-6))
+    delassus = model.delassus[kind]
     n_rows = delassus.shape[0]
     n_legs = n_rows // 2
     inv_diag = 1.0 / np.diag(delassus)
@@ -257,7 +259,7 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         guess[active] = rng.integers(-1, 4, active.size)  # any guess: off, stuck, sliding, apart
         lam = np.zeros(n_rows)
         if not kernel._exact_contacts(
-            active.size, active_list, vfeet, target, delassus, friction, inv_diag, lam, workspace
+            active.size, active_list, vfeet, target, delassus, friction, inv_diag, lam, workspace, kind
         ):
             continue
         solved += 1
@@ -288,32 +290,70 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         )
         assert np.max(np.abs(lam - reference) / inv_diag) < 1e-5  # m/s
         again = np.zeros(n_rows)
-        kernel._exact_contacts(active.size, active_list, vfeet, target, delassus, friction, inv_diag, again, workspace)
+        kernel._exact_contacts(
+            active.size, active_list, vfeet, target, delassus, friction, inv_diag, again, workspace, kind
+        )
         np.testing.assert_array_equal(again, lam)
     assert solved >= 0.9 * draws * (1 - 0.4**n_legs)
 
 
-def test_resting_threshold_grows_with_the_time_step():
-    """Below ``resting_velocity_m_s`` the floor holds; above, the a dt a pressed foot gains in a step."""
-    contact = ContactSettings()
-    assert contact.resting_threshold_m_s(1e-6) == contact.resting_velocity_m_s
-    assert contact.resting_threshold_m_s(40e-6) == pytest.approx(contact.resting_acceleration_m_s2 * 40e-6)
-    with pytest.raises(ValueError, match="resting_acceleration_m_s2 must be >= 0"):
-        ContactSettings(resting_acceleration_m_s2=-1.0)
+def test_held_contact_force_acts_through_the_leg_dampers(proto_80mm):
+    """A resting foot's impulse, a force held over the step, is what a damped mode makes of it.
+
+    With the body held, each mode is an oscillator of its own: the velocity it gains from a
+    unit force held over ``dt`` is the propagator's ``g2`` (Eqs. 4-6, an independent
+    closed form), less than the ``dt`` an impulse through ``M^-1`` gives it by about
+    ``b dt / 2``, and its displacement ``g1``; the two responses meet as the step shrinks,
+    and both are symmetric.
+    """
+    from microwalk_ros.core.oscillator import propagator
+    from microwalk_ros.core.robot import assemble
+
+    for dt in (1e-6, 80e-6):
+        model = assemble(proto_80mm.params, RunParams(WOOD, dofs="held", time_step_s=dt))
+        for kind in (kernel.IMPACT, kernel.HELD):
+            np.testing.assert_allclose(model.delassus[kind], model.delassus[kind].T, rtol=1e-12, atol=0)
+        for leg in range(model.n_legs):
+            for mode in range(model.n_modes):
+                c = model.mode_index(leg, 1, mode)
+                mass = model.mass_matrix[c, c]
+                k, b = model.mode_par[kernel.MP_K, c], model.mode_par[kernel.MP_B, c]
+                g1, g2 = propagator(k, b, dt)[4:]
+                held = model.contact_response[kernel.HELD, 2 * leg, c]
+                assert held == pytest.approx(g2 / dt / mass, rel=1e-9)
+                moved = model.contact_response[kernel.HELD_POSITION, 2 * leg, c]
+                assert moved == pytest.approx(g1 / dt / mass, rel=1e-9)
+                assert held == pytest.approx((1 - b * dt / 2) / mass, rel=(k + b * b) * dt * dt)
+                assert model.contact_response[kernel.IMPACT, 2 * leg, c] == pytest.approx(1 / mass, rel=1e-12)
+
+
+def test_plastic_contact_converges_at_second_order_steps(proto_80mm):
+    """With restitution 0 the coarse step keeps the speed within 1 % of 1 us up to 60 us.
+
+    Every contact is then a held force or a plastic landing: before a resting foot's force
+    went through the leg dampers (``HELD``), this error was first order, -1.0 / -2.9 /
+    -5.2 % at 10 / 25 / 40 us (nominal robot and four variants, 130 Hz / 30 V).
+    """
+    robots = [proto_80mm.params] + variants(proto_80mm, 2, seed=0)
+    cond = [Condition(130, 30, cor=0.0)]
+    fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
+    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=60e-6), robots)[0]
+    np.testing.assert_allclose(coarse, fine, rtol=0.01)
 
 
 def test_nominal_drive_converges_at_the_batch_benchmark_step(proto_80mm):
-    """bench/speed.py steps the 130 Hz batch at 30 us: its robots' speeds as a 1 us run gives them.
+    """bench/speed.py steps the 130 Hz batch at 50 us: its robots' speeds as a 1 us run gives them.
 
     Within 2 % or 0.01 mm/s (below what a video tracker resolves), as
     ``bench/convergence.py`` counts the batch: the drive sits on the model's gait
     transition, where near-stalled variants (0.2 mm/s here) move by a few um/s with any
-    change of rounding. On the whole batch 249 of 256 are within 2 % at 30 us (244 with the
-    resting threshold fixed at 0.5 mm/s), 254 within 2 % or 0.01 mm/s.
+    change of rounding. On the whole batch 254 of 256 are within 2 % at 50 us (before
+    resting feet's forces went through the leg dampers: 249 at 30 us, and the speed -5 %
+    at 40 us with restitution 0).
     """
     robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
     cond = [Condition(130, 30)]
     fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
-    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=30e-6), robots)[0]
+    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=50e-6), robots)[0]
     error = np.abs(coarse - fine)
     assert np.all((error <= 0.02 * np.abs(fine)) | (error <= 0.01))  # mm/s

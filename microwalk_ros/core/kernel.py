@@ -18,9 +18,15 @@ One step of length ``dt`` does, in order:
    tangential velocity (Eq. 8, which this reduces to for equal effective masses). The
    solve is exact, by active sets (each foot pressed and stuck, sliding, or apart; the
    inverses of recent statuses' systems kept), with projected Gauss-Seidel as its fallback
-   and for adhesion. Approaches slower than the resting threshold
-   are treated as plastic, so resting contact neither chatters nor loops (no Zeno), and
-   a position projection that moves no velocity removes penetration beyond the slop.
+   and for adhesion. Impacts (a foot landing) slower than the resting threshold are
+   plastic, and a foot resting since the interval began takes no restitution at all (its
+   approach is what its contact force would have stopped within the step), so resting
+   contact neither chatters nor loops (no Zeno); a position projection that moves no
+   velocity removes penetration beyond the slop. A resting foot's force acts over the
+   whole step, through the leg modes' dampers and springs as well: its impulse is applied
+   through the response to a force held over the step (``HELD``), an impact's through
+   ``M^-1`` (``IMPACT``); with ``M^-1`` alone the dampers' share was missed, an error
+   first order in the step.
    With a pull-off force ``F_a`` (foot adhesion, 0 in the paper's model) an attached foot
    also resists separation, by a tensile impulse of at most ``F_a dt``, and friction is
    bounded by ``c_f (N + F_a)`` (adhesion-controlled friction, DMT). While it holds, the
@@ -62,6 +68,11 @@ N_FOOT_REC = 7
 # Path state: world x, world y, heading, forward odometry
 P_X, P_Y, P_HEADING, P_ODOM = 0, 1, 2, 3
 
+# Which contact response a solve uses (the leading axis of contact_response and delassus):
+# an impact's (an impulse at an instant) or a force's held over the configured step; and
+# (contact_response only) the position change a held force makes
+IMPACT, HELD, HELD_POSITION = 0, 1, 2
+
 PGS_ITERATIONS = 30
 PGS_TOLERANCE = 1e-7  # m/s
 
@@ -69,7 +80,7 @@ PGS_TOLERANCE = 1e-7  # m/s
 # with the friction impulse at +c_f or -c_f times the normal one
 ST_OFF, ST_STICK, ST_SLIDE_POS, ST_SLIDE_NEG, ST_APART = -1, 0, 1, 2, 3  # APART: active, no impulse
 EXACT_ATTEMPTS = 4  # active-set corrections before the contact solve falls back to Gauss-Seidel
-EXACT_SLOTS = 16  # systems kept (inverted), one per status of the feet (a gait cycles through a few)
+EXACT_SLOTS = 32  # systems kept (inverted), one per status of the feet and kind of solve (a gait cycles through a few)
 EXACT_LAST_STATUS = 9  # index in exact_workspace: each foot's status in the last solve (the next guess)
 
 
@@ -464,7 +475,7 @@ def exact_workspace(n_legs: int) -> tuple:
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
-def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact):
+def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact, kind):
     """The contact impulses (Eqs. 7-8) solved exactly by active sets; False to leave them to Gauss-Seidel.
 
     Each active foot's status is guessed as it was in the last solve (a new one pressed and
@@ -489,13 +500,15 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     n_slots = slot_key.shape[0]
     for j in range(n_legs):
         status[j] = ST_OFF
+    pressed = ST_STICK if cf > 0.0 else ST_SLIDE_POS  # without friction nothing sticks: no tangential impulse
     for a in range(n_active):
         j = active_list[a]
-        status[j] = last[j] if last[j] != ST_OFF else ST_STICK
+        status[j] = last[j] if last[j] != ST_OFF and last[j] != ST_STICK else pressed
     for _ in range(EXACT_ATTEMPTS):
         key = 0
         for j in range(n_legs):  # a hash of the status (wraps around for many legs; slots compare in full)
             key = key * 5 + (status[j] + 1)
+        key = 2 * key + kind  # an impact's system and a held force's differ
         slot = -1
         for q in range(n_slots):
             if slot_key[q] == key:
@@ -576,7 +589,7 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                 for i in range(n_rows):  # inactive rows hold zero impulse
                     v_n += delassus[kn, i] * lam[i]
                 if v_n < target[j] - PGS_TOLERANCE:
-                    status[j] = ST_STICK
+                    status[j] = pressed
                     broken = True
             elif lam[kn] * delassus[kn, kn] < -PGS_TOLERANCE:  # the ground would pull
                 status[j] = ST_APART
@@ -662,7 +675,7 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     """
     foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes = geometry
     contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
-    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact = work
+    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diags, exact = work
     n_legs = foot_jz.shape[0]
     n_body = foot_jz.shape[1]
     n_gen = x.shape[0]
@@ -695,13 +708,28 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             vfeet[2 * j] = vz
             vfeet[2 * j + 1] = vy
             v_before[j] = vz
-            target[j] = -cr * vz if vz < -v_rest else 0.0
+            # restitution for an impact: a foot landing now, or late. A foot in contact since
+            # the interval began approaches by what its held force would have stopped (a dt),
+            # no impact: plastic, whatever the step
+            impact = contact_state[j] == 0 or j == touch_leg
+            target[j] = -cr * vz if impact and vz < -v_rest else 0.0
             tau[j] = _lesser(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
     if n_active == 0:
         return
-    if pull_off > 0.0 or not _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact):
+    kind = HELD if late and dt == scalars[S_DT] else IMPACT
+    for a in range(n_active):
+        j = active_list[a]
+        if contact_state[j] != 1 or target[j] != 0.0:
+            kind = IMPACT
+    response = contact_response[kind]
+    moved = contact_response[HELD_POSITION]
+    operator = delassus[kind]
+    inv_diag = inv_diags[kind]
+    if pull_off > 0.0 or not _exact_contacts(
+        n_active, active_list, vfeet, target, operator, cf, inv_diag, lam, exact, kind
+    ):
         _gauss_seidel(
-            n_active, active_list, contact_state, lam_warm, lam, vfeet, target, delassus, inv_diag, cf, pull_off
+            n_active, active_list, contact_state, lam_warm, lam, vfeet, target, operator, inv_diag, cf, pull_off
         )
     last = exact[EXACT_LAST_STATUS]
     for j in range(n_legs):
@@ -723,14 +751,24 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         l_t = lam[kn + 1]
         lam_warm[kn] = l_n
         lam_warm[kn + 1] = l_t
-        # how long each impulse has moved positions: a late impact since it happened;
-        # friction on a foot in contact through the interval acted all along, so it moves
-        # positions as a constant force would, by half the interval (without this a stuck
-        # foot crept by a dt^2 / 2 a step, a speed error growing as dt)
+        row_n = response[kn]
+        row_t = response[kn + 1]
+        if kind == HELD:
+            # friction held over the step moves positions by its own response (about dt / 2
+            # times the velocity's; with exactly that, a robot held by friction crept); the
+            # normal impulse as a late impact does, which puts the foot back on the ground
+            x_n = l_n * tau[j]
+            at_t = moved[kn + 1]
+            for g in range(n_gen):
+                v[g] += row_n[g] * l_n + row_t[g] * l_t
+                x[g] += row_n[g] * x_n + at_t[g] * l_t
+            continue
+        # how long an impulse has moved positions: a late impact since it happened; friction
+        # on a foot in contact through the interval (of a split step) acted all along, as a
+        # constant force would, by half the interval (without this a stuck foot crept by
+        # a dt^2 / 2 a step, a speed error growing as dt)
         x_n = l_n * tau[j]
         x_t = l_t * (0.5 * dt if contact_state[j] == 1 else tau[j])
-        row_n = contact_response[kn]
-        row_t = contact_response[kn + 1]
         for g in range(n_gen):  # both rows in one pass
             v[g] += row_n[g] * l_n + row_t[g] * l_t
             x[g] += row_n[g] * x_n + row_t[g] * x_t
@@ -743,8 +781,8 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             h, _, _, _, _, _, _ = _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
             held = pull_off > 0.0 and contact_state[j] == 1 and lam[2 * j] > -pull_off
             if h < -slop or (held and h > slop):
-                mu = ((-slop if h < 0.0 else slop) - h) / delassus[2 * j, 2 * j]
-                row = contact_response[2 * j]
+                mu = ((-slop if h < 0.0 else slop) - h) / delassus[IMPACT, 2 * j, 2 * j]
+                row = contact_response[IMPACT, 2 * j]
                 for g in range(n_gen):
                     x[g] += row[g] * mu
                 worst = _greater(worst, abs(h) - slop)
@@ -853,9 +891,10 @@ def advance(
     scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff, col)
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
-    inv_diag = np.empty(2 * n_legs)
-    for k in range(2 * n_legs):  # the Delassus matrix is constant: its diagonal inverted once, not per step
-        inv_diag[k] = 1.0 / delassus[k, k]
+    inv_diag = np.empty((2, 2 * n_legs))
+    for kind in range(2):  # the Delassus matrices are constant: their diagonals inverted once, not per step
+        for k in range(2 * n_legs):
+            inv_diag[kind, k] = 1.0 / delassus[kind, k, k]
     exact = exact_workspace(n_legs)
     work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact)
     recording = (rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map)

@@ -111,26 +111,16 @@ class RobotParams:
 class ContactSettings:
     """Numerical contact settings; all are tolerances, not physics."""
 
-    # Approaches slower than the resting threshold are plastic (no Zeno bounces). A foot
-    # pressed into the ground gains about a dt of approach speed in a step (the leg's
-    # vibration presses it at some 30 m/s^2 at 130 Hz), which a threshold below that takes
-    # for an impact and bounces; so the threshold grows with the step: the larger of
-    # resting_velocity_m_s and resting_acceleration_m_s2 dt. The 80 mm robot's 130 Hz batch
-    # (256 robots) is within 2 % of its 1 us runs at 30 us for 249 robots, against 244 with
-    # the threshold fixed at 0.5 mm/s (248 at 25 us); 110 Hz at 80 us, all 256 either way;
-    # steps up to 12.5 us keep the floor (python bench/convergence.py). Below g dt it could chatter.
+    # Impacts slower than the resting threshold are plastic (no Zeno bounces). A foot
+    # already resting takes no restitution at any speed (its approach in a step is what its
+    # held force would have stopped; kernel), so the threshold need not grow with the step.
     resting_velocity_m_s: float = 0.5e-3
-    resting_acceleration_m_s2: float = 40.0
     penetration_slop_m: float = 0.2e-6  # penetration left uncorrected
 
     def __post_init__(self) -> None:
-        for name in ("resting_velocity_m_s", "resting_acceleration_m_s2", "penetration_slop_m"):
+        for name in ("resting_velocity_m_s", "penetration_slop_m"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"contact {name} must be >= 0, got {getattr(self, name)}")
-
-    def resting_threshold_m_s(self, time_step_s: float) -> float:
-        """The approach speed below which an impact is plastic, at this time step."""
-        return max(self.resting_velocity_m_s, self.resting_acceleration_m_s2 * time_step_s)
 
 
 @dataclass(frozen=True)
@@ -193,8 +183,10 @@ class Model:
     foot_jz: np.ndarray
     foot_jy: np.ndarray
     clearance: np.ndarray
-    contact_response: np.ndarray  # (contact rows, coordinates): velocity change per unit impulse
-    delassus: np.ndarray
+    # (kernel.IMPACT, HELD or HELD_POSITION, contact rows, coordinates): velocity change per
+    # unit impulse (an impact's, a held force's), and a held force's position change
+    contact_response: np.ndarray
+    delassus: np.ndarray  # (kernel.IMPACT or HELD, contact rows, contact rows)
     scalars: np.ndarray
     stiffness_per_mass: np.ndarray  # (legs, modes)
     damping_per_mass: np.ndarray  # (legs, modes)
@@ -278,6 +270,47 @@ def leg_masses(robot: RobotParams, n_modes: int) -> LegModes:
     return LegModes(shapes.beta, *(np.array(given[row, :n_modes]) for row in range(3)))
 
 
+def held_force_response(
+    mass: np.ndarray, stiffness: np.ndarray, damping: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and position change at the end of ``dt`` per unit impulse of a generalized force held over it.
+
+    ``(1/dt) int_0^dt exp(A s) ds B`` of ``M x'' + C x' + K x = F``, with the diagonal
+    ``stiffness`` K and ``damping`` C of the leg modes (Eqs. 4-6), the coordinates after the
+    body's (whose rows of K and C are zero): for a small step ``M^-1 - (dt/2) M^-1 C M^-1``.
+    A contact force held over a step and applied at its end as an impulse through ``M^-1``
+    (an impact's response) misses what the leg dampers take, during the step, of the
+    velocity it gives: ``b dt / 2`` of every impulse, an error first order in the step (the
+    80 mm robot's speed -5 % at 40 us, restitution 0).
+    The position change (for a small step ``(dt/2) M^-1``) keeps a stuck foot in place: half
+    the velocity response times ``dt`` let a robot held by friction creep by ``b a dt^2``.
+    Both are symmetric, as ``M``, ``C`` and ``K`` are (reciprocity).
+    """
+    from scipy.linalg import expm
+
+    n = mass.shape[0]
+    n_body = n - len(stiffness)
+    minv = np.linalg.inv(mass)
+    system = np.zeros((3 * n, 3 * n))  # state (x, v) and the held force
+    system[:n, n : 2 * n] = np.eye(n)
+    system[n : 2 * n, n_body:n] = -minv[:, n_body:] * stiffness
+    system[n : 2 * n, n + n_body : 2 * n] = -minv[:, n_body:] * damping
+    system[n : 2 * n, 2 * n :] = minv
+    response = expm(system * dt)[: 2 * n, 2 * n :] / dt
+    out = []
+    for rigid, exact in ((0.5 * dt * minv, response[:n]), (minv, response[n:])):
+        # what the leg modes' springs and dampers take: M (rigid - exact) M. Its body rows and
+        # columns are zero (they act inside the robot: the body's generalized momentum
+        # changes by external forces only); made so exactly, and symmetric
+        taken = mass @ (rigid - exact) @ mass
+        taken = 0.5 * (taken + taken.T)
+        taken[:n_body] = 0.0
+        taken[:, :n_body] = 0.0
+        out.append(rigid - minv @ taken @ minv)
+    position, velocity = out
+    return velocity, position
+
+
 def assemble(robot: RobotParams, run: RunParams) -> Model:
     """Build the constant matrices of the small-angle model (Eqs. 4-6, 9-12)."""
     n_legs, n_modes, dt = robot.n_legs, run.n_modes, run.time_step_s
@@ -350,9 +383,14 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
         for i in range(n_modes):
             contact_rows[2 * j, n_body + (2 * j + 1) * n_modes + i] = 1.0
             contact_rows[2 * j + 1, n_body + (2 * j) * n_modes + i] = 1.0
-    minv = np.linalg.inv(mass)
-    contact_response = contact_rows @ minv  # row k: M^-1 G^T column k (M is symmetric)
-    delassus = contact_response @ contact_rows.T
+    # An impact acts at an instant (M^-1); a resting foot's force is held over the step
+    modal_mass = np.diag(mass)[n_body:]
+    held_velocity, held_position = held_force_response(
+        mass, modal_mass * mode_par[:, kernel.MP_K], modal_mass * mode_par[:, kernel.MP_B], dt
+    )
+    responses = [np.linalg.inv(mass), held_velocity, held_position]  # kernel.IMPACT, HELD, HELD_POSITION
+    contact_response = np.stack([contact_rows @ r for r in responses])  # row k: R G^T column k (R symmetric)
+    delassus = contact_response[: kernel.HELD + 1] @ contact_rows.T
 
     def index_of(coordinate: int) -> int:
         hits = np.flatnonzero(dofs == coordinate)
@@ -365,7 +403,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     scalars[kernel.S_CR] = run.surface.coefficient_of_restitution
     scalars[kernel.S_CF] = run.surface.coefficient_of_friction
     scalars[kernel.S_ADHESION] = run.surface.adhesion_force_n
-    scalars[kernel.S_VREST] = run.contact.resting_threshold_m_s(run.time_step_s)
+    scalars[kernel.S_VREST] = run.contact.resting_velocity_m_s
     scalars[kernel.S_SLOP] = run.contact.penetration_slop_m
     scalars[kernel.S_GROUND] = 1.0 if run.ground else 0.0
     scalars[kernel.S_VERT] = index_of(1)
