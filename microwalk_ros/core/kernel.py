@@ -685,6 +685,7 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     slop = scalars[S_SLOP]
     pull_off = scalars[S_ADHESION] * dt  # largest tensile impulse an attached foot takes
     n_active = 0
+    held = late and dt == scalars[S_DT]  # a full step's forces: held, unless a foot lands
     for j in range(n_legs):
         h = foot_h[j]
         vy = foot_vy[j]
@@ -714,13 +715,11 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             impact = contact_state[j] == 0 or j == touch_leg
             target[j] = -cr * vz if impact and vz < -v_rest else 0.0
             tau[j] = _lesser(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
+            if contact_state[j] != 1 or target[j] != 0.0:
+                held = False
     if n_active == 0:
         return
-    kind = HELD if late and dt == scalars[S_DT] else IMPACT
-    for a in range(n_active):
-        j = active_list[a]
-        if contact_state[j] != 1 or target[j] != 0.0:
-            kind = IMPACT
+    kind = HELD if held else IMPACT
     response = contact_response[kind]
     moved = contact_response[HELD_POSITION]
     operator = delassus[kind]
@@ -753,25 +752,22 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         lam_warm[kn + 1] = l_t
         row_n = response[kn]
         row_t = response[kn + 1]
-        if kind == HELD:
-            # friction held over the step moves positions by its own response (about dt / 2
-            # times the velocity's; with exactly that, a robot held by friction crept); the
-            # normal impulse as a late impact does, which puts the foot back on the ground
-            x_n = l_n * tau[j]
-            at_t = moved[kn + 1]
-            for g in range(n_gen):
-                v[g] += row_n[g] * l_n + row_t[g] * l_t
-                x[g] += row_n[g] * x_n + at_t[g] * l_t
-            continue
-        # how long an impulse has moved positions: a late impact since it happened; friction
-        # on a foot in contact through the interval (of a split step) acted all along, as a
-        # constant force would, by half the interval (without this a stuck foot crept by
-        # a dt^2 / 2 a step, a speed error growing as dt)
+        # how long an impulse has moved positions: a late impact since it happened (the
+        # normal one of a resting foot so too, which puts the foot back on the ground).
+        # Friction held over the step moves them by its own response (about dt / 2 times
+        # the velocity's; with exactly that, a robot held by friction crept); on a foot in
+        # contact through a split step's interval it acted all along, as a constant force
+        # would, by half the interval (without this a stuck foot crept by a dt^2 / 2 a step)
         x_n = l_n * tau[j]
-        x_t = l_t * (0.5 * dt if contact_state[j] == 1 else tau[j])
+        if kind == HELD:
+            at_t = moved[kn + 1]
+            x_t = l_t
+        else:
+            at_t = row_t
+            x_t = l_t * (0.5 * dt if contact_state[j] == 1 else tau[j])
         for g in range(n_gen):  # both rows in one pass
             v[g] += row_n[g] * l_n + row_t[g] * l_t
-            x[g] += row_n[g] * x_n + row_t[g] * x_t
+            x[g] += row_n[g] * x_n + at_t[g] * x_t
     # position projection (moves no velocity): remove penetration past the slop, and an
     # attached foot's rise within the step where adhesion holds it
     for _ in range(4):
@@ -891,8 +887,9 @@ def advance(
     scratch = (u_old, n_edge, edges, edge_du, xs, vs, rhs, acc, a_eff, col)
     geometry = (foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes)
     record = (contact_state, in_contact, imp_acc, events, event_count, lam_warm)
-    inv_diag = np.empty((2, 2 * n_legs))
-    for kind in range(2):  # the Delassus matrices are constant: their diagonals inverted once, not per step
+    # the Delassus matrices are constant: their diagonals inverted once, not per step
+    inv_diag = np.empty((delassus.shape[0], 2 * n_legs))
+    for kind in range(delassus.shape[0]):
         for k in range(2 * n_legs):
             inv_diag[kind, k] = 1.0 / delassus[kind, k, k]
     exact = exact_workspace(n_legs)
