@@ -9,14 +9,16 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
-110 Hz; at 130 Hz 254 of the 256, the two others (2.14 and 1.53 mm/s) off by -2.4 and
--2.0 %. The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
+110 Hz; at 130 Hz 252 of the 256 within 2 % or 0.01 mm/s (250 within 2 %), the batch's
+mean speed -0.16 %; the four others are variants 60 and 209 (2.14 and 1.68 mm/s, off by
+-4.7 and -2.2 %) and two near-stalled ones (0.18 and 0.22 mm/s, off by 0.005-0.01 mm/s).
+The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
 (the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
-converges more slowly: it runs at 50 us (60 us: 253 of 256), beside the 110 Hz gait at
-80 us (100 us: 252); the batches run both. Until resting feet's contact forces went through
-the leg dampers (``held_force_response`` in ``core/robot.py``) 130 Hz needed 30 us. The
-first call of each kernel compiles it (numba, cached on disk); compile time is excluded
-by a warm-up run. Each figure is measured ``--repeat`` times and the best and the
+converges more slowly. Until resting feet's contact forces went through the leg dampers
+(``held_force_response`` in ``core/robot.py``) 130 Hz needed 30 us, and until they did so
+in the parts of a step split at a landing (``kernel.MIXED``), 50 us. The first call of
+each kernel compiles it (numba, cached on disk); compile time is excluded by a warm-up
+run. Each figure is measured ``--repeat`` times and the best and the
 median are printed: on a shared virtual machine other tenants only ever slow a run down,
 so the best is the machine's speed (as ``timeit`` reports) and the median what a user
 typically sees.
@@ -42,7 +44,7 @@ from microwalk_ros.studies.conditions import variants
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
     ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 255 variants -0.7 to +0.9 %"),
-    ("proto_80mm", (130.0, 30.0), 50e-6, "-0.2 %, 254 of the 256 robots within 2 %"),
+    ("proto_80mm", (130.0, 30.0), 80e-6, "-0.2 %, 252 of the 256 robots within 2 % or 0.01 mm/s"),
     ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.9 %"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps

@@ -227,21 +227,29 @@ def test_a_robot_held_by_friction_does_not_creep(proto_80mm):
     assert abs(later - settled) < 0.1e-6  # m, over a second: under 0.05 % of the slowest converged gait
 
 
-@pytest.mark.parametrize("kind", [kernel.IMPACT, kernel.HELD], ids=["impact", "held"])
+@pytest.mark.parametrize("kind", [kernel.IMPACT, kernel.HELD, kernel.MIXED], ids=["impact", "held", "mixed"])
 @pytest.mark.parametrize("friction", [0.0, 0.3, 1.0])
 def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80mm, friction, kind):
     """The active-set contact solve's impulses satisfy restitution (Eq. 7) and the friction
     cone (Eq. 8) exactly, agree with projected Gauss-Seidel, and come again from a kept
-    factorization; from any guessed status of the feet; for an impact and for a force held
-    over a (coarse) step."""
+    factorization; from any guessed status of the feet; for an impact, for a force held
+    over a (coarse) step, and for a mixed solve (each foot's impulse held over its own share
+    of the step: an operator that is not symmetric)."""
     from microwalk_ros.core.robot import assemble
 
     model = assemble(proto_80mm.params, RunParams(Surface("test", 0.5, friction), time_step_s=80e-6))
-    delassus = model.delassus[kind]
+    rng = np.random.default_rng(7)
+    if kind == kernel.MIXED:  # row k: impulse k's effect, held over a share of the step drawn per foot
+        share = np.repeat(rng.choice([0.0, 0.3, 0.8, 1.0], model.delassus.shape[1] // 2), 2)
+        delassus = model.delassus[kernel.IMPACT] + share[:, None] * (
+            model.delassus[kernel.HELD] - model.delassus[kernel.IMPACT]
+        )
+        assert not np.allclose(delassus, delassus.T, rtol=1e-3, atol=0)
+    else:
+        delassus = model.delassus[kind]
     n_rows = delassus.shape[0]
     n_legs = n_rows // 2
     inv_diag = 1.0 / np.diag(delassus)
-    rng = np.random.default_rng(7)
     solved, draws = 0, 200
     for _ in range(draws):
         active = np.flatnonzero(rng.random(n_legs) < 0.6)
@@ -263,7 +271,7 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         ):
             continue
         solved += 1
-        after = vfeet + delassus @ lam
+        after = vfeet + delassus.T @ lam  # delassus[k, i]: row i's velocity change per impulse k
         for j in active:
             l_n, l_t, v_n, v_t = lam[2 * j], lam[2 * j + 1], after[2 * j], after[2 * j + 1]
             assert l_n >= -1e-12 and v_n >= target[j] - 1e-7
@@ -341,19 +349,40 @@ def test_plastic_contact_converges_at_second_order_steps(proto_80mm):
     np.testing.assert_allclose(coarse, fine, rtol=0.01)
 
 
-def test_nominal_drive_converges_at_the_batch_benchmark_step(proto_80mm):
-    """bench/speed.py steps the 130 Hz batch at 50 us: its robots' speeds as a 1 us run gives them.
+BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
+
+
+@pytest.fixture(scope="module")
+def batch_130hz(proto_80mm):
+    """The nominal robot and four variants at 130 Hz / 30 V: speeds at 1 us and at the benchmark's step."""
+    robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
+    cond = [Condition(130, 30)]
+    fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
+    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=BATCH_130HZ_STEP_S), robots)[0]
+    return fine, coarse
+
+
+def test_nominal_drive_converges_at_the_batch_benchmark_step(batch_130hz):
+    """bench/speed.py steps the 130 Hz batch at 80 us: its robots' speeds as a 1 us run gives them.
 
     Within 2 % or 0.01 mm/s (below what a video tracker resolves), as
     ``bench/convergence.py`` counts the batch: the drive sits on the model's gait
     transition, where near-stalled variants (0.2 mm/s here) move by a few um/s with any
-    change of rounding. On the whole batch 254 of 256 are within 2 % at 50 us (before
-    resting feet's forces went through the leg dampers: 249 at 30 us, and the speed -5 %
-    at 40 us with restitution 0).
+    change of rounding.
     """
-    robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
-    cond = [Condition(130, 30)]
-    fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
-    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=50e-6), robots)[0]
+    fine, coarse = batch_130hz
     error = np.abs(coarse - fine)
     assert np.all((error <= 0.02 * np.abs(fine)) | (error <= 0.01))  # mm/s
+
+
+def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz):
+    """The Monte Carlo mean speed (what the paper's error bars are drawn around) at 80 us is
+    within 0.5 % of 1 us.
+
+    A landing splits its step; a resting foot's force over the parts takes its share of the
+    held response (``kernel.MIXED``). Through ``M^-1`` alone, as before, the damper's share
+    was missed in every step with a landing, and these five robots' mean was -1.0 % off at
+    80 us (the whole batch of 256: -1.15 %).
+    """
+    fine, coarse = batch_130hz
+    assert abs(coarse.mean() - fine.mean()) <= 0.005 * fine.mean()

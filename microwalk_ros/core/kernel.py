@@ -26,7 +26,9 @@ One step of length ``dt`` does, in order:
    whole step, through the leg modes' dampers and springs as well: its impulse is applied
    through the response to a force held over the step (``HELD``), an impact's through
    ``M^-1`` (``IMPACT``); with ``M^-1`` alone the dampers' share was missed, an error
-   first order in the step.
+   first order in the step. Over part of a step (split at a touchdown) a resting foot's
+   impulse goes through the two in proportion to the part (``MIXED``: they agree to first
+   order in the interval), and so in any solve where resting feet and an impact meet.
    With a pull-off force ``F_a`` (foot adhesion, 0 in the paper's model) an attached foot
    also resists separation, by a tensile impulse of at most ``F_a dt``, and friction is
    bounded by ``c_f (N + F_a)`` (adhesion-controlled friction, DMT). While it holds, the
@@ -72,6 +74,9 @@ P_X, P_Y, P_HEADING, P_ODOM = 0, 1, 2, 3
 # an impact's (an impulse at an instant) or a force's held over the configured step; and
 # (contact_response only) the position change a held force makes
 IMPACT, HELD, HELD_POSITION = 0, 1, 2
+# A solve whose impulses act over part of the step (a split at a touchdown), or that mixes
+# impacts and held forces: its operator is assembled for that solve alone, never kept
+MIXED = -1
 
 PGS_ITERATIONS = 30
 PGS_TOLERANCE = 1e-7  # m/s
@@ -81,6 +86,7 @@ PGS_TOLERANCE = 1e-7  # m/s
 ST_OFF, ST_STICK, ST_SLIDE_POS, ST_SLIDE_NEG, ST_APART = -1, 0, 1, 2, 3  # APART: active, no impulse
 EXACT_ATTEMPTS = 4  # active-set corrections before the contact solve falls back to Gauss-Seidel
 EXACT_SLOTS = 32  # systems kept (inverted), one per status of the feet and kind of solve (a gait cycles through a few)
+# (one more slot holds a mixed solve's system, factored for that solve and not kept)
 EXACT_LAST_STATUS = 9  # index in exact_workspace: each foot's status in the last solve (the next guess)
 
 
@@ -459,13 +465,13 @@ def exact_workspace(n_legs: int) -> tuple:
     """The arrays :func:`_exact_contacts` keeps between solves: the feet's statuses and the kept inverses."""
     return (
         np.zeros(n_legs, dtype=np.int8),  # status of each foot in the solve at hand
-        np.zeros((EXACT_SLOTS, n_legs), dtype=np.int8),  # the status each slot was factored for
-        np.full(EXACT_SLOTS, -1, dtype=np.int64),  # its hash (-1: empty)
+        np.zeros((EXACT_SLOTS + 1, n_legs), dtype=np.int8),  # the status each slot was factored for
+        np.full(EXACT_SLOTS + 1, -1, dtype=np.int64),  # its hash (-1: empty; always so for the last, mixed one)
         np.zeros(1, dtype=np.int64),  # the slot to fill next (the oldest)
-        np.zeros((EXACT_SLOTS, 2 * n_legs, 2 * n_legs)),  # the inverse of each slot's system
+        np.zeros((EXACT_SLOTS + 1, 2 * n_legs, 2 * n_legs)),  # the inverse of each slot's system
         np.zeros((2 * n_legs, 2 * n_legs)),  # a system being inverted: its LU factors
-        np.zeros((EXACT_SLOTS, 2 * n_legs), dtype=np.int64),  # the contact row of each unknown
-        np.zeros(EXACT_SLOTS, dtype=np.int64),  # the number of unknowns
+        np.zeros((EXACT_SLOTS + 1, 2 * n_legs), dtype=np.int64),  # the contact row of each unknown
+        np.zeros(EXACT_SLOTS + 1, dtype=np.int64),  # the number of unknowns
         np.zeros((3, 2 * n_legs)),  # right-hand side, solution, a column of the inverse
         np.full(n_legs, ST_OFF, dtype=np.int8),  # each foot's status in the last solve: the next guess
         np.zeros(2 * n_legs, dtype=np.int64),  # assembly: the row a sliding foot's friction is on
@@ -477,6 +483,9 @@ def exact_workspace(n_legs: int) -> tuple:
 @nb.njit(cache=True, fastmath=True, inline="always")
 def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, exact, kind):
     """The contact impulses (Eqs. 7-8) solved exactly by active sets; False to leave them to Gauss-Seidel.
+
+    ``delassus[k, i]`` is the velocity change of contact row ``i`` per unit impulse on row
+    ``k`` (symmetric for an impact's or a held force's operator; not for a ``MIXED`` one).
 
     Each active foot's status is guessed as it was in the last solve (a new one pressed and
     stuck): a pressed foot's normal row reaches its target (restitution or rest), a stuck
@@ -490,14 +499,16 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     The solution stands if it is what the status assumed: no foot pulled, every stuck foot
     inside its friction cone, every sliding foot's friction opposing its slip, no foot apart
     approaching. Otherwise every foot that broke its status takes the other one and the
-    system is solved again, ``EXACT_ATTEMPTS`` times at most.
+    system is solved again, ``EXACT_ATTEMPTS`` times at most. A ``MIXED`` solve's system is
+    factored into the last slot for that solve alone and solved by its factors.
     """
     status, slot_status, slot_key, slot_next, slot_inv, lu, slot_unknown, slot_m = exact[:8]
     vectors, last, carried, coef, piv = exact[8:]
     rhs, solution, column = vectors[0], vectors[1], vectors[2]
     n_legs = status.shape[0]
     n_rows = 2 * n_legs
-    n_slots = slot_key.shape[0]
+    n_slots = slot_key.shape[0] - 1  # the kept ones; the last is the mixed solves'
+    keep = kind != MIXED
     for j in range(n_legs):
         status[j] = ST_OFF
     pressed = ST_STICK if cf > 0.0 else ST_SLIDE_POS  # without friction nothing sticks: no tangential impulse
@@ -509,8 +520,8 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
         for j in range(n_legs):  # a hash of the status (wraps around for many legs; slots compare in full)
             key = key * 5 + (status[j] + 1)
         key = 2 * key + kind  # an impact's system and a held force's differ
-        slot = -1
-        for q in range(n_slots):
+        slot = -1 if keep else n_slots
+        for q in range(n_slots if keep else 0):
             if slot_key[q] == key:
                 same = True
                 for j in range(n_legs):
@@ -519,10 +530,12 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                 if same:
                     slot = q
                     break
-        if slot < 0:  # a status not seen lately: assemble its system and factor it into the oldest slot
-            slot = slot_next[0]
-            slot_next[0] = (slot + 1) % n_slots
-            slot_key[slot] = -1
+        assembled = slot < 0 or not keep
+        if assembled:  # a status not seen lately: assemble its system and factor it into the oldest slot
+            if keep:
+                slot = slot_next[0]
+                slot_next[0] = (slot + 1) % n_slots
+                slot_key[slot] = -1
             unknown = slot_unknown[slot]
             m = 0
             for a in range(n_active):  # the unknowns: each pressed foot's normal impulse, a stuck one's friction
@@ -539,34 +552,41 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                 sliding = k % 2 == 0 and st != ST_STICK
                 carried[c] = k + 1 if sliding else k
                 coef[c] = (cf if st == ST_SLIDE_POS else -cf) if sliding else 0.0
-            for r in range(m):
-                d_row = delassus[unknown[r]]
-                for c in range(m):
-                    lu[r, c] = d_row[unknown[c]] + coef[c] * d_row[carried[c]]
+            for c in range(m):
+                d_col = delassus[unknown[c]]
+                d_carried = delassus[carried[c]]
+                for r in range(m):
+                    lu[r, c] = d_col[unknown[r]] + coef[c] * d_carried[unknown[r]]
             if not _lu_factor(lu, m, piv):
                 return False
-            inverse = slot_inv[slot]
-            for c in range(m):  # kept as its inverse: a solve is then one product, no chain of divisions
-                for r in range(m):
-                    column[r] = 1.0 if r == c else 0.0
-                _lu_solve(lu, m, piv, column)
-                for r in range(m):
-                    inverse[r, c] = column[r]
-            for j in range(n_legs):
-                slot_status[slot, j] = status[j]
-            slot_key[slot] = key
             slot_m[slot] = m
+            if keep:
+                inverse = slot_inv[slot]
+                for c in range(m):  # kept as its inverse: a solve is then one product, no chain of divisions
+                    for r in range(m):
+                        column[r] = 1.0 if r == c else 0.0
+                    _lu_solve(lu, m, piv, column)
+                    for r in range(m):
+                        inverse[r, c] = column[r]
+                for j in range(n_legs):
+                    slot_status[slot, j] = status[j]
+                slot_key[slot] = key
         m = slot_m[slot]
         unknown = slot_unknown[slot]
         inverse = slot_inv[slot]
         for r in range(m):
             row = unknown[r]
             rhs[r] = (target[row // 2] if row % 2 == 0 else 0.0) - vfeet[row]
-        for r in range(m):
-            total = 0.0
-            for c in range(m):
-                total += inverse[r, c] * rhs[c]
-            solution[r] = total
+        if keep:
+            for r in range(m):
+                total = 0.0
+                for c in range(m):
+                    total += inverse[r, c] * rhs[c]
+                solution[r] = total
+        else:
+            for r in range(m):
+                solution[r] = rhs[r]
+            _lu_solve(lu, m, piv, solution)
         for a in range(n_active):
             j = active_list[a]
             lam[2 * j] = 0.0
@@ -587,7 +607,7 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
             if st == ST_APART:  # no impulse: it must not approach faster than its target allows
                 v_n = vfeet[kn]
                 for i in range(n_rows):  # inactive rows hold zero impulse
-                    v_n += delassus[kn, i] * lam[i]
+                    v_n += delassus[i, kn] * lam[i]
                 if v_n < target[j] - PGS_TOLERANCE:
                     status[j] = pressed
                     broken = True
@@ -601,7 +621,7 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
             elif cf > 0.0:  # (without friction a slip of either sign is consistent)
                 v_t = vfeet[kt]
                 for i in range(n_rows):
-                    v_t += delassus[kt, i] * lam[i]
+                    v_t += delassus[i, kt] * lam[i]
                 if (1.0 if st == ST_SLIDE_POS else -1.0) * v_t > PGS_TOLERANCE:  # friction would drive the slip
                     status[j] = ST_STICK
                     broken = True
@@ -619,7 +639,7 @@ def _gauss_seidel(n_active, active_list, contact_state, lam_warm, lam, vfeet, ta
     """Projected Gauss-Seidel over the active feet's rows (Eqs. 7-8), warm-started.
 
     ``lam`` is zero on entry; a foot resting since the last solve starts from the impulse it
-    had then.
+    had then. ``delassus`` is impulse by row, as :func:`_exact_contacts` takes it.
     """
     n_rows = vfeet.shape[0]
     for a in range(n_active):
@@ -629,7 +649,7 @@ def _gauss_seidel(n_active, active_list, contact_state, lam_warm, lam, vfeet, ta
                 lk = lam_warm[k]
                 if lk != 0.0:
                     lam[k] = lk
-                    row = delassus[k]  # symmetric: row access
+                    row = delassus[k]  # impulse k's effect on every row
                     for i in range(n_rows):  # all rows (contiguous); inactive rows go unread
                         vfeet[i] += row[i] * lk
     for _ in range(PGS_ITERATIONS):
@@ -645,7 +665,7 @@ def _gauss_seidel(n_active, active_list, contact_state, lam_warm, lam, vfeet, ta
             new = _greater(-pull_off, lam[kn] + dl_n)
             dl_n = new - lam[kn]
             lam[kn] = new
-            dl_t = -(vfeet[kt] + delassus[kt, kn] * dl_n) * inv_diag[kt]
+            dl_t = -(vfeet[kt] + delassus[kn, kt] * dl_n) * inv_diag[kt]  # row kt's change by impulse kn
             bound = cf * (new + pull_off)
             new = _lesser(bound, _greater(-bound, lam[kt] + dl_t))
             dl_t = new - lam[kt]
@@ -669,13 +689,20 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     ``touch_leg`` (or -1) is a foot known to be touching down now, whatever the small
     error of its interpolated touchdown time leaves of its height.
 
+    A foot resting since the interval began took its force over the interval: over a whole
+    step its impulse acts through the held response; over part of one (the step split at a
+    touchdown) through the impact's response and the held one's in proportion to the part
+    (both agree to first order in the interval, so the damper's ``b dt / 2`` is kept), in a
+    ``MIXED`` solve, as when resting feet and an impact meet in one solve.
+
     With ``late``, a foot found below ground is taken to have touched down ``h / v_z``
     ago, and moves on with its new velocity for that time (first-order impact timing).
     ``geometry``, ``record`` and ``work`` are the tuples :func:`advance` bundles.
     """
     foot_jz, foot_jy, clearance, contact_response, delassus, scalars, n_modes = geometry
     contact_state, in_contact, imp_acc, events, event_count, lam_warm = record
-    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diags, exact = work
+    lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diags, exact = work[:12]
+    mixed_operator, mixed_inv_diag, held_share = work[12:]
     n_legs = foot_jz.shape[0]
     n_body = foot_jz.shape[1]
     n_gen = x.shape[0]
@@ -685,7 +712,9 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
     slop = scalars[S_SLOP]
     pull_off = scalars[S_ADHESION] * dt  # largest tensile impulse an attached foot takes
     n_active = 0
-    held = late and dt == scalars[S_DT]  # a full step's forces: held, unless a foot lands
+    share = dt / scalars[S_DT]  # of a whole step's held force, what a resting foot's impulse is
+    held = share == 1.0  # a full step's forces: held, unless a foot lands
+    resting = False
     for j in range(n_legs):
         h = foot_h[j]
         vy = foot_vy[j]
@@ -715,15 +744,34 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             impact = contact_state[j] == 0 or j == touch_leg
             target[j] = -cr * vz if impact and vz < -v_rest else 0.0
             tau[j] = _lesser(dt, h / vz) if (late and h < 0.0 and vz < 0.0) else 0.0
-            if contact_state[j] != 1 or target[j] != 0.0:
+            if impact or target[j] != 0.0:
                 held = False
+                held_share[j] = 0.0
+            else:
+                resting = True
+                held_share[j] = share
     if n_active == 0:
         return
-    kind = HELD if held else IMPACT
-    response = contact_response[kind]
+    kind = HELD if held else (MIXED if resting else IMPACT)
+    response = contact_response[HELD if held else IMPACT]
     moved = contact_response[HELD_POSITION]
-    operator = delassus[kind]
-    inv_diag = inv_diags[kind]
+    if kind == MIXED:  # each foot's impulse by its own response: by rows, impulse by impulse
+        n_rows = mixed_operator.shape[0]
+        for a in range(n_active):
+            j = active_list[a]
+            w = held_share[j]
+            for k in range(2 * j, 2 * j + 2):
+                by_impact = delassus[IMPACT, k]
+                by_held = delassus[HELD, k]
+                row = mixed_operator[k]
+                for i in range(n_rows):
+                    row[i] = by_impact[i] + w * (by_held[i] - by_impact[i])
+                mixed_inv_diag[k] = 1.0 / row[k]
+        operator = mixed_operator
+        inv_diag = mixed_inv_diag
+    else:
+        operator = delassus[kind]
+        inv_diag = inv_diags[kind]
     if pull_off > 0.0 or not _exact_contacts(
         n_active, active_list, vfeet, target, operator, cf, inv_diag, lam, exact, kind
     ):
@@ -759,15 +807,23 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         # contact through a split step's interval it acted all along, as a constant force
         # would, by half the interval (without this a stuck foot crept by a dt^2 / 2 a step)
         x_n = l_n * tau[j]
-        if kind == HELD:
+        w = held_share[j] if kind == MIXED else (1.0 if kind == HELD else 0.0)
+        if w == 1.0:
             at_t = moved[kn + 1]
             x_t = l_t
         else:
             at_t = row_t
             x_t = l_t * (0.5 * dt if contact_state[j] == 1 else tau[j])
-        for g in range(n_gen):  # both rows in one pass
-            v[g] += row_n[g] * l_n + row_t[g] * l_t
-            x[g] += row_n[g] * x_n + at_t[g] * x_t
+        if kind == MIXED and w != 0.0:  # (an impact's rows are the impact's alone)
+            held_n = contact_response[HELD, kn]
+            held_t = contact_response[HELD, kn + 1]
+            for g in range(n_gen):
+                v[g] += (row_n[g] + w * (held_n[g] - row_n[g])) * l_n + (row_t[g] + w * (held_t[g] - row_t[g])) * l_t
+                x[g] += row_n[g] * x_n + at_t[g] * x_t
+        else:
+            for g in range(n_gen):  # both rows in one pass
+                v[g] += row_n[g] * l_n + row_t[g] * l_t
+                x[g] += row_n[g] * x_n + at_t[g] * x_t
     # position projection (moves no velocity): remove penetration past the slop, and an
     # attached foot's rise within the step where adhesion holds it
     for _ in range(4):
@@ -893,7 +949,8 @@ def advance(
         for k in range(2 * n_legs):
             inv_diag[kind, k] = 1.0 / delassus[kind, k, k]
     exact = exact_workspace(n_legs)
-    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact)
+    mixed = (np.zeros((2 * n_legs, 2 * n_legs)), np.ones(2 * n_legs), np.zeros(n_legs))
+    work = (lam, vfeet, target, v_before, tau, active, active_list, foot_h, foot_vy, foot_vz, inv_diag, exact) + mixed
     recording = (rec_t, rec_body_x, rec_body_v, rec_path, rec_foot, rec_contact, rec_impulse, rec_voltage, dof_map)
     buffers = (x_buf, v_buf, ws0, prop)
     return _steps(
