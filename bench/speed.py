@@ -9,9 +9,9 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
-110 Hz; at 130 Hz 252 of the 256 within 2 % or 0.01 mm/s (250 within 2 %), the batch's
-mean speed -0.16 %; the four others are variants 60 and 209 (2.14 and 1.68 mm/s, off by
--4.7 and -2.2 %) and two near-stalled ones (0.18 and 0.22 mm/s, off by 0.005-0.01 mm/s).
+110 Hz (checked before the last kernel change; since it, nominal and 24 variants within
++0.3..+0.7 %); at 130 Hz 255 of the 256 within 2 % or 0.01 mm/s (254 within 2 %), the
+batch's mean speed -0.32 %, variant 60 (2.14 mm/s) the one further off, by -2.3 %.
 The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
 (the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
 converges more slowly. Until resting feet's contact forces went through the leg dampers
@@ -44,8 +44,8 @@ from microwalk_ros.studies.conditions import variants
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
     ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 255 variants -0.7 to +0.9 %"),
-    ("proto_80mm", (130.0, 30.0), 80e-6, "-0.2 %, 252 of the 256 robots within 2 % or 0.01 mm/s"),
-    ("proto_30mm", (1400.0, 15.0), 10e-6, "+0.9 %"),
+    ("proto_80mm", (130.0, 30.0), 80e-6, "-0.2 %, 255 of the 256 robots within 2 % or 0.01 mm/s"),
+    ("proto_30mm", (1400.0, 15.0), 10e-6, "+1.5 %"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps
 
