@@ -530,8 +530,7 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
                 if same:
                     slot = q
                     break
-        assembled = slot < 0 or not keep
-        if assembled:  # a status not seen lately: assemble its system and factor it into the oldest slot
+        if slot < 0 or not keep:  # a status not seen lately: assemble its system and factor it into the oldest slot
             if keep:
                 slot = slot_next[0]
                 slot_next[0] = (slot + 1) % n_slots
@@ -807,7 +806,7 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
         # contact through a split step's interval it acted all along, as a constant force
         # would, by half the interval (without this a stuck foot crept by a dt^2 / 2 a step)
         x_n = l_n * tau[j]
-        w = held_share[j] if kind == MIXED else (1.0 if kind == HELD else 0.0)
+        w = held_share[j]  # (1 for every foot of a HELD solve, 0 for every foot of an IMPACT one)
         if w == 1.0:
             at_t = moved[kn + 1]
             x_t = l_t
