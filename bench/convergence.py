@@ -36,7 +36,10 @@ CASES = {
 
 
 # Monte Carlo leg variants (as the batch benchmark steps them): drive, time steps
-VARIANT_CASES = [(Condition(110, 30), (1e-6, 80e-6, 100e-6)), (Condition(130, 30), (1e-6, 50e-6, 80e-6, 100e-6))]
+VARIANT_CASES = [
+    (Condition(110, 30), (1e-6, 80e-6, 100e-6, 120e-6)),
+    (Condition(130, 30), (1e-6, 50e-6, 80e-6, 100e-6)),
+]
 ROWS_UP_TO = 17  # robots printed one row each (the default: the nominal and 16 variants); beyond, counts only
 RESOLUTION_MM_S = 0.01  # an error this small counts as converged however slow the robot (video tracks 0.05)
 

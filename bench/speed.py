@@ -9,14 +9,16 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
-110 Hz (checked before the last kernel change; since it, nominal and 24 variants within
-+0.3..+0.7 %); at 130 Hz 255 of the 256 within 2 % or 0.01 mm/s (254 within 2 %), the
-batch's mean speed -0.32 %, variant 60 (2.14 mm/s) the one further off, by -2.3 %.
+110 Hz / 100 us (the batch's mean speed +0.61 %, the worst +0.98 %; at 120 us three are
+off by more); at 130 Hz / 80 us 255 of the 256 within 2 % or 0.01 mm/s (254 within 2 %),
+the batch's mean speed -0.32 %, variant 60 (2.14 mm/s) the one further off, by -2.3 %.
 The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
 (the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
 converges more slowly. Until resting feet's contact forces went through the leg dampers
 (``held_force_response`` in ``core/robot.py``) 130 Hz needed 30 us, and until they did so
-in the parts of a step split at a landing (``kernel.MIXED``), 50 us. The first call of
+in the parts of a step split at a landing (``kernel.MIXED``), 50 us. The 30 mm robot
+needed 10 us (+7.5 % at 20 us) until a landing's instant was found from both ends of the
+step instead of extrapolated back from its end. The first call of
 each kernel compiles it (numba, cached on disk); compile time is excluded by a warm-up
 run. Each figure is measured ``--repeat`` times and the best and the
 median are printed: on a shared virtual machine other tenants only ever slow a run down,
@@ -43,9 +45,9 @@ from microwalk_ros.studies.conditions import variants
 
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
-    ("proto_80mm", (110.0, 30.0), 80e-6, "-0.1 %, 255 variants -0.7 to +0.9 %"),
+    ("proto_80mm", (110.0, 30.0), 100e-6, "+0.5 %, all 256 robots within 2 % (the worst +0.98 %)"),
     ("proto_80mm", (130.0, 30.0), 80e-6, "-0.2 %, 255 of the 256 robots within 2 % or 0.01 mm/s"),
-    ("proto_30mm", (1400.0, 15.0), 10e-6, "+1.5 %"),
+    ("proto_30mm", (1400.0, 15.0), 20e-6, "+0.9 %, the nominal robot and 31 variants within 2 % (10 s)"),
 ]
 BATCH_CASES = CASES[:2]  # the batches run proto_80mm variants at these cases' drives and steps
 

@@ -1,5 +1,7 @@
 """Physical properties the model must keep beyond the paper's figures."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import speed
@@ -9,7 +11,7 @@ from microwalk_ros.core.actuation import SquareWave, tripod
 from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import load_robot, robot_names
-from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, simulate, variants
+from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, drive, experiment, simulate, variants
 
 WOOD = Surface("wood", 0.59, 0.27)
 
@@ -349,7 +351,65 @@ def test_plastic_contact_converges_at_second_order_steps(proto_80mm):
     np.testing.assert_allclose(coarse, fine, rtol=0.01)
 
 
+def test_a_landing_inside_a_coarse_step_takes_the_impact_a_fine_step_gives(proto_30mm):
+    """One 20 us step with a touchdown in it gives the impulses twenty 1 us steps give.
+
+    From the states of a 1 us run of the 30 mm robot (its feet land at 0.1-0.2 m/s while
+    the leg springs decelerate them at some 3000 m/s^2), each 20 us interval is stepped
+    once at 20 us and twenty times at 1 us. The touchdown, estimated from the end of the
+    step alone (its velocity extrapolated back), was missed in two of three landings,
+    which then took the impact at the step's end with the velocity left there: the normal
+    impulse 3 % off in the median, up to 60 %, and the speed +7.5 % at 20 us. Without the
+    slop (0 here) both step sizes land a foot where it reaches the ground.
+    """
+    fine_step, k = 1e-6, 20
+    cond = Condition(1400, 15)
+    exp = experiment(proto_30mm, cond, Numerics(time_step_s=fine_step), proto_30mm.params)
+    run = replace(exp.run, contact=replace(exp.run.contact, penetration_slop_m=0.0))
+    fine = Simulation(exp.robot, run, drive(cond, 6))
+    coarse = Simulation(exp.robot, replace(run, time_step_s=k * fine_step), drive(cond, 6))
+    fine.step(200_000)  # past the transient
+    errors = []
+    for _ in range(2000):
+        for name in ("x", "v", "path", "time", "contact_state", "contact_impulse", "wave_state"):
+            getattr(coarse, name)[...] = getattr(fine, name)
+        by_fine = fine.step(k, k).events
+        by_coarse = coarse.step(1, 1).events
+        if len(by_fine) == 1 and len(by_coarse) == 1 and by_fine[0, 1] == by_coarse[0, 1]:
+            errors.append(abs(by_coarse[0, 3] / by_fine[0, 3] - 1.0))  # normal impulse
+    assert len(errors) >= 50
+    assert np.quantile(errors, 0.95) < 0.01
+
+
+def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm):
+    """bench/speed.py steps the 30 mm robot at 20 us: the mean speed of four robots within 1.5 % of 1 us.
+
+    Its flight is chaotic, so each robot's 10 s mean carries about 1 % of noise; their mean
+    is the systematic error (the nominal robot and 31 variants: +0.83 % at 20 us; with the
+    touchdown extrapolated from the step's end, +7.5 %).
+    """
+    robots = [proto_30mm.params] + variants(proto_30mm, 3, seed=0)
+    cond = [Condition(1400, 15)]
+    fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=1e-6), robots)[0]
+    coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=20e-6), robots)[0]
+    assert coarse.mean() == pytest.approx(fine.mean(), rel=0.015)
+
+
 BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
+BATCH_110HZ_STEP_S = 100e-6  # and for the 110 Hz ones
+
+
+def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm):
+    """bench/speed.py steps the 110 Hz batch at 100 us: five of its robots within 2 % of 1 us.
+
+    (All 256 of the batch: the mean +0.61 %, the worst +0.98 %; at 120 us three were off by
+    more than 2 %, up to +6.6 %.)
+    """
+    robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
+    cond = [Condition(110, 30)]
+    fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
+    coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=BATCH_110HZ_STEP_S), robots)[0]
+    np.testing.assert_allclose(coarse, fine, rtol=0.02)
 
 
 @pytest.fixture(scope="module")

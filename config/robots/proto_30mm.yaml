@@ -37,4 +37,4 @@ variation:
 nominal_drive:
   frequency:   {value: 1400, unit: Hz, source: "Table 2 text: 1400 Hz square wave"}
   amplitude:   {value: 15, unit: V, source: "30 V peak-to-peak square wave"}
-time_step:     {value: 10, unit: us, source: "derived: forward speed within 0.9 % (15 V) and 2.1-2.3 % (60 V) of a 1 us run over 5-10 s (python bench/convergence.py); the flight is chaotic, so rounding alone moves these means by 1-2 % (the eighth session's reordered kernel sums moved 60 V from +1.3 %, and 5 us gives +0.9-2.1 %): 10 us is within that noise"}
+time_step:     {value: 10, unit: us, source: "derived: forward speed against a 1 us run over 10 s at 15 V for the nominal robot and 31 leg variants: the mean -0.19 % at 10 us (all within 1.6 %), +0.88 % at 20 us (all within 1.8 %); at 60 V (nominal and 15 variants) the mean +0.3 % at 10 us and +1.6 % at 20 us, single robots scattering by up to 4 % (a /tmp script over studies.conditions.batch_speeds, nineteenth session). The flight is chaotic: rounding alone moves a single 10 s mean by 1-2 %. bench/speed.py steps it at 20 us; 10 us keeps a margin for the 60 V drive and the ROS simulator"}

@@ -12,7 +12,10 @@ One step of length ``dt`` does, in order:
    dampers, piezo) move momentum between legs and body and never create it. That is
    what keeps a robot on frictionless ground from walking. The body acceleration over
    the step is solved implicitly together with the modes (a constant 5x5 matrix).
-3. **Contact** (Eqs. 7-8): feet below ground, or touching and approaching it, get
+3. **Contact** (Eqs. 7-8): a foot landing inside a step splits it at its touchdown,
+   found from both ends of the interval (a cubic through their heights and velocities,
+   then Newton on the exact free motion), so that the impact takes the foot's velocity
+   at that instant. Feet below ground, or touching and approaching it, get
    impulses solved over all contacts at once: Newton restitution on the normal velocity
    (Eq. 7) and a Coulomb impulse bounded by ``c_f`` times the normal impulse on the
    tangential velocity (Eq. 8, which this reduces to for equal effective masses). The
@@ -80,6 +83,11 @@ MIXED = -1
 
 PGS_ITERATIONS = 30
 PGS_TOLERANCE = 1e-7  # m/s
+
+# A touchdown inside a step: Newton corrections of its instant on the exact free motion, and
+# the height from the ground at which it counts as found
+TOUCHDOWN_ITERATIONS = 4
+TOUCHDOWN_TOLERANCE_M = 1e-9
 
 # A foot's status in the exact contact solve: pressed and stuck, or pressed and sliding
 # with the friction impulse at +c_f or -c_f times the normal one
@@ -163,6 +171,37 @@ def _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance):
         vyr += v[base_y + i]
         vzr += v[base_z + i]
     return h + zr, yr, zr, vyr, vzr, vy_b + vyr, vz_b + vzr
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
+def _hermite_root(g0, d0, g1, d1):
+    """Where on [0, 1] the cubic through ``g0 > 0`` (slope ``d0``) and ``g1 <= 0`` (slope ``d1``) reaches 0.
+
+    A foot's height over an interval, from its heights and velocities at the two ends: the
+    first estimate of a touchdown inside it. The end's velocity alone, extrapolated back,
+    misses the instant wherever the leg springs decelerate the foot sharply (the 30 mm
+    robot's feet land at 0.1-0.2 m/s, decelerated at some 3000 m/s^2). Safeguarded Newton
+    from the secant's root, kept inside the bracket.
+    """
+    lo = 0.0
+    hi = 1.0
+    s = g0 / (g0 - g1)
+    for _ in range(16):
+        s2 = s * s
+        g = (2.0 * s2 * s - 3.0 * s2 + 1.0) * g0 + (s2 * s - 2.0 * s2 + s) * d0
+        g += (3.0 * s2 - 2.0 * s2 * s) * g1 + (s2 * s - s2) * d1
+        if g > 0.0:
+            lo = s
+        else:
+            hi = s
+        slope = (6.0 * s2 - 6.0 * s) * (g0 - g1) + (3.0 * s2 - 4.0 * s + 1.0) * d0 + (3.0 * s2 - 2.0 * s) * d1
+        better = s - g / slope if slope != 0.0 else -1.0
+        if not (better > lo and better < hi):
+            better = 0.5 * (lo + hi)
+        if abs(better - s) < 1e-9:
+            return better
+        s = better
+    return s
 
 
 @nb.njit(cache=True, inline="always")
@@ -1006,7 +1045,8 @@ def _steps(
             )
             if not ground:
                 break
-            # earliest touchdown of a foot that was in the air
+            # earliest touchdown of a foot that was in the air and is below ground now: it
+            # crossed the ground inside the interval, whose ends bracket the instant
             first = remaining
             touch = -1
             for j in range(n_legs):
@@ -1014,15 +1054,37 @@ def _steps(
                 foot_h[j] = h
                 foot_vy[j] = vy
                 foot_vz[j] = vz
-                if splits < n_legs and contact_state[j] == 0 and h < 0.0 and vz < -v_rest:
-                    tc = remaining - h / vz
-                    if tc < first:
-                        first = tc
-                        touch = j
+                if splits < n_legs and contact_state[j] == 0 and h < 0.0:
+                    h0, _, _, _, _, _, vz0 = _foot_state(cur_x, cur_v, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+                    if h0 > 0.0 and (vz < -v_rest or vz0 < -v_rest):
+                        tc = remaining * _hermite_root(h0, vz0 * remaining, h, vz * remaining)
+                        if tc < first:
+                            first = tc
+                            touch = j
             prop_from_start = False
             if first < remaining - 1e-3 * dt and first > 1e-3 * dt:
                 _copy_rows(ws0, wave_state)
                 _free_motion(first, False, False, prop, t, cur_x, cur_v, nxt_x, nxt_v, dynamics, drive, scratch)
+                lo = 0.0
+                hi = remaining
+                for _ in range(TOUCHDOWN_ITERATIONS):  # Newton on the exact free motion, kept in the bracket
+                    h, _, _, _, _, _, vz = _foot_state(
+                        nxt_x, nxt_v, touch, n_body, n_modes, foot_jz, foot_jy, clearance
+                    )
+                    if abs(h) <= TOUCHDOWN_TOLERANCE_M:
+                        break
+                    if h > 0.0:
+                        lo = first
+                    else:
+                        hi = first
+                    better = first - h / vz if vz < 0.0 else -1.0
+                    if not (better > lo and better < hi):
+                        better = 0.5 * (lo + hi)
+                    if not (better > 1e-3 * dt and better < remaining - 1e-3 * dt):
+                        break
+                    first = better
+                    _copy_rows(ws0, wave_state)
+                    _free_motion(first, False, False, prop, t, cur_x, cur_v, nxt_x, nxt_v, dynamics, drive, scratch)
                 prop_from_start = splits == 0
                 t += first
                 remaining -= first
