@@ -9,9 +9,9 @@
 Each case runs at a time step whose forward speed is within 2 % of a 1 us run at that
 condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
-110 Hz / 100 us (the batch's mean speed +0.61 %, the worst +0.98 %; at 120 us three are
+110 Hz / 100 us (the batch's mean speed +0.60 %, the worst +0.88 %; at 120 us two are
 off by more); at 130 Hz / 80 us 255 of the 256 within 2 % or 0.01 mm/s (254 within 2 %),
-the batch's mean speed -0.32 %, variant 60 (2.14 mm/s) the one further off, by -2.3 %.
+the batch's mean speed -0.31 %, variant 8 (0.32 mm/s) the one further off, by 0.007 mm/s.
 The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
 (the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
 converges more slowly. Until resting feet's contact forces went through the leg dampers
@@ -45,7 +45,7 @@ from microwalk_ros.studies.conditions import variants
 
 # robot, drive (Hz, V), time step (s), its speed error against 1 us (bench/convergence.py)
 CASES = [
-    ("proto_80mm", (110.0, 30.0), 100e-6, "+0.5 %, all 256 robots within 2 % (the worst +0.98 %)"),
+    ("proto_80mm", (110.0, 30.0), 100e-6, "+0.6 %, all 256 robots within 2 % (the worst +0.9 %)"),
     ("proto_80mm", (130.0, 30.0), 80e-6, "-0.2 %, 255 of the 256 robots within 2 % or 0.01 mm/s"),
     ("proto_30mm", (1400.0, 15.0), 20e-6, "+0.9 %, the nominal robot and 31 variants within 2 % (10 s)"),
 ]

@@ -402,8 +402,8 @@ BATCH_110HZ_STEP_S = 100e-6  # and for the 110 Hz ones
 def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm):
     """bench/speed.py steps the 110 Hz batch at 100 us: five of its robots within 2 % of 1 us.
 
-    (All 256 of the batch: the mean +0.61 %, the worst +0.98 %; at 120 us three were off by
-    more than 2 %, up to +6.6 %.)
+    (All 256 of the batch: the mean +0.60 %, the worst +0.88 %; at 120 us two were off by
+    more than 2 %, up to +6.2 %.)
     """
     robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
     cond = [Condition(110, 30)]
