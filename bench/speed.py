@@ -11,7 +11,7 @@ condition, for the nominal robot and the batch's 255 Monte Carlo variants
 (``python bench/convergence.py --variants 255``, figures in ``CASES``): all of them at
 110 Hz / 100 us (the batch's mean speed +0.60 %, the worst +0.88 %; at 120 us two are
 off by more); at 130 Hz / 80 us 255 of the 256 within 2 % or 0.01 mm/s (254 within 2 %),
-the batch's mean speed -0.31 %, variant 8 (0.32 mm/s) the one further off, by 0.007 mm/s.
+the batch's mean speed -0.31 %, variant 60 (2.14 mm/s) the one outside, by -2.04 %.
 The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
 (the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
 converges more slowly. Until resting feet's contact forces went through the leg dampers

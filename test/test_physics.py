@@ -359,7 +359,7 @@ def test_a_landing_inside_a_coarse_step_takes_the_impact_a_fine_step_gives(proto
     once at 20 us and twenty times at 1 us. The touchdown, estimated from the end of the
     step alone (its velocity extrapolated back), was missed in two of three landings,
     which then took the impact at the step's end with the velocity left there: the normal
-    impulse 3 % off in the median, up to 60 %, and the speed +7.5 % at 20 us. Without the
+    impulse 3 % off in the median, up to 70 %, and the speed +7.5 % at 20 us. Without the
     slop (0 here) both step sizes land a foot where it reaches the ground.
     """
     fine_step, k = 1e-6, 20
