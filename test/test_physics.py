@@ -366,8 +366,9 @@ def test_a_landing_inside_a_coarse_step_takes_the_impact_a_fine_step_gives(proto
     cond = Condition(1400, 15)
     exp = experiment(proto_30mm, cond, Numerics(time_step_s=fine_step), proto_30mm.params)
     run = replace(exp.run, contact=replace(exp.run.contact, penetration_slop_m=0.0))
-    fine = Simulation(exp.robot, run, drive(cond, 6))
-    coarse = Simulation(exp.robot, replace(run, time_step_s=k * fine_step), drive(cond, 6))
+    waves = drive(cond, exp.robot.n_legs)
+    fine = Simulation(exp.robot, run, waves)
+    coarse = Simulation(exp.robot, replace(run, time_step_s=k * fine_step), waves)
     fine.step(200_000)  # past the transient
     errors = []
     for _ in range(2000):
