@@ -8,6 +8,12 @@ stays within 2 % of the 1 us run for every listed condition. The Monte Carlo var
 at the end are what ``bench/speed.py`` steps in its batches (``--variants 255`` checks
 its whole batch of 256: about 20 minutes per drive on two cores, most of it the 1 us
 runs); each drive ends with a line counting the robots within 2 % of their own 1 us run.
+
+The 30 mm robot's flight is chaotic: over the table's 5 s a single robot's mean speed
+moves by up to 4 % with the rounding of any step (its 60 V row), which is averaging
+noise, not a step error. Its nominal robot and variants are therefore checked again over
+a long window (``--long-duration``, default 60 s; about 3 minutes, most of it the 1 us
+runs), where that noise has averaged out.
 """
 
 from __future__ import annotations
@@ -40,6 +46,12 @@ VARIANT_CASES = [
     (Condition(110, 30), (1e-6, 80e-6, 100e-6, 120e-6)),
     (Condition(130, 30), (1e-6, 50e-6, 80e-6, 100e-6)),
 ]
+# The 30 mm robot over a long window (chaotic flight): drive, time steps
+LONG_CASES = [
+    (Condition(1400, 15), (1e-6, 10e-6, 20e-6)),
+    (Condition(1400, 60), (1e-6, 10e-6, 20e-6)),
+]
+LONG_VARIANTS = 7
 ROWS_UP_TO = 17  # robots printed one row each (the default: the nominal and 16 variants); beyond, counts only
 RESOLUTION_MM_S = 0.01  # an error this small counts as converged however slow the robot (video tracks 0.05)
 
@@ -83,6 +95,12 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--variants", type=int, default=16, help="Monte Carlo variants beside the nominal robot")
     ap.add_argument(
+        "--long-duration",
+        type=float,
+        default=60.0,
+        help=f"window (s) of the 30 mm robot's long check (nominal and {LONG_VARIANTS} variants); 0 skips it",
+    )
+    ap.add_argument(
         "--robot",
         help="check this robot instead (config name or robot YAML): its nominal drive at the reference step, "
         "half its config's step, the step and twice it, for the nominal robot and its variants",
@@ -115,6 +133,12 @@ def main() -> None:
     robots = [cfg.params] + variants(cfg, args.variants, seed=0)
     for cond, steps in VARIANT_CASES:
         _variant_lines(cfg, cond, steps, robots, args.duration)
+    if args.long_duration > 0:
+        cfg = load_robot("proto_30mm")
+        robots = [cfg.params] + variants(cfg, LONG_VARIANTS, seed=0)
+        for cond, steps in LONG_CASES:
+            print(f"proto_30mm over {args.long_duration:g} s:", flush=True)
+            _variant_lines(cfg, cond, steps, robots, args.long_duration)
 
 
 if __name__ == "__main__":

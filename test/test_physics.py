@@ -137,7 +137,7 @@ def test_ten_seconds_without_nan_or_penetration(name):
     "robot,cond,dt,pulloff_mn",
     [
         ("proto_80mm", Condition(130, 30), None, 0.0),
-        ("proto_30mm", Condition(1400, 15), 5e-6, 0.0),
+        ("proto_30mm", Condition(1400, 15), None, 0.0),
         ("proto_80mm", Condition(110, 30), None, 5.0),
     ],
     ids=["80mm-nominal", "30mm", "80mm-adhesion"],
@@ -147,8 +147,8 @@ def test_speed_converges_in_the_time_step(robot, cond, dt, pulloff_mn):
 
     The 80 mm robot at its nominal 130 Hz is the hard case: four feet slide in contact
     almost all the cycle. The 30 mm robot's flight is chaotic, so a 10 s mean speed
-    carries about 1 % of sampling noise; its config step (10 us) is checked against 1 us
-    by bench/convergence.py. With foot adhesion a stance foot is held in tension; if the
+    carries about 1 % of sampling noise (10 us against 5 us: +0.6 %; against 1 us, and at
+    60 V, in the tests below). With foot adhesion a stance foot is held in tension; if the
     rise it makes within a step (~ dt^2) counted as separation, the robot would walk as if
     its feet did not stick at 20 us and slow to a third at 2 us.
     """
@@ -394,6 +394,23 @@ def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm):
     fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=1e-6), robots)[0]
     coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=20e-6), robots)[0]
     assert coarse.mean() == pytest.approx(fine.mean(), rel=0.015)
+
+
+def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm):
+    """At 60 V the 30 mm robot's flight is chaotic: over 5 or 10 s a single robot's mean speed
+    moves by up to 4 % with the rounding of any step (``bench/convergence.py``'s 5 s rows),
+    which is averaging noise, not a step error. Over 30 s each of four robots is within 2 %
+    of its own 1 us run at the config's 10 us and the benchmark's 20 us, their mean within
+    1 % (measured: singles within 1.6 %, the mean +0.1 %; over 60 s eight robots within 1.0 %
+    and 1.4 %).
+    """
+    robots = [proto_30mm.params] + variants(proto_30mm, 3, seed=0)
+    cond = [Condition(1400, 60)]
+    fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=30.0, time_step_s=1e-6), robots)[0]
+    for dt in (proto_30mm.time_step_s, 20e-6):
+        coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=30.0, time_step_s=dt), robots)[0]
+        np.testing.assert_allclose(coarse, fine, rtol=0.02, err_msg=f"{dt * 1e6:g} us")
+        assert coarse.mean() == pytest.approx(fine.mean(), rel=0.01), f"{dt * 1e6:g} us"
 
 
 BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
