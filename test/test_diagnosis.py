@@ -278,7 +278,8 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
     "shrink 81 % and 73 %; on the 12-condition sets here (seed 5) the median shrink is 72 %, but the 0.83 mN "
     "tether leaves no significant gap, so 6 of 7 are named (86 %): 12 conditions over 100-145 Hz and "
     "three voltages are few, and with one set per effect a single miss fails the 90 %; on 14 such sets (two per "
-    "effect) both tethers miss (12 of 14, 86 %): at 1.10 mN a lower overall gain explains more (83 % against 59 %)",
+    "effect) both tethers miss (12 of 14, 86 %): at 1.10 mN a lower overall gain explains more (83 % against 59 %); "
+    "on 30-condition sets the same seed names 6 of 7 too (its 0.92 mN tether ranked first, 14 % held-out shrink)",
     strict=False,
     raises=AssertionError,
 )

@@ -35,4 +35,4 @@ variation:
 nominal_drive:
   frequency:   {value: 7000, unit: Hz, source: "assumed: near the assumed first leg resonance"}
   amplitude:   {value: 10, unit: V, source: "assumed: thin-film PZT drive"}
-time_step:     {value: 1, unit: us, source: "assumed: 140 steps per drive period"}
+time_step:     {value: 1, unit: us, source: "assumed: 140 steps per drive period; checked (python bench/convergence.py --robot mm_scale --duration 6 --variants 3, twentieth session): against 0.5 us every robot within 1.3 %, against 0.25 us the mean -1.3 %, three of the four within 2 % (the worst -2.1 %)"}
