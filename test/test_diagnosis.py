@@ -275,7 +275,7 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
 
 @pytest.mark.xfail(
     reason="measured: the full 21-set benchmark names 100 % and 95 % on seeds 1 and 2, median held-out "
-    "shrink 81 % and 73 %; on the 12-condition sets here (seed 5) the median shrink is 72 %, but the 0.83 mN "
+    "shrink 81 % and 72 %; on the 12-condition sets here (seed 5) the median shrink is 72 %, but the 0.83 mN "
     "tether leaves no significant gap, so 6 of 7 are named (86 %): 12 conditions over 100-145 Hz and "
     "three voltages are few, and with one set per effect a single miss fails the 90 %; on 14 such sets (two per "
     "effect) both tethers miss (12 of 14, 86 %): at 1.10 mN a lower overall gain explains more (83 % against 59 %); "
