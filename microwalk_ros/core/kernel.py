@@ -174,6 +174,24 @@ def _foot_state(x, v, j, n_body, n_modes, foot_jz, foot_jy, clearance):
 
 
 @nb.njit(cache=True, fastmath=True, inline="always")
+def _bracketed_newton(s, g, slope, lo, hi):
+    """One Newton step for the root of a height ``g`` falling through zero, kept in its bracket.
+
+    The bracket ``[lo, hi]`` (``g > 0`` at ``lo``, ``<= 0`` at ``hi``) first takes ``s``; a
+    step that leaves it (a flat or rising height: ``slope >= 0``) is a bisection instead.
+    Returns the next estimate and the bracket.
+    """
+    if g > 0.0:
+        lo = s
+    else:
+        hi = s
+    better = s - g / slope if slope < 0.0 else -1.0
+    if not (better > lo and better < hi):
+        better = 0.5 * (lo + hi)
+    return better, lo, hi
+
+
+@nb.njit(cache=True, fastmath=True, inline="always")
 def _hermite_root(g0, d0, g1, d1):
     """Where on [0, 1] the cubic through ``g0 > 0`` (slope ``d0``) and ``g1 <= 0`` (slope ``d1``) reaches 0.
 
@@ -190,14 +208,8 @@ def _hermite_root(g0, d0, g1, d1):
         s2 = s * s
         g = (2.0 * s2 * s - 3.0 * s2 + 1.0) * g0 + (s2 * s - 2.0 * s2 + s) * d0
         g += (3.0 * s2 - 2.0 * s2 * s) * g1 + (s2 * s - s2) * d1
-        if g > 0.0:
-            lo = s
-        else:
-            hi = s
         slope = (6.0 * s2 - 6.0 * s) * (g0 - g1) + (3.0 * s2 - 4.0 * s + 1.0) * d0 + (3.0 * s2 - 2.0 * s) * d1
-        better = s - g / slope if slope != 0.0 else -1.0
-        if not (better > lo and better < hi):
-            better = 0.5 * (lo + hi)
+        better, lo, hi = _bracketed_newton(s, g, slope, lo, hi)
         if abs(better - s) < 1e-9:
             return better
         s = better
@@ -1073,13 +1085,7 @@ def _steps(
                     )
                     if abs(h) <= TOUCHDOWN_TOLERANCE_M:
                         break
-                    if h > 0.0:
-                        lo = first
-                    else:
-                        hi = first
-                    better = first - h / vz if vz < 0.0 else -1.0
-                    if not (better > lo and better < hi):
-                        better = 0.5 * (lo + hi)
+                    better, lo, hi = _bracketed_newton(first, h, vz, lo, hi)
                     if not (better > 1e-3 * dt and better < remaining - 1e-3 * dt):
                         break
                     first = better
