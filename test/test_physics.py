@@ -351,6 +351,11 @@ def test_plastic_contact_converges_at_second_order_steps(proto_80mm):
     np.testing.assert_allclose(coarse, fine, rtol=0.01)
 
 
+BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
+BATCH_110HZ_STEP_S = 100e-6  # and for the 110 Hz ones
+BENCH_30MM_STEP_S = 20e-6  # and for the 30 mm robot
+
+
 def test_a_landing_inside_a_coarse_step_takes_the_impact_a_fine_step_gives(proto_30mm):
     """One 20 us step with a touchdown in it gives the impulses twenty 1 us steps give.
 
@@ -392,7 +397,7 @@ def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm):
     robots = [proto_30mm.params] + variants(proto_30mm, 3, seed=0)
     cond = [Condition(1400, 15)]
     fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=1e-6), robots)[0]
-    coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=20e-6), robots)[0]
+    coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=BENCH_30MM_STEP_S), robots)[0]
     assert coarse.mean() == pytest.approx(fine.mean(), rel=0.015)
 
 
@@ -407,14 +412,10 @@ def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm):
     robots = [proto_30mm.params] + variants(proto_30mm, 3, seed=0)
     cond = [Condition(1400, 60)]
     fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=30.0, time_step_s=1e-6), robots)[0]
-    for dt in (proto_30mm.time_step_s, 20e-6):
+    for dt in (proto_30mm.time_step_s, BENCH_30MM_STEP_S):
         coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=30.0, time_step_s=dt), robots)[0]
         np.testing.assert_allclose(coarse, fine, rtol=0.02, err_msg=f"{dt * 1e6:g} us")
         assert coarse.mean() == pytest.approx(fine.mean(), rel=0.01), f"{dt * 1e6:g} us"
-
-
-BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
-BATCH_110HZ_STEP_S = 100e-6  # and for the 110 Hz ones
 
 
 def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm):
