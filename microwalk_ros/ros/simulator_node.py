@@ -49,9 +49,10 @@ DRIVE_TOPICS = {
     "voltage": "/microwalk/drive/voltage",
 }
 # Behind the wall clock by more than this, ticks are dropped rather than caught up. A VM
-# can withhold the CPU from a real-time thread for 100-220 ms (bench/tick_floor.py; one
-# such stall dropped 2 % of a 10 s test's ticks at 50 ms): a lag this long is caught up
-# in about lag / (1 - c) of back-to-back ticks (c, the tick's share of its period, ~0.5).
+# can withhold the CPU from a real-time thread for 100-220 ms (bench/tick_floor.py saw
+# 101 ms, bench/realtime.py 217 ms; one such stall dropped 2 % of a 10 s test's ticks at
+# the former 50 ms): a lag this long is caught up in about lag / (1 - c) of back-to-back
+# ticks (c, the tick's share of its period, ~0.5).
 MAX_LAG_S = 0.25
 COMMAND_QOS = messages.Qos(reliability="reliable", durability="volatile", depth=10)  # accepts latched publishers too
 
