@@ -134,15 +134,16 @@ def test_ten_seconds_without_nan_or_penetration(name):
 
 
 @pytest.mark.parametrize(
-    "robot,cond,dt,pulloff_mn",
+    "robot,cond,duration_s,pulloff_mn",
     [
-        ("proto_80mm", Condition(130, 30), None, 0.0),
-        ("proto_30mm", Condition(1400, 15), None, 0.0),
-        ("proto_80mm", Condition(110, 30), None, 5.0),
+        ("proto_80mm", Condition(130, 30), 10.0, 0.0),
+        ("proto_30mm", Condition(1400, 15), 10.0, 0.0),
+        ("proto_80mm", Condition(110, 30), 10.0, 5.0),
+        ("mm_scale", Condition(7000, 10), 3.0, 0.0),
     ],
-    ids=["80mm-nominal", "30mm", "80mm-adhesion"],
+    ids=["80mm-nominal", "30mm", "80mm-adhesion", "mm-scale"],
 )
-def test_speed_converges_in_the_time_step(robot, cond, dt, pulloff_mn):
+def test_speed_converges_in_the_time_step(robot, cond, duration_s, pulloff_mn):
     """Halving the time step (the config's, if none is given) changes the speed by less than 2 %.
 
     The 80 mm robot at its nominal 130 Hz is the hard case: four feet slide in contact
@@ -150,15 +151,16 @@ def test_speed_converges_in_the_time_step(robot, cond, dt, pulloff_mn):
     carries about 1 % of sampling noise (10 us against 5 us: +0.6 %; against 1 us, and at
     60 V, in the tests below). With foot adhesion a stance foot is held in tension; if the
     rise it makes within a step (~ dt^2) counted as separation, the robot would walk as if
-    its feet did not stick at 20 us and slow to a third at 2 us.
+    its feet did not stick at 20 us and slow to a third at 2 us. The mm-scale robot (30 legs
+    at 7 kHz, 1 us) walks ~100 mm/s; 3 s hold 21 000 of its cycles.
     """
     from microwalk_ros.studies.effects import resolve
 
     cfg = load_robot(robot)
-    dt = dt or cfg.time_step_s
+    dt = cfg.time_step_s
     effects = [(resolve("foot_adhesion"), {"pulloff_force_mn": pulloff_mn})] if pulloff_mn else []
-    v1 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt), effects)
-    v2 = speed(cfg, cond, Numerics(duration_s=10.0, time_step_s=dt / 2), effects)
+    v1 = speed(cfg, cond, Numerics(duration_s=duration_s, time_step_s=dt), effects)
+    v2 = speed(cfg, cond, Numerics(duration_s=duration_s, time_step_s=dt / 2), effects)
     assert v1 == pytest.approx(v2, rel=0.02)
 
 
