@@ -148,7 +148,7 @@ def test_friction_above_0p3_has_little_influence(proto_80mm):
 
 
 @pytest.mark.xfail(
-    reason="the model's speed rises slightly with CoR (2.41, 2.50, 2.57, 2.58 mm/s at 0.2, 0.4, 0.6, 0.9): "
+    reason="the model's speed rises slightly with CoR (2.44, 2.57, 2.59 mm/s at 0.2, 0.5, 0.9): "
     "feet come to rest by repeated bounces within each stance whatever CoR",
     strict=True,
     raises=AssertionError,
@@ -185,7 +185,7 @@ def test_payload_slows_the_robot(proto_80mm):
 @pytest.mark.xfail(
     reason="static sag of the four loaded legs at mass ratio 2 (188 um with the beam-theory stiffness m_eff k) "
     "exceeds the 166 um free amplitude, so feet stay in contact and speed falls to ~1 % of unloaded "
-    "(0.009 against 0.89 mm/s); the paper's robot carries more than its own mass at a useful speed",
+    "(0.004 against 0.90 mm/s; 0.06 at ratio 1.5); the paper's robot carries more than its own mass at a useful speed",
     strict=True,
     raises=AssertionError,
 )
