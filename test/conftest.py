@@ -39,3 +39,39 @@ def speed(cfg, cond: Condition, num: Numerics | None = None, effects=()) -> floa
     """Forward speed (mm/s) of one condition."""
     summary, _ = simulate(cfg, cond, num or Numerics(duration_s=3.0), effects=effects)
     return summary.forward_velocity_mm_s
+
+
+@pytest.fixture
+def figure(request):
+    """Record a figure the model gives for a target; the run's summary lists them all.
+
+    So the figures a note quotes come from the test command itself, passing or not.
+    """
+
+    def record(label: str, value) -> None:
+        request.node.user_properties.append(("figure", f"{label}: {_rounded(value)}"))
+
+    return record
+
+
+def _rounded(value) -> str:
+    import numpy as np
+
+    arr = np.asarray(value, dtype=float)
+    text = np.array2string(arr, precision=3, separator=", ", floatmode="maxprec", suppress_small=True)
+    return text if arr.ndim else f"{float(arr):.4g}"
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    lines = []
+    for outcome in ("passed", "failed", "xfailed", "xpassed"):
+        for rep in terminalreporter.stats.get(outcome, []):
+            if getattr(rep, "when", None) != "call":
+                continue
+            for key, text in rep.user_properties:
+                if key == "figure":
+                    lines.append(f"{rep.nodeid.split('::')[-1]} [{outcome}] {text}")
+    if lines:
+        terminalreporter.write_sep("=", "figures the model gives")
+        for line in lines:
+            terminalreporter.write_line(line)

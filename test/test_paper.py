@@ -23,7 +23,7 @@ FACTS = yaml.safe_load((REPO / "data" / "paper_facts.yaml").read_text())
 RESULTS = {r["id"]: r for r in FACTS["results"]}
 
 
-def test_free_vertical_amplitude_80mm_at_60v_near_resonance(proto_80mm):
+def test_free_vertical_amplitude_80mm_at_60v_near_resonance(proto_80mm, figure):
     """Held robot, no ground, 60 V peak-to-peak square wave at each leg's resonance."""
     target = RESULTS["free_vertical_deflection_80mm"]["value_um"]
     amps = []
@@ -38,10 +38,11 @@ def test_free_vertical_amplitude_80mm_at_60v_near_resonance(proto_80mm):
             z = tr.feet[tr.t > 0.1, j, kernel.F_Z_REL]
             best = max(best, 0.5 * (z.max() - z.min()) * 1e6)
         amps.append(best)
+    figure("free vertical amplitude, mean of the six legs (um)", np.mean(amps))
     assert np.mean(amps) == pytest.approx(target, rel=0.15)
 
 
-def test_vertical_over_forward_ratio_is_ten(proto_80mm):
+def test_vertical_over_forward_ratio_is_ten(proto_80mm, figure):
     sim = Simulation(
         proto_80mm.params, RunParams(surface("wood"), dofs="held", ground=False), [SquareWave(30, 138)] * 6
     )
@@ -49,10 +50,11 @@ def test_vertical_over_forward_ratio_is_ten(proto_80mm):
     keep = tr.t > 0.1
     z = np.ptp(tr.feet[keep, 0, kernel.F_Z_REL])
     y = np.ptp(tr.feet[keep, 0, kernel.F_Y_REL])
+    figure("free foot z/y", z / y)
     assert z / y == pytest.approx(RESULTS["yz_motion_ratio_80mm"]["z_over_y"], rel=0.05)
 
 
-def test_more_axial_motion_walks_faster(proto_80mm):
+def test_more_axial_motion_walks_faster(proto_80mm, figure):
     """Fig. 12 (140 Hz, metal): "given a fixed vertical motion, an increase in axial motion is
     correlated with an increase in the robot's forward velocity". The Monte Carlo mean of five
     robots at z/y ratios 20, 10 and 5 rises by more than its spread each time."""
@@ -62,6 +64,7 @@ def test_more_axial_motion_walks_faster(proto_80mm):
     conds = [Condition(140, 30, surface="metal", vertical_over_forward=r) for r in (20.0, 10.0, 5.0)]
     speeds = batch_speeds(proto_80mm, conds, Numerics(duration_s=2.0), robots)
     mean, spread = speeds.mean(axis=1), speeds.std(axis=1)
+    figure("speed at z/y 20, 10, 5, mean of 5 robots (mm/s)", mean)
     assert np.all(np.diff(mean) > spread[1:])
 
 
@@ -72,17 +75,21 @@ def test_more_axial_motion_walks_faster(proto_80mm):
     strict=True,
     raises=AssertionError,
 )
-def test_speed_30mm_15v(proto_30mm):
+def test_speed_30mm_15v(proto_30mm, figure):
     lo, hi = RESULTS["speed_30mm_15v"]["measured_range_mm_s"]
-    assert lo <= speed(proto_30mm, Condition(1400, 15)) <= hi
+    v = speed(proto_30mm, Condition(1400, 15))
+    figure("30 mm speed at 1400 Hz / 15 V (mm/s)", v)
+    assert lo <= v <= hi
 
 
 @pytest.mark.xfail(
     reason="same derived 30 mm gain: ~55 mm/s at 60 V against 12-26 mm/s measured", strict=True, raises=AssertionError
 )
-def test_speed_30mm_60v(proto_30mm):
+def test_speed_30mm_60v(proto_30mm, figure):
     lo, hi = RESULTS["speed_30mm_60v"]["measured_range_mm_s"]
-    assert lo <= speed(proto_30mm, Condition(1400, 60)) <= hi
+    v = speed(proto_30mm, Condition(1400, 60))
+    figure("30 mm speed at 1400 Hz / 60 V (mm/s)", v)
+    assert lo <= v <= hi
 
 
 @pytest.mark.xfail(
@@ -91,20 +98,24 @@ def test_speed_30mm_60v(proto_30mm):
     strict=True,
     raises=AssertionError,
 )
-def test_speed_80mm_wood_30v_near_resonance(proto_80mm):
-    for f in (110, 120, 130, 140):
-        assert 2.0 <= speed(proto_80mm, Condition(f, 30)) <= 4.5
+def test_speed_80mm_wood_30v_near_resonance(proto_80mm, figure):
+    v = np.array([speed(proto_80mm, Condition(f, 30)) for f in (110, 120, 130, 140)])
+    figure("speed on wood at 30 V, 110/120/130/140 Hz (mm/s)", v)
+    assert np.all((2.0 <= v) & (v <= 4.5))
 
 
-def test_speed_80mm_same_order_as_measured(proto_80mm):
+def test_speed_80mm_same_order_as_measured(proto_80mm, figure):
     """Weaker than the paper's range, but a real check: mean over 110-140 Hz, same sign and order."""
     v = np.mean([speed(proto_80mm, Condition(f, 30)) for f in (110, 120, 130, 140)])
+    figure("mean speed on wood at 30 V over 110-140 Hz (mm/s)", v)
     assert 0.3 * 3.0 <= v <= 3.0 * 3.0
     assert 2.0 <= speed(proto_80mm, Condition(110, 30)) <= 4.5
 
 
-def test_30mm_body_stays_airborne_for_several_leg_cycles(proto_30mm):
+def test_30mm_body_stays_airborne_for_several_leg_cycles(proto_30mm, figure):
     summary, tr = simulate(proto_30mm, Condition(1400, 15), Numerics(duration_s=2.0))
+    figure("30 mm airborne fraction", summary.airborne_fraction)
+    figure("30 mm footfalls per drive cycle, mean of the legs", np.mean(summary.impacts_per_cycle))
     # footfalls are fewer than one per drive cycle: the body is in the air between them
     assert np.mean(summary.impacts_per_cycle) < 0.5
     assert summary.airborne_fraction > 0.5
@@ -116,15 +127,17 @@ def test_30mm_body_stays_airborne_for_several_leg_cycles(proto_30mm):
     strict=True,
     raises=AssertionError,
 )
-def test_30mm_body_z_first_fft_peak_in_50_100_hz(proto_30mm):
+def test_30mm_body_z_first_fft_peak_in_50_100_hz(proto_30mm, figure):
     lo, hi = RESULTS["body_bounce_30mm"]["first_fft_peak_hz_range"]
     summary, _ = simulate(proto_30mm, Condition(1400, 15), Numerics(duration_s=4.0))
+    figure("30 mm first body-z spectral peak (Hz)", summary.body_z_first_peak_hz)
     assert lo <= summary.body_z_first_peak_hz <= hi
 
 
-def test_80mm_foot_impact_every_actuation_cycle(proto_80mm):
+def test_80mm_foot_impact_every_actuation_cycle(proto_80mm, figure):
     summary, _ = simulate(proto_80mm, Condition(130, 30), Numerics(duration_s=2.0))
     loaded = [i for i, c in enumerate(summary.contact_duty) if c > 0.05]
+    figure("80 mm footfalls per drive cycle, legs 1-6", summary.impacts_per_cycle)
     assert len(loaded) >= 4
     for i in loaded:
         assert summary.impacts_per_cycle[i] == pytest.approx(1.0, abs=0.1)
@@ -137,13 +150,16 @@ def test_80mm_foot_impact_every_actuation_cycle(proto_80mm):
     strict=True,
     raises=AssertionError,
 )
-def test_friction_below_0p1_cuts_speed_by_more_than_half(proto_80mm):
+def test_friction_below_0p1_cuts_speed_by_more_than_half(proto_80mm, figure):
     nominal = speed(proto_80mm, Condition(120, 30, cof=0.3))
-    assert speed(proto_80mm, Condition(120, 30, cof=0.05)) < 0.5 * nominal
+    low = speed(proto_80mm, Condition(120, 30, cof=0.05))
+    figure("speed at CoF 0.05 and 0.3, 120 Hz / 30 V (mm/s)", [low, nominal])
+    assert low < 0.5 * nominal
 
 
-def test_friction_above_0p3_has_little_influence(proto_80mm):
+def test_friction_above_0p3_has_little_influence(proto_80mm, figure):
     v = [speed(proto_80mm, Condition(120, 30, cof=c)) for c in (0.3, 0.6, 1.0)]
+    figure("speed at CoF 0.3, 0.6, 1.0 (mm/s)", v)
     assert max(v) - min(v) < 0.15 * np.mean(v)
 
 
@@ -153,8 +169,9 @@ def test_friction_above_0p3_has_little_influence(proto_80mm):
     strict=True,
     raises=AssertionError,
 )
-def test_lower_restitution_gives_higher_speed(proto_80mm):
+def test_lower_restitution_gives_higher_speed(proto_80mm, figure):
     v = [speed(proto_80mm, Condition(120, 30, cor=c)) for c in (0.2, 0.5, 0.9)]
+    figure("speed at CoR 0.2, 0.5, 0.9 (mm/s)", v)
     assert v[0] > v[1] > v[2]
 
 
@@ -171,14 +188,33 @@ def _voltage_trend(cfg, n_modes):
     strict=True,
     raises=AssertionError,
 )
-def test_two_mode_model_has_a_local_speed_maximum_in_voltage(proto_80mm):
+def test_two_mode_model_has_a_local_speed_maximum_in_voltage(proto_80mm, figure):
     _, v = _voltage_trend(proto_80mm, 2)
+    figure("two modes, metal, 140 Hz, 15-45 V (mm/s)", v)
     inner = [i for i in range(1, len(v) - 1) if v[i] > v[i - 1] and v[i] > v[i + 1]]
     assert inner
 
 
-def test_payload_slows_the_robot(proto_80mm):
+@pytest.mark.xfail(
+    reason="one mode and two give nearly the same trend at 140 Hz on metal (0.00, 0.00, 0.00, 0.41, 2.59, 4.80, "
+    "7.11 against 0.00, 0.00, 0.05, 0.62, 2.61, 4.89, 7.36 mm/s at 15-45 V): the beam-theory second mode (~1000 Hz, "
+    "7.3x the first) changes a held foot's free motion at 140 Hz by under 1 %; the paper's one-mode curve follows "
+    "'a completely different trajectory'",
+    strict=True,
+    raises=AssertionError,
+)
+def test_one_mode_model_trend_in_voltage_differs_from_two_modes(proto_80mm, figure):
+    """Fig. 10: with the first mode alone the speed-voltage trend differs from the two-mode one.
+    'Differs': at some voltage by more than a quarter of the two-mode curve's largest speed."""
+    _, two = _voltage_trend(proto_80mm, 2)
+    _, one = _voltage_trend(proto_80mm, 1)
+    figure("one mode, metal, 140 Hz, 15-45 V (mm/s)", one)
+    assert np.max(np.abs(one - two)) > 0.25 * np.max(np.abs(two))
+
+
+def test_payload_slows_the_robot(proto_80mm, figure):
     v = [speed(proto_80mm, Condition(130, 30, payload_ratio=r)) for r in (1.0, 1.5, 2.0)]
+    figure("speed at mass ratio 1, 1.5, 2 (mm/s)", v)
     assert v[0] > v[1] > 0 and v[2] < v[0]
 
 
@@ -189,21 +225,24 @@ def test_payload_slows_the_robot(proto_80mm):
     strict=True,
     raises=AssertionError,
 )
-def test_payload_twice_own_mass_still_walks_forward(proto_80mm):
-    assert speed(proto_80mm, Condition(130, 30, payload_ratio=2.0)) > 0.1 * speed(proto_80mm, Condition(130, 30))
+def test_payload_twice_own_mass_still_walks_forward(proto_80mm, figure):
+    loaded, unloaded = speed(proto_80mm, Condition(130, 30, payload_ratio=2.0)), speed(proto_80mm, Condition(130, 30))
+    figure("speed at mass ratio 2 and unloaded (mm/s)", [loaded, unloaded])
+    assert loaded > 0.1 * unloaded
 
 
-def test_four_and_six_loaded_feet_bracket(proto_80mm):
+def test_four_and_six_loaded_feet_bracket(proto_80mm, figure):
     """Fig. 11: the 6-feet simulation lies above the 4-feet one (clearances of legs 2, 5)."""
 
     six = replace(proto_80mm, params=replace(proto_80mm.params, foot_clearance_m=np.zeros(6)))
     four = proto_80mm
     v6 = speed(six, Condition(130, 30))
     v4 = speed(four, Condition(130, 30))
+    figure("speed with six and with four loaded feet (mm/s)", [v6, v4])
     assert v6 > v4 > 0
 
 
-def test_uneven_loading_only_four_feet_carry_unloaded(proto_80mm):
+def test_uneven_loading_only_four_feet_carry_unloaded(proto_80mm, figure):
     """Fig. 11 text: unloaded, four feet carry the robot; more feet join under payload."""
     from microwalk_ros.core.robot import RunParams
 
@@ -212,10 +251,11 @@ def test_uneven_loading_only_four_feet_carry_unloaded(proto_80mm):
         run = RunParams(surface("wood"), payload_mass_kg=payload, time_step_s=proto_80mm.time_step_s)
         sim = Simulation(proto_80mm.params, run)
         tr = sim.run(0.5, sample_rate_hz=2000)
+        figure(f"feet carrying the robot at mass ratio {ratio:g}", int(tr.contact[-100:].any(axis=0).sum()))
         assert int(tr.contact[-100:].any(axis=0).sum()) == carrying
 
 
-def test_reverse_walking_exists(proto_80mm):
+def test_reverse_walking_exists(proto_80mm, figure):
     """'The robot is able to move in the reverse direction as indicated by simulation' (Robot Velocity).
 
     The paper names no condition. In this model the tripod drive never reverses (the
@@ -226,6 +266,7 @@ def test_reverse_walking_exists(proto_80mm):
     cond = Condition(60, 30, gait="in_phase")
     v = speed(proto_80mm, cond, Numerics(duration_s=2.0))
     v_half = speed(proto_80mm, cond, Numerics(duration_s=2.0, time_step_s=0.5 * proto_80mm.time_step_s))
+    figure("in-phase gait at 60 Hz / 30 V, the config's step and half it (mm/s)", [v, v_half])
     assert v < -0.5 and v_half < -0.5
     assert abs(v - v_half) < 0.05 * abs(v_half)
     assert speed(proto_80mm, Condition(60, 30), Numerics(duration_s=2.0)) > 0  # the tripod, same drive: forward
@@ -239,15 +280,17 @@ def test_reverse_walking_exists(proto_80mm):
     strict=True,
     raises=AssertionError,
 )
-def test_tripod_gait_walks_backwards_for_some_drive(proto_80mm):
+def test_tripod_gait_walks_backwards_for_some_drive(proto_80mm, figure):
     speeds = [speed(proto_80mm, Condition(f, a), Numerics(duration_s=2.0)) for f in (250, 1000) for a in (15, 45)]
+    figure("tripod at 250 / 1000 Hz, 15 / 45 V (mm/s)", speeds)
     assert min(speeds) < -0.05
 
 
-def test_leg_variation_changes_mean_speed_by_less_than_ten_percent(proto_80mm):
+def test_leg_variation_changes_mean_speed_by_less_than_ten_percent(proto_80mm, figure):
     nominal = speed(proto_80mm, Condition(130, 30))
     mc = [
         simulate(proto_80mm, Condition(130, 30), Numerics(duration_s=3.0), r)[0].forward_velocity_mm_s
         for r in variants(proto_80mm, 10, seed=1)
     ]
+    figure("mean of 10 leg draws against the nominal robot, relative", np.mean(mc) / nominal - 1)
     assert abs(np.mean(mc) - nominal) < 0.10 * abs(nominal)

@@ -143,7 +143,7 @@ def test_ten_seconds_without_nan_or_penetration(name):
     ],
     ids=["80mm-nominal", "30mm", "80mm-adhesion", "mm-scale"],
 )
-def test_speed_converges_in_the_time_step(robot, cond, duration_s, pulloff_mn):
+def test_speed_converges_in_the_time_step(robot, cond, duration_s, pulloff_mn, figure):
     """Halving the time step (the config's, if none is given) changes the speed by less than 2 %.
 
     The 80 mm robot at its nominal 130 Hz is the hard case: four feet slide in contact
@@ -161,6 +161,7 @@ def test_speed_converges_in_the_time_step(robot, cond, duration_s, pulloff_mn):
     effects = [(resolve("foot_adhesion"), {"pulloff_force_mn": pulloff_mn})] if pulloff_mn else []
     v1 = speed(cfg, cond, Numerics(duration_s=duration_s, time_step_s=dt), effects)
     v2 = speed(cfg, cond, Numerics(duration_s=duration_s, time_step_s=dt / 2), effects)
+    figure(f"speed at {dt * 1e6:g} us and {dt * 5e5:g} us (mm/s)", [v1, v2])
     assert v1 == pytest.approx(v2, rel=0.02)
 
 
