@@ -72,6 +72,6 @@ def pytest_terminal_summary(terminalreporter) -> None:
                 if key == "figure":
                     lines.append(f"{rep.nodeid.split('::')[-1]} [{outcome}] {text}")
     if lines:
-        terminalreporter.write_sep("=", "figures the model gives")
+        terminalreporter.write_sep("=", "figures the tests measured")
         for line in lines:
             terminalreporter.write_line(line)

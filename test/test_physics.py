@@ -16,7 +16,7 @@ from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, 
 WOOD = Surface("wood", 0.59, 0.27)
 
 
-def test_free_leg_resonates_at_sqrt_k_with_configured_damping(proto_80mm):
+def test_free_leg_resonates_at_sqrt_k_with_configured_damping(proto_80mm, figure):
     """A held leg rung by an impulse oscillates at the damped natural frequency of Table 3."""
     sim = Simulation(proto_80mm.params, RunParams(WOOD, dofs="held", ground=False, n_modes=1, time_step_s=5e-6))
     j = 0
@@ -31,9 +31,14 @@ def test_free_leg_resonates_at_sqrt_k_with_configured_damping(proto_80mm):
     peaks = [i for i in range(1, len(z) - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1] and z[i] > 1e-7]
     period = np.mean(np.diff(tr.t[peaks[:4]]))
     omega_d = 2 * np.pi / period
+    figure(
+        "leg 1 ringing: damped frequency (Hz) and its expected value",
+        [omega_d / (2 * np.pi), np.sqrt(k * (1 - zeta**2)) / (2 * np.pi)],
+    )
     assert np.sqrt(k) * np.sqrt(1 - zeta**2) == pytest.approx(omega_d, rel=0.01)
     decrement = np.log(z[peaks[0]] / z[peaks[1]])
     zeta_measured = decrement / np.sqrt(4 * np.pi**2 + decrement**2)
+    figure("leg 1 ringing: damping ratio and the configured one", [zeta_measured, zeta])
     assert zeta_measured == pytest.approx(zeta, rel=0.03)
 
 
@@ -44,7 +49,7 @@ def _drop(cfg, height_m, cor=0.59, cof=0.27, duration=0.3, dofs="5dof", adhesion
     return sim, vert
 
 
-def test_dropped_foot_rebounds_with_the_configured_restitution(proto_80mm):
+def test_dropped_foot_rebounds_with_the_configured_restitution(proto_80mm, figure):
     for cor in (0.3, 0.59, 0.9):
         sim, _ = _drop(proto_80mm, 0.2e-3, cor=cor)
         before, after = None, None
@@ -54,6 +59,7 @@ def test_dropped_foot_rebounds_with_the_configured_restitution(proto_80mm):
                 j = int(np.argmax(tr.contact[0]))
                 before = tr.events[0, 2]
                 after = tr.feet[0, j, kernel.F_VZ_GROUND]
+        figure(f"rebound ratio at CoR {cor:g}", after / -before)
         assert after / -before == pytest.approx(cor, abs=0.02)
 
 
@@ -390,7 +396,7 @@ def test_a_landing_inside_a_coarse_step_takes_the_impact_a_fine_step_gives(proto
     assert np.quantile(errors, 0.95) < 0.01
 
 
-def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm):
+def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm, figure):
     """bench/speed.py steps the 30 mm robot at 20 us: the mean speed of four robots within 1.5 % of 1 us.
 
     Its flight is chaotic, so each robot's 10 s mean carries about 1 % of noise; their mean
@@ -401,10 +407,14 @@ def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm):
     cond = [Condition(1400, 15)]
     fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=1e-6), robots)[0]
     coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=BENCH_30MM_STEP_S), robots)[0]
+    figure(
+        "15 V, 20 us against 1 us: each robot, then the mean (relative)",
+        [*(coarse / fine - 1), coarse.mean() / fine.mean() - 1],
+    )
     assert coarse.mean() == pytest.approx(fine.mean(), rel=0.015)
 
 
-def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm):
+def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm, figure):
     """At 60 V the 30 mm robot's flight is chaotic: over 5 or 10 s a single robot's mean speed
     moves by up to 4 % with the rounding of any step (``bench/convergence.py``'s 5 s rows),
     which is averaging noise, not a step error. Over 30 s each of four robots is within 2 %
@@ -417,11 +427,15 @@ def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm):
     fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=30.0, time_step_s=1e-6), robots)[0]
     for dt in (proto_30mm.time_step_s, BENCH_30MM_STEP_S):
         coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=30.0, time_step_s=dt), robots)[0]
+        figure(
+            f"60 V, {dt * 1e6:g} us against 1 us over 30 s: each robot, then the mean (relative)",
+            [*(coarse / fine - 1), coarse.mean() / fine.mean() - 1],
+        )
         np.testing.assert_allclose(coarse, fine, rtol=0.02, err_msg=f"{dt * 1e6:g} us")
         assert coarse.mean() == pytest.approx(fine.mean(), rel=0.01), f"{dt * 1e6:g} us"
 
 
-def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm):
+def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm, figure):
     """bench/speed.py steps the 110 Hz batch at 100 us: five of its robots within 2 % of 1 us.
 
     (All 256 of the batch: the mean +0.60 %, the worst +0.88 %; at 120 us two were off by
@@ -431,6 +445,7 @@ def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm):
     cond = [Condition(110, 30)]
     fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
     coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=BATCH_110HZ_STEP_S), robots)[0]
+    figure("110 Hz, 100 us against 1 us: each robot (relative)", coarse / fine - 1)
     np.testing.assert_allclose(coarse, fine, rtol=0.02)
 
 
@@ -444,7 +459,7 @@ def batch_130hz(proto_80mm):
     return fine, coarse
 
 
-def test_nominal_drive_converges_at_the_batch_benchmark_step(batch_130hz):
+def test_nominal_drive_converges_at_the_batch_benchmark_step(batch_130hz, figure):
     """bench/speed.py steps the 130 Hz batch at 80 us: its robots' speeds as a 1 us run gives them.
 
     Within 2 % or 0.01 mm/s (below what a video tracker resolves), as
@@ -454,10 +469,11 @@ def test_nominal_drive_converges_at_the_batch_benchmark_step(batch_130hz):
     """
     fine, coarse = batch_130hz
     error = np.abs(coarse - fine)
+    figure("130 Hz, 80 us against 1 us: each robot (mm/s)", coarse - fine)
     assert np.all((error <= 0.02 * np.abs(fine)) | (error <= 0.01))  # mm/s
 
 
-def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz):
+def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz, figure):
     """The Monte Carlo mean speed (what the paper's error bars are drawn around) at 80 us is
     within 0.5 % of 1 us.
 
@@ -467,4 +483,5 @@ def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz
     80 us (the whole batch of 256: -1.15 %).
     """
     fine, coarse = batch_130hz
+    figure("130 Hz, 80 us against 1 us: the mean (relative)", coarse.mean() / fine.mean() - 1)
     assert abs(coarse.mean() - fine.mean()) <= 0.005 * fine.mean()

@@ -295,14 +295,18 @@ def _run_and_count():
     return rates, counts, c0, wall, steady
 
 
-def test_topics_rates_and_real_time():
+def test_topics_rates_and_real_time(figure):
     """Separate processes: the documented topics at their rates, ticks and time locked to the wall clock."""
     rates, counts, c0, wall, steady = _run_and_count()
     for name, rate in rates.items():
+        figure(f"{name} rate (Hz)", (counts[name] - c0[name]) / wall)
         assert (counts[name] - c0[name]) / wall == pytest.approx(rate, rel=0.08), name
     (w0, first), (w1, last) = steady[0], steady[-1]
     ticks = int(last["ticks"]) - int(first["ticks"])
     expected = (float(last["sim_time_s"]) - float(first["sim_time_s"])) * 1000.0
+    figure("ticks that happened, share", ticks / expected)
+    figure("ticks that overran their period, share", (int(last["overruns"]) - int(first["overruns"])) / max(ticks, 1))
+    figure("real-time factor", (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (w1 - w0))
     assert ticks >= 0.99 * expected
     assert (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (w1 - w0) == pytest.approx(1.0, abs=0.01)
 
@@ -317,9 +321,10 @@ def test_topics_rates_and_real_time():
     strict=False,
     raises=AssertionError,
 )
-def test_simulated_time_stays_within_1ms_of_wall_time():
+def test_simulated_time_stays_within_1ms_of_wall_time(figure):
     """At every tick's end, simulated time is within 1 ms of the wall clock (the worst of each report period)."""
     _, _, _, _, steady = _run_and_count()
+    figure("worst lag of each report period (ms)", [float(d["worst_lag_ms"]) for _, d in steady])
     if os.geteuid() == 0:  # root may use SCHED_FIFO: the node must have taken its default priority
         assert all(d["tick_thread_priority"] == "50" for _, d in steady)
     assert max(float(d["worst_lead_ms"]) for _, d in steady) < 1.0  # never ahead by more than a tick
