@@ -57,6 +57,8 @@ def figure(request):
 def _rounded(value) -> str:
     import numpy as np
 
+    if isinstance(value, str):
+        return value
     arr = np.asarray(value, dtype=float)
     text = np.array2string(arr, precision=3, separator=", ", floatmode="maxprec", suppress_small=True)
     return text if arr.ndim else f"{float(arr):.4g}"

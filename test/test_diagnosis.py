@@ -201,7 +201,7 @@ def test_predict_rejects_bad_conditions_in_one_line(tmp_path, capsys, table, ext
     assert not out.exists()
 
 
-def test_paper_measurements_are_diagnosed(tmp_path):
+def test_paper_measurements_are_diagnosed(tmp_path, figure):
     """The paper's own set, with the fits' shortcut (coarse step, short window) and without it
     (``--converged-fits``): the shortcut must not change which effect explains the gap best."""
     paper = REPO / "data" / "paper_measurements" / "proto_80mm"
@@ -210,6 +210,12 @@ def test_paper_measurements_are_diagnosed(tmp_path):
         assert main(["diagnose", str(paper), "--out", str(tmp_path / name), *extra]) == 0
         reports[name] = json.loads((tmp_path / name / "report.json").read_text())
     rep = reports["default"]
+    figure("the paper's 80 mm set: gap p-value", rep["gap"]["p_value"])
+    figure(
+        f"the paper's 80 mm set: verdict {rep['verdict']['effect']}, first ranked {rep['effects'][0]['name']}, "
+        "its held-out shrink",
+        rep["effects"][0]["heldout_shrink"],
+    )
     # the model misses the measured ~3 mm/s above 125 Hz: a gap at the 5 % level, though with four
     # conditions and the leg variants' covariance not at the 1 % the verdict requires
     assert rep["gap"]["p_value"] < 0.05
@@ -263,8 +269,12 @@ def mini_benchmark(tmp_path_factory):
     return out, benchmark.run(out, 7, seed=5, n_conditions=12)
 
 
-def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_benchmark):
+def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_benchmark, figure):
     out, res = mini_benchmark
+    figure(
+        "mini benchmark: false alarms, gap located, the longest set (s)",
+        [res["false_alarms"], res["gap_located"], res["max_seconds_per_set"]],
+    )
     for a in json.loads((out / "answers.json").read_text()):  # the label never reaches what diagnose reads
         assert a["effect"] not in (out / a["set"] / "conditions.csv").read_text()
         assert a["effect"] not in (out / a["set"] / "manifest.yaml").read_text()
@@ -283,8 +293,13 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
     strict=False,
     raises=AssertionError,
 )
-def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmark):
+def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmark, figure):
     _, res = mini_benchmark
+    figure(
+        "mini benchmark: named correctly, median held-out shrink",
+        [res["named_correctly"], res["median_heldout_shrink"]],
+    )
+    figure("mini benchmark: truth -> verdict", ", ".join(f"{p['truth']} -> {p['verdict']}" for p in res["per_set"]))
     assert res["named_correctly"] >= 0.9, res["per_set"]
     assert res["median_heldout_shrink"] >= 0.7
 
