@@ -41,8 +41,9 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, relia
 
 
 def _published_counts(stderr: str) -> dict:
-    line = next(x for x in stderr.splitlines() if x.startswith("simulator: published "))
-    return json.loads(line[len("simulator: published ") :])
+    lines = [x for x in stderr.splitlines() if x.startswith("simulator: published ")]
+    assert lines, f"the simulator did not report what it published; its stderr:\n{stderr}"
+    return json.loads(lines[0][len("simulator: published ") :])
 
 
 @pytest.fixture

@@ -26,6 +26,13 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _signal_name(number: int) -> str:
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
+
+
 def _ros_args(params: dict) -> list[str]:
     out = ["--ros-args"]
     for k, v in params.items():
@@ -222,11 +229,18 @@ def main(argv: list[str] | None = None) -> int:
         for name in ("driver", "simulator", "recorder"):
             if procs[name].poll() is None:
                 procs[name].send_signal(signal.SIGINT)
-        for p in procs.values():
+        for name, p in procs.items():
             try:
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
+                print(f"bringup: error: the {name} did not stop within 20 s of SIGINT; killed", file=sys.stderr)
                 p.kill()
+                p.wait()
+                code = code or 1
+            else:
+                if p.returncode < 0:  # a crash (a signal), which a clean stop never gives
+                    print(f"bringup: error: the {name} ended by {_signal_name(-p.returncode)}", file=sys.stderr)
+                    code = code or 1
     if not (out / "metadata.yaml").exists():
         print(f"bringup: error: no bag was closed at {out}", file=sys.stderr)
         return 1
