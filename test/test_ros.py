@@ -41,9 +41,11 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, relia
 
 
 def _published_counts(stderr: str) -> dict:
-    lines = [x for x in stderr.splitlines() if x.startswith("simulator: published ")]
-    assert lines, f"the simulator did not report what it published; its stderr:\n{stderr}"
-    return json.loads(lines[0][len("simulator: published ") :])
+    """The simulator's count line. Several processes share the stderr, so another's partial
+    line may come before it on the same line: look for it anywhere."""
+    key = "simulator: published "
+    assert key in stderr, f"the simulator did not report what it published; its stderr:\n{stderr}"
+    return json.JSONDecoder().raw_decode(stderr, stderr.index(key) + len(key))[0]
 
 
 @pytest.fixture
