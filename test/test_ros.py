@@ -90,6 +90,43 @@ def test_bag_times_replay_to_the_nanosecond():
     assert messages.stamp(t_ns * 1e-9).nanosec != 123_456_789  # what the float path gave
 
 
+def test_a_report_line_is_one_write_so_processes_sharing_stderr_do_not_split_it(monkeypatch):
+    """The nodes bringup starts share one stderr; a line written in two parts let another
+    process's line land inside it. With ``PYTHONUNBUFFERED`` (set on this machine) stderr
+    writes through, and ``print`` makes two writes, the text and the newline; ``report``
+    must make one, buffered or not."""
+    import io
+
+    from microwalk_ros.ros.runtime import report
+
+    class Raw(io.RawIOBase):
+        def __init__(self):
+            self.chunks = []
+
+        def writable(self):
+            return True
+
+        def write(self, b):
+            self.chunks.append(bytes(b))
+            return len(b)
+
+    def unbuffered(raw):  # as Python opens stderr under PYTHONUNBUFFERED or -u
+        return io.TextIOWrapper(raw, encoding="utf-8", write_through=True)
+
+    def line_buffered(raw):  # as it opens it otherwise
+        return io.TextIOWrapper(io.BufferedWriter(raw), encoding="utf-8", line_buffering=True)
+
+    line = "simulator: published " + json.dumps({f"/microwalk/feet/leg{j}/twist": 10**6 for j in range(6)})
+    printed = Raw()
+    print(line, file=unbuffered(printed), flush=True)
+    assert len(printed.chunks) == 2  # how the simulator's count line was written before
+    for wrap in (unbuffered, line_buffered):
+        reported = Raw()
+        monkeypatch.setattr(sys, "stderr", wrap(reported))
+        report(line)
+        assert reported.chunks == [(line + "\n").encode()], wrap.__name__
+
+
 def test_a_failure_found_while_stopping_is_the_exit_code():
     """The recorder finds loss only when it stops (its counts against the simulator's): a node's
     ``exit_code`` set in ``stop()`` must be what the process exits with."""

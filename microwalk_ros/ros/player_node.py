@@ -9,7 +9,6 @@ the node with a one-line error and exit code 2 before anything is published.
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
@@ -22,7 +21,7 @@ from std_srvs.srv import SetBool
 
 from ..io.bag import BagError, read_messages
 from . import messages
-from .runtime import declare, ending_on_shutdown, qos_profile, ros_main
+from .runtime import declare, ending_on_shutdown, qos_profile, report, ros_main
 
 
 class PlayerNode(Node):
@@ -130,7 +129,7 @@ class PlayerNode(Node):
                 self.played += 1
             if not loop:
                 break
-        print(f"player: {self.played} messages played", file=sys.stderr)
+        report(f"player: {self.played} messages played")
         time.sleep(0.2)  # let the last messages leave before shutting down
         if self.context.ok():
             rclpy.try_shutdown(context=self.context)

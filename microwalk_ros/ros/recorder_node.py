@@ -15,7 +15,6 @@ the simulator's own published counts (``/diagnostics``) and reported at the end 
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from datetime import datetime
@@ -29,7 +28,7 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from ..io.bag import BagWriter, Qos
 from . import messages
-from .runtime import declare, ending_on_shutdown, qos_profile, ros_main
+from .runtime import declare, ending_on_shutdown, qos_profile, report, ros_main
 
 TAKE_PERIOD_S = 0.005  # how often the taker drains the subscriptions
 
@@ -196,14 +195,14 @@ class RecorderNode(Node):
         self._sink.destroy_node()
         lost = self.losses()
         total = sum(self.bag.counts.values())
-        print(f"recorder: {total} messages on {len(self.bag.counts)} topics -> {self.path}", file=sys.stderr)
+        report(f"recorder: {total} messages on {len(self.bag.counts)} topics -> {self.path}")
         for t, n in sorted(self.bag.counts.items()):
-            print(f"recorder: {n:9d}  {t}", file=sys.stderr)
+            report(f"recorder: {n:9d}  {t}")
         if lost:
-            print(f"recorder: LOST messages (published but not recorded): {lost}", file=sys.stderr)
+            report(f"recorder: LOST messages (published but not recorded): {lost}")
             self.exit_code = 1
         else:
-            print("recorder: no message lost", file=sys.stderr)
+            report("recorder: no message lost")
 
 
 def main(argv: list[str] | None = None) -> int:

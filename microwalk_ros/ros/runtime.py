@@ -11,6 +11,18 @@ from contextlib import contextmanager
 from ..io.bag import Qos
 
 
+def report(line: str) -> None:
+    """Write one line to stderr in a single ``write()``.
+
+    The nodes bringup starts share its stderr. Under ``PYTHONUNBUFFERED`` (or ``-u``) stderr
+    writes through, and ``print`` writes a line's text and its newline in two calls, so one
+    node's line could land between another's text and newline (a fresh-clone CI run missed
+    the simulator's count line, printed while the recorder printed its table).
+    """
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
+
+
 def local_dds_defaults() -> None:
     """Keep DDS discovery on this host unless the user chose otherwise (set before rclpy.init)."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

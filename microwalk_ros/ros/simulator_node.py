@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -41,7 +40,7 @@ from .commands import (
     parse_voltage,
     table_from,
 )
-from .runtime import declare, qos_profile, ros_main
+from .runtime import declare, qos_profile, report, ros_main
 
 DRIVE_TOPICS = {
     "square": "/microwalk/drive/square",
@@ -407,7 +406,7 @@ class SimulatorNode(Node):
             self._thread.join(timeout=5.0)
         import json
 
-        print("simulator: published " + json.dumps(self.counts), file=sys.stderr, flush=True)
+        report("simulator: published " + json.dumps(self.counts))
 
     def _prioritise(self) -> None:
         """Run the tick thread under SCHED_FIFO, so other processes' work cannot delay a tick.
