@@ -119,7 +119,7 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
     try:
         rclpy.init(args=args)
     except RCLError as exc:  # a bad --ros-args, an unreadable --params-file
-        print(f"{node_class.__name__}: error: {str(exc).split(', at ')[0]}", file=sys.stderr)
+        report(f"{node_class.__name__}: error: {str(exc).split(', at ')[0]}")
         return 2
     node = None
     stopped = False
@@ -127,10 +127,10 @@ def ros_main(node_class, argv: list[str] | None = None, **kwargs) -> int:
         try:
             node = node_class(**kwargs)
         except (ConfigError, BagError, ValueError) as exc:
-            print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
+            report(f"{node_class.__name__}: error: {exc}")
             return 2
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:  # outside a declared range
-            print(f"{node_class.__name__}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            report(f"{node_class.__name__}: error: {str(exc).splitlines()[0]}")
             return 2
         except KeyboardInterrupt:
             return 130
