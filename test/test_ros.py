@@ -355,9 +355,9 @@ def test_topics_rates_and_real_time(figure):
     reason="measured on this 2-core VM with the tick thread under SCHED_FIFO (python bench/realtime.py, "
     "with the recorder): 0.02-4.5 % of the ticks end more than 1 ms behind the wall clock, the worst by "
     "1.5-26 ms a minute, caught up within tens of ticks, none lost. No node can hold it here: a bare "
-    "SCHED_FIFO loop, no ROS, no other thread, 0.4 ms of work a tick (python bench/tick_floor.py) has 0.05 % "
-    "of its ticks more than 1 ms late on the idle machine and 0.56 % beside two busy processes, the worst by "
-    "9-12 ms: the VM's CPU is taken away for milliseconds",
+    "SCHED_FIFO loop, no ROS, no other thread, 0.4 ms of work a tick (python bench/tick_floor.py) has 0.05-0.55 "
+    "% of its ticks more than 1 ms late on the idle machine and 0.56 % beside two busy processes, the worst by "
+    "7-12 ms: the VM's CPU is taken away for milliseconds",
     strict=False,
     raises=AssertionError,
 )
