@@ -42,14 +42,13 @@ def speed(cfg, cond: Condition, num: Numerics | None = None, effects=()) -> floa
 
 
 @pytest.fixture
-def figure(request):
-    """Record a figure the model gives for a target; the run's summary lists them all.
-
-    So the figures a note quotes come from the test command itself, passing or not.
-    """
+def figure(record_property):
+    """Record a figure the test measured (pytest's ``record_property``); the run's summary
+    lists them all, so the figures a note quotes come from the test command itself,
+    passing or not."""
 
     def record(label: str, value) -> None:
-        request.node.user_properties.append(("figure", f"{label}: {_rounded(value)}"))
+        record_property("figure", f"{label}: {_rounded(value)}")
 
     return record
 
