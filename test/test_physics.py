@@ -150,7 +150,7 @@ def test_ten_seconds_without_nan_or_penetration(name):
     ids=["80mm-nominal", "30mm", "80mm-adhesion", "mm-scale"],
 )
 def test_speed_converges_in_the_time_step(robot, cond, duration_s, pulloff_mn, figure):
-    """Halving the time step (the config's, if none is given) changes the speed by less than 2 %.
+    """Halving the config's time step changes the speed by less than 2 %.
 
     The 80 mm robot at its nominal 130 Hz is the hard case: four feet slide in contact
     almost all the cycle. The 30 mm robot's flight is chaotic, so a 10 s mean speed
@@ -408,7 +408,7 @@ def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm, figure):
     fine = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=1e-6), robots)[0]
     coarse = batch_speeds(proto_30mm, cond, Numerics(duration_s=10.0, time_step_s=BENCH_30MM_STEP_S), robots)[0]
     figure(
-        "15 V, 20 us against 1 us: each robot, then the mean (relative)",
+        f"15 V, {BENCH_30MM_STEP_S * 1e6:g} us against 1 us: each robot, then the mean (relative)",
         [*(coarse / fine - 1), coarse.mean() / fine.mean() - 1],
     )
     assert coarse.mean() == pytest.approx(fine.mean(), rel=0.015)
@@ -445,7 +445,7 @@ def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm, figure):
     cond = [Condition(110, 30)]
     fine = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
     coarse = batch_speeds(proto_80mm, cond, Numerics(duration_s=3.0, time_step_s=BATCH_110HZ_STEP_S), robots)[0]
-    figure("110 Hz, 100 us against 1 us: each robot (relative)", coarse / fine - 1)
+    figure(f"110 Hz, {BATCH_110HZ_STEP_S * 1e6:g} us against 1 us: each robot (relative)", coarse / fine - 1)
     np.testing.assert_allclose(coarse, fine, rtol=0.02)
 
 
@@ -469,7 +469,7 @@ def test_nominal_drive_converges_at_the_batch_benchmark_step(batch_130hz, figure
     """
     fine, coarse = batch_130hz
     error = np.abs(coarse - fine)
-    figure("130 Hz, 80 us against 1 us: each robot (mm/s)", coarse - fine)
+    figure(f"130 Hz, {BATCH_130HZ_STEP_S * 1e6:g} us against 1 us: each robot (mm/s)", coarse - fine)
     assert np.all((error <= 0.02 * np.abs(fine)) | (error <= 0.01))  # mm/s
 
 
@@ -483,5 +483,7 @@ def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz
     80 us (the whole batch of 256: -1.15 %).
     """
     fine, coarse = batch_130hz
-    figure("130 Hz, 80 us against 1 us: the mean (relative)", coarse.mean() / fine.mean() - 1)
+    figure(
+        f"130 Hz, {BATCH_130HZ_STEP_S * 1e6:g} us against 1 us: the mean (relative)", coarse.mean() / fine.mean() - 1
+    )
     assert abs(coarse.mean() - fine.mean()) <= 0.005 * fine.mean()

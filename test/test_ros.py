@@ -339,16 +339,18 @@ def test_topics_rates_and_real_time(figure):
     """Separate processes: the documented topics at their rates, ticks and time locked to the wall clock."""
     rates, counts, c0, wall, steady = _run_and_count()
     for name, rate in rates.items():
-        figure(f"{name} rate (Hz)", (counts[name] - c0[name]) / wall)
-        assert (counts[name] - c0[name]) / wall == pytest.approx(rate, rel=0.08), name
+        measured = (counts[name] - c0[name]) / wall
+        figure(f"{name} rate (Hz)", measured)
+        assert measured == pytest.approx(rate, rel=0.08), name
     (w0, first), (w1, last) = steady[0], steady[-1]
     ticks = int(last["ticks"]) - int(first["ticks"])
-    expected = (float(last["sim_time_s"]) - float(first["sim_time_s"])) * 1000.0
+    sim_span = float(last["sim_time_s"]) - float(first["sim_time_s"])
+    expected = sim_span * 1000.0
     figure("ticks that happened, share", ticks / expected)
     figure("ticks that overran their period, share", (int(last["overruns"]) - int(first["overruns"])) / max(ticks, 1))
-    figure("real-time factor", (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (w1 - w0))
+    figure("real-time factor", sim_span / (w1 - w0))
     assert ticks >= 0.99 * expected
-    assert (float(last["sim_time_s"]) - float(first["sim_time_s"])) / (w1 - w0) == pytest.approx(1.0, abs=0.01)
+    assert sim_span / (w1 - w0) == pytest.approx(1.0, abs=0.01)
 
 
 @pytest.mark.xfail(
