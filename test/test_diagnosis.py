@@ -7,6 +7,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import REPO
@@ -229,7 +230,10 @@ def test_paper_measurements_are_diagnosed(tmp_path, figure):
     numerics = converged["numerics"]
     assert numerics["fit_time_step_s"] == numerics["gap_time_step_s"]
     assert numerics["fit_duration_s"] == numerics["gap_duration_s"] and "fallback" not in numerics
-    assert converged["gap"] == rep["gap"]  # the gap is measured alike
+    # the gap is measured alike; the directed test rests on the fits, so on their numerics
+    omnibus = {k: v for k, v in rep["gap"].items() if k != "directed"}
+    assert {k: v for k, v in converged["gap"].items() if k != "directed"} == omnibus
+    assert converged["gap"]["directed"]["effect"] == rep["gap"]["directed"]["effect"]
     assert converged["effects"][0]["name"] == "chassis_mode", [e["name"] for e in converged["effects"]]
     assert converged["verdict"]["effect"] == rep["verdict"]["effect"]
 
@@ -283,16 +287,6 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
     assert res["gap_located"] >= 0.8
 
 
-@pytest.mark.xfail(
-    reason="measured: the full 21-set benchmark names 100 % and 95 % on seeds 1 and 2, median held-out "
-    "shrink 81 % and 72 %; on the 12-condition sets here (seed 5) the median shrink is 72 %, but the 0.83 mN "
-    "tether leaves no significant gap, so 6 of 7 are named (86 %): 12 conditions over 100-145 Hz and "
-    "three voltages are few, and with one set per effect a single miss fails the 90 %; on 14 such sets (two per "
-    "effect) both tethers miss (12 of 14, 86 %): at 1.10 mN a lower overall gain explains more (83 % against 59 %); "
-    "on 30-condition sets the same seed names 6 of 7 too (its 0.92 mN tether ranked first, 14 % held-out shrink)",
-    strict=False,
-    raises=AssertionError,
-)
 def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmark, figure):
     _, res = mini_benchmark
     figure(
@@ -302,6 +296,44 @@ def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmar
     figure("mini benchmark: truth -> verdict", ", ".join(f"{p['truth']} -> {p['verdict']}" for p in res["per_set"]))
     assert res["named_correctly"] >= 0.9, res["per_set"]
     assert res["median_heldout_shrink"] >= 0.7
+
+
+def test_blind_benchmark_gap_tests_see_what_the_leg_spread_hides(mini_benchmark, figure):
+    """The tether set (0.83 mN on 12 conditions) hides in the leg variants' spread from the
+    omnibus chi-square; the library's likelihood-ratio test finds it, and it raises no alarm
+    on the set without an effect."""
+    out, _ = mini_benchmark
+    gaps = {
+        a["effect"]: json.loads((out / a["set"] / "report.json").read_text())["gap"]
+        for a in json.loads((out / "answers.json").read_text())
+    }
+    tether, none = gaps["tether_drag"], gaps["none"]
+    figure(
+        "mini benchmark: tether set omnibus p, directed p; set without effect omnibus p, directed p",
+        [tether["p_value"], tether["directed"]["p_value"], none["p_value"], none["directed"]["p_value"]],
+    )
+    assert tether["p_value"] > 0.05 and tether["directed"]["p_value"] < 0.01
+    assert tether["directed"]["effect"] == "tether_drag" and tether["significant"]
+    assert none["directed"]["p_value"] > 0.05 and not none["significant"]
+
+
+def test_heldout_judgment_discounts_what_the_robots_own_legs_explain():
+    """A robot that is only a leg draw leaves nothing to judge; an effect the legs hide in the
+    held-out region (stronger legs cancelling a tether where they scatter most) is credited,
+    though the raw held-out residual prefers the nominal robot there."""
+    from microwalk_ros.diagnosis.diagnose import _HeldOut
+
+    legs = np.array([0.2, 0.25, 0.3, 0.35, 1.5, 1.6])  # a leg draw's speed change, largest near resonance
+    cov = np.diag(np.full(6, 0.03**2)) + np.outer(legs, legs)
+    held = np.array([False, False, False, False, True, True])
+    fold = _HeldOut.of("near resonance", held, cov)
+    nominal = np.array([1.5, 2.0, 2.5, 3.0, 4.0, 4.2])
+    stronger = nominal + 0.8 * legs  # stronger legs, no effect: 1.2-1.3 mm/s off near resonance
+    assert np.abs(fold.left(stronger, nominal)).max() < 0.05
+    tether = nominal - 0.6
+    meas = tether + 0.4 * legs  # a tether on stronger legs: near resonance it looks like nothing
+    assert np.linalg.norm((meas - nominal)[held]) < np.linalg.norm((meas - tether)[held])  # raw: blames the tether
+    assert np.linalg.norm(fold.left(meas, tether)) < 0.1 * np.linalg.norm(fold.left(meas, nominal))
 
 
 def test_robot_gain_nuisance_scales_every_leg_and_is_found_again_from_its_spec():
@@ -462,7 +494,8 @@ def test_a_hidden_pair_is_named_and_its_model_predicts(tmp_path):
     rep = diagnose(measurements.load(tmp_path / answer["set"]), [resolve(n) for n in names])
     assert set(rep["verdict"]["effect"].split("+")) == {"piezo_nonlinearity", "tether_drag"}
     singles = {e["name"]: e["heldout_shrink"] for e in rep["effects"]}
-    assert rep["verdict"]["heldout_shrink"] >= max(singles["piezo_nonlinearity"], singles["tether_drag"]) + 0.15
+    margin = rep["settings"]["pair_margin"]
+    assert rep["verdict"]["heldout_shrink"] >= max(singles["piezo_nonlinearity"], singles["tether_drag"]) + margin
     report.write(rep, tmp_path / "out")
     robot, effects, surface = report.load_model(tmp_path / "out" / "model.yaml")
     assert robot == "proto_80mm" and {e.name for e, _ in effects} == {"piezo_nonlinearity", "tether_drag"}

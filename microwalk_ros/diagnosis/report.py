@@ -100,7 +100,15 @@ def markdown(report: dict) -> str:
         "## Gap",
         "",
         f"RMSE {g['rmse_mm_s']:.3f} mm/s; chi-square {g['chi2']:.1f} on {len(g['per_condition'])} conditions "
-        f"(p = {g['p_value']:.3g}): {'significant' if g['significant'] else 'not significant'}.",
+        f"(p = {g['p_value']:.3g})"
+        + (
+            f"; the best-fitting effect ({g['directed']['effect']}) against the nominal robot: chi-square "
+            f"{g['directed']['chi2_drop']:.1f} lower with {g['directed']['dof']} parameter(s) "
+            f"(p = {g['directed']['p_value']:.3g}, Bonferroni over the candidates)"
+            if g.get("directed")
+            else ""
+        )
+        + f": {'significant' if g['significant'] else 'not significant'}.",
         "",
         "## Where",
         "",
@@ -120,7 +128,10 @@ def markdown(report: dict) -> str:
         "",
         "## Candidate effects (held out: " + "; ".join(report["heldout_regions"]) + ")",
         "",
-        "| effect | held-out RMSE before -> after (mm/s) | shrink | parameters (interval; identifiable) |",
+        "Each region is judged on the residual its training conditions do not predict through the "
+        "residual covariance (the robot is one leg draw for all its conditions).",
+        "",
+        "| effect | held-out residual RMS before -> after (mm/s) | shrink | parameters (interval; identifiable) |",
         "| --- | --- | --- | --- |",
     ]
     for e in report["effects"]:
