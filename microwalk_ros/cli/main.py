@@ -364,7 +364,9 @@ def cmd_diagnose(args) -> int:
     report.write(rep, args.out)
     v = rep["verdict"]
     sig = "significant" if rep["gap"]["significant"] else "not significant"
-    print(f"gap: rmse {rep['gap']['rmse_mm_s']:.3f} mm/s, {sig} (p = {rep['gap']['p_value']:.3g})")
+    directed = rep["gap"]["directed"]
+    best = "" if directed is None else f"; best effect {directed['effect']}: p = {directed['p_value']:.3g}"
+    print(f"gap: rmse {rep['gap']['rmse_mm_s']:.3f} mm/s, {sig} (p = {rep['gap']['p_value']:.3g}{best})")
     if rep["where"]:
         w = rep["where"][0]
         print(f"where: {w['region']} holds {100 * w['share']:.0f} % of the squared gap")
