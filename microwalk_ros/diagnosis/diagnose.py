@@ -7,8 +7,9 @@
    ``r^T C^-1 r`` says whether the gap is significant at all. Treating the conditions as
    independent instead calls a robot with slightly stiffer legs a gap. That omnibus test
    spreads its power over every direction; beside it, the likelihood-ratio test of the
-   library's best-fitting effect against the nominal robot (Bonferroni over the library)
-   finds a gap of an effect's shape that the leg spread hides from it.
+   library's best-fitting effect against the robot's own legs (the nominal robot, or it
+   with its overall gain fitted; Bonferroni over the library) finds a gap of an effect's
+   shape that the leg spread hides from it (:func:`_directed_test`).
 2. **Where.** The squared residual is split by region of each swept variable (thirds of
    its range, or surfaces), each with its share of the total.
 3. **Which effect.** Each candidate effect is fitted (bounded grid and coordinate search)
