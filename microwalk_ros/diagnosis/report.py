@@ -102,7 +102,7 @@ def markdown(report: dict) -> str:
         f"RMSE {g['rmse_mm_s']:.3f} mm/s; chi-square {g['chi2']:.1f} on {len(g['per_condition'])} conditions "
         f"(p = {g['p_value']:.3g})"
         + (
-            f"; the best-fitting effect ({g['directed']['effect']}) against the nominal robot: chi-square "
+            f"; the best-fitting effect ({g['directed']['effect']}) against the robot's own legs: chi-square "
             f"{g['directed']['chi2_drop']:.1f} lower with {g['directed']['dof']} parameter(s) "
             f"(p = {g['directed']['p_value']:.3g}, Bonferroni over the candidates)"
             if g.get("directed")
