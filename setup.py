@@ -17,7 +17,20 @@ setup(
         (f"share/{PACKAGE}/config/robots", glob("config/robots/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "scipy", "pyyaml"],
+    # Every runtime dependency; rclpy and the message packages come with a ROS 2 install, or
+    # from PyPI with the `ros` extra (`pip install .[ros]`). Why each: README, "Dependencies".
+    install_requires=[
+        "setuptools",
+        "numpy>=1.26",
+        "numba>=0.59",
+        "scipy>=1.11",
+        "pyyaml>=6",
+        "matplotlib>=3.8",
+        "tqdm>=4.66",
+        "mcap>=1.1",
+        "rosbags>=0.10",
+    ],
+    extras_require={"ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]},
     zip_safe=True,
     maintainer="microwalk_ros developers",
     maintainer_email="dev@microwalk.invalid",

@@ -17,6 +17,8 @@ if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
   python -m pip install --quiet --no-deps -e "$ROOT" 2>&1 | grep -v "^WARNING: Location" >&2 || true
   python -c "import rclpy, numba, mcap, rosbags" || { echo "microwalk: dependency install failed" >&2; exit 1; }
   echo "$want" > "$STAMP"
+  # compile the kernels now, at set-up, not inside the first run's clock
+  "$VENV/bin/microwalk" compile >&2 || { echo "microwalk: compiling the kernels failed" >&2; exit 1; }
 fi
 export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

@@ -203,6 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
     rb.add_argument("--surface", default="wood", help=SURFACE_HELP + "; the robot rests on it")
     rb.add_argument("--json", action="store_true", help="print the data sheet as JSON")
+    cp = sub.add_parser("compile", help="compile the model's kernels now (minutes once after an install)")
+    cp.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
+    cp.add_argument("--batch", action="store_true", help="also the parallel batch kernel of sweep and diagnose")
     bag = sub.add_parser("bag", help="inspect or repair rosbag2 MCAP bags")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=_Parser)
     info = bag_sub.add_parser("info", help="topics and message counts")
@@ -427,6 +430,21 @@ def cmd_benchmark(args) -> int:
     return 0
 
 
+def cmd_compile(args) -> int:
+    from ..io.config import load_robot
+    from ..studies.conditions import compile_kernels
+
+    cfg = load_robot(args.robot)
+    print(
+        "microwalk: compiling the model's kernels (numba; 1-3 min the first time after an install, cached after)",
+        file=sys.stderr,
+        flush=True,
+    )
+    seconds = compile_kernels(cfg, batch=args.batch)
+    print(f"microwalk: kernels ready in {seconds:.1f} s", file=sys.stderr)
+    return 0
+
+
 def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
     """Warnings (an unknown measurement column, say) as one line, like the errors."""
     print(f"microwalk: warning: {message}", file=sys.stderr)
@@ -493,6 +511,7 @@ def main(argv: list[str] | None = None) -> int:
             "predict": cmd_predict,
             "diagnose-benchmark": cmd_benchmark,
             "robot": cmd_robot,
+            "compile": cmd_compile,
         }[args.command]
         return handler(args)
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:

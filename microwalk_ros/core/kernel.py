@@ -907,7 +907,7 @@ def _resolve_contacts(t_now, dt, late, touch_leg, x, v, geometry, record, work):
             contact_state[j] = 1
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, fastmath=True, nogil=True)  # nogil: a node's other threads run while it steps
 def advance(
     n_steps,
     record_every,

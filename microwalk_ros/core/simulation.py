@@ -132,6 +132,19 @@ class Simulation:
         self.contact_impulse[:] = 0.0
         self.wave_state[:, 1] = -np.inf
 
+    def compile(self) -> float:
+        """Compile (or load from numba's cache) the stepping kernel; returns the seconds it took.
+
+        Takes minutes the first time after an install or with an empty ``NUMBA_CACHE_DIR``,
+        a fraction of a second after; advances nothing. Real-time users call it before
+        starting their clock.
+        """
+        import time
+
+        t0 = time.perf_counter()
+        self.step(0, 1)
+        return time.perf_counter() - t0
+
     def energy_j(self) -> float:
         return self.model.energy_j(self.x, self.v)
 

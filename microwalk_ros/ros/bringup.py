@@ -104,7 +104,11 @@ def start_when_recorded(procs: dict, timeout_s: float) -> bool:
         node = rclpy.create_node("microwalk_bringup")
         t_end = time.monotonic() + timeout_s
         topics = ("/microwalk/odom", "/microwalk/feet/state", "/clock")
+        t_say = time.monotonic() + 30.0
         while time.monotonic() < t_end:
+            if time.monotonic() > t_say:
+                print("bringup: still waiting for the simulator and the recorder to start", file=sys.stderr)
+                t_say += 30.0
             if any(p.poll() is not None for p in procs.values()):
                 print("bringup: error: a node exited during start-up", file=sys.stderr)
                 return False
@@ -120,6 +124,25 @@ def start_when_recorded(procs: dict, timeout_s: float) -> bool:
         return ok
     finally:
         rclpy.shutdown()
+
+
+# The nodes' start-up: seconds when the kernels are cached; a simulator that has to compile
+# them itself (an unwritable numba cache) takes minutes.
+START_TIMEOUT_S = 600.0
+
+
+def compile_first(robot: str) -> None:
+    """Compile the kernels here, before any node starts, so no clock starts on a compile."""
+    from ..io.config import load_robot
+    from ..studies.conditions import compile_kernels
+
+    print(
+        "bringup: loading the model's compiled kernels (compiling them takes 1-3 min once after an install)",
+        file=sys.stderr,
+        flush=True,
+    )
+    seconds = compile_kernels(load_robot(robot))
+    print(f"bringup: kernels ready in {seconds:.1f} s", file=sys.stderr, flush=True)
 
 
 def check(args: argparse.Namespace, out: Path) -> str | None:
@@ -181,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"bringup: error: {problem}", file=sys.stderr)
         return 2
+    compile_first(args.robot)
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     py = [sys.executable, "-m"]
@@ -208,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     code = 0
     try:
-        if not start_when_recorded(procs, timeout_s=120.0):
+        if not start_when_recorded(procs, timeout_s=START_TIMEOUT_S):
             code = 1
         t_end = time.monotonic() + args.duration if code == 0 else 0
         while time.monotonic() < t_end:
@@ -248,6 +272,9 @@ def main(argv: list[str] | None = None) -> int:
     if code:
         return code
     speed, n = odometry_speed(out)
+    if n < 2:
+        print(f"bringup: error: the bag holds {n} odometry messages: the simulator published nothing", file=sys.stderr)
+        return 1
     print(
         f"robot {args.robot} at {args.frequency:g} Hz, {args.amplitude:g} V on {args.surface}: "
         f"walked {speed:.3f} mm/s ({n} odometry messages)"

@@ -156,8 +156,10 @@ def table_from(wave: Waveform, now_s: float) -> LegTable:
     return LegTable(np.zeros(0), np.zeros(0), v)
 
 
-def parse_segments(joint_names, start_s: float, offsets_s, positions, leg_names: list[str], limits: Limits):
-    """A JointTrajectory -> {leg index: (times, volts)}."""
+def parse_segments(
+    joint_names, start_s: float, offsets_s, positions, leg_names: list[str], limits: Limits, now_s: float | None = None
+):
+    """A JointTrajectory -> {leg index: (times, volts)}; every point within the horizon of ``now_s``."""
     legs = _leg_indices(joint_names, leg_names, "segments")
     if not legs:
         raise CommandError("segments: joint_names is empty")
@@ -166,12 +168,20 @@ def parse_segments(joint_names, start_s: float, offsets_s, positions, leg_names:
         raise CommandError("segments: no points")
     if np.any(np.diff(offsets) <= 0) or offsets[0] < 0:
         raise CommandError("segments: time_from_start must be >= 0 and strictly increasing")
-    volts = []
+    now = start_s if now_s is None else now_s
+    if start_s + offsets[-1] > now + limits.horizon_s:
+        raise CommandError(
+            f"segments: the last point (time_from_start {offsets[-1]:g} s) lies more than "
+            f"{limits.horizon_s:g} s ahead of simulated time {now:.6f} s"
+        )
     for k, pos in enumerate(positions):
         if len(pos) != len(legs):
             raise CommandError(f"segments: point {k} has {len(pos)} positions for {len(legs)} joint_names")
-        volts.append(_voltages(pos, limits, f"segments: point {k}"))
-    volts = np.array(volts)
+    volts = _voltages(
+        np.array([np.asarray(pos, dtype=float) for pos in positions]).reshape(-1, len(legs)),
+        limits,
+        "segments: positions",
+    )
     times = start_s + offsets
     return {leg: (times, volts[:, i]) for i, leg in enumerate(legs)}
 

@@ -201,6 +201,9 @@ class RecorderNode(Node):
         if lost:
             report(f"recorder: LOST messages (published but not recorded): {lost}")
             self.exit_code = 1
+        elif total == 0:
+            report("recorder: error: nothing was recorded (no publisher of the topics appeared)")
+            self.exit_code = 1
         else:
             report("recorder: no message lost")
 

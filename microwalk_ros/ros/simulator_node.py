@@ -47,12 +47,13 @@ DRIVE_TOPICS = {
     "segments": "/microwalk/drive/segments",
     "voltage": "/microwalk/drive/voltage",
 }
-# Behind the wall clock by more than this, ticks are dropped rather than caught up. A VM
-# can withhold the CPU from a real-time thread for 100-220 ms (bench/tick_floor.py saw
-# 101 ms, bench/realtime.py 217 ms; one such stall dropped 2 % of a 10 s test's ticks at
-# the former 50 ms): a lag this long is caught up in about lag / (1 - c) of back-to-back
-# ticks (c, the tick's share of its period, ~0.5).
+# Behind the wall clock by more than this, the loop gives the lag up: simulated time goes
+# on from where it is, behind the wall clock by that much (counted in /diagnostics as
+# `dropped_tick_runs`), instead of computing ever longer ticks that fall further behind.
+# A VM can withhold the CPU from a real-time thread for 100-220 ms, a lag caught up in
+# about lag / (1 - c) of back-to-back ticks (c, the tick's share of its period).
 MAX_LAG_S = 0.25
+CATCH_UP_TICKS = 10  # a late tick advances at most this many periods, so none holds the loop for long
 COMMAND_QOS = messages.Qos(reliability="reliable", durability="volatile", depth=10)  # accepts latched publishers too
 
 
@@ -118,6 +119,7 @@ PARAMETERS = {
     ),
 }
 READ_ONLY = ("thread_priority",)
+RATES = ("publish_rate", "clock_rate", "pose_rate", "foot_twist_rate", "marker_rate")  # publish_rate first
 STRUCTURAL = (
     "effects",
     "robot",
@@ -154,7 +156,20 @@ class SimulatorNode(Node):
         self.last_rejection = ""
         self.tick_thread_priority = 0  # SCHED_FIFO priority in effect (0: normal scheduling)
         self.counts: dict[str, int] = {}
-        self._build(self._settings())
+        self.pubs: dict = {}
+        self.dropped_commands = 0
+        self._pending: Settings | None = None
+        settings = self._settings()
+        problem = self._check_rates({}, settings)
+        if problem:
+            raise ValueError(problem)
+        try:
+            self._build(settings)
+        except (ValueError, ConfigError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - a user's robot file or effect module: one line, exit 2
+            raise ValueError(f"{type(exc).__name__}: {exc}") from None
+        self._compile()
         self._make_publishers()
         for kind, topic in DRIVE_TOPICS.items():
             msg_type = {"square": Float64MultiArray, "segments": JointTrajectory, "voltage": JointState}[kind]
@@ -165,6 +180,13 @@ class SimulatorNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self._thread = threading.Thread(target=self._loop, name="microwalk-sim", daemon=True)
 
+    def _compile(self) -> None:
+        """Compile the kernel before anything is published or the clock starts."""
+        log = self.get_logger()
+        log.info("loading the model's compiled kernels (compiling them takes 1-3 min once after an install)")
+        seconds = self.sim.compile()
+        log.info(f"kernels ready in {seconds:.1f} s")
+
     # ---- configuration ---------------------------------------------------------------
     def _settings(self, changes: dict | None = None) -> Settings:
         values = {n: self.get_parameter(n).value for n in STRUCTURAL}
@@ -172,8 +194,12 @@ class SimulatorNode(Node):
         values["effects"] = tuple(values["effects"])
         return Settings(**values)
 
-    def _make_simulation(self, s: Settings) -> tuple[Simulation, object]:
-        """Build (and so validate) a simulation; raises ValueError/ConfigError with the field."""
+    def _make_simulation(self, s: Settings) -> tuple[Simulation, object, list]:
+        """Build (and so validate) a simulation; raises ValueError/ConfigError with the field.
+
+        Returns the simulation, the robot config and the parsed effects (parsed once here,
+        not per command).
+        """
         if s.dofs not in ("5dof", "3dof"):
             raise ValueError(f"dofs must be '5dof' or '3dof', got {s.dofs!r}")
         cfg = load_robot(s.robot)
@@ -186,12 +212,32 @@ class SimulatorNode(Node):
         params, run = exp.robot, exp.run
         sim = Simulation(params, run, [SquareWave(0.0, cfg.nominal_frequency_hz)] * params.n_legs)
         sim.path[:3] = (s.initial_x, s.initial_y, s.initial_heading)
-        return sim, cfg
+        return sim, cfg, effects
 
-    def _build(self, s: Settings) -> None:
-        sim, cfg = self._make_simulation(s)
+    def _build(self, s: Settings, previous: Settings | None = None) -> None:
+        """Build the model of ``s``; with ``previous`` (a change at run time) time goes on.
+
+        A run-time rebuild keeps the simulated time, the planar pose and odometer (unless
+        the change sets ``initial_*``, which places the robot there) and the drive (when the
+        new model has as many legs and its step resolves it); the robot restarts at rest on
+        its feet, since its coordinates are the new model's.
+        """
+        sim, cfg, effects = self._make_simulation(s)
         with self._lock:
-            self.sim, self.cfg, self.settings = sim, cfg, s
+            if previous is not None:
+                old = self.sim
+                sim.time[0] = old.t
+                placed = any(
+                    getattr(s, k) != getattr(previous, k) for k in ("initial_x", "initial_y", "initial_heading")
+                )
+                if not placed:
+                    sim.path[:] = old.path
+                if sim.model.n_legs == old.model.n_legs:
+                    try:
+                        sim.set_waveforms(old.waveforms)
+                    except ValueError as exc:
+                        self.get_logger().warning(f"the drive in force cannot run on the new model ({exc}); legs idle")
+            self.sim, self.cfg, self.settings, self.effects = sim, cfg, s, effects
             self.legs = messages.leg_names(sim.model.n_legs)
             self.converter = messages.SampleConverter(
                 sim.model.n_legs, float(-cfg.params.foot_position_m[0, 2]), cfg.params.foot_position_m
@@ -200,21 +246,53 @@ class SimulatorNode(Node):
             self._last_footfall = np.full(sim.model.n_legs, -np.inf)
             self._next_due = {}
             self._drive_frequency = cfg.nominal_frequency_hz
+            if self.pubs:
+                self._make_publishers()  # per-leg topics follow the number of legs
 
     def limits(self) -> Limits:
         return Limits(max_voltage_v=float(self.get_parameter("max_voltage").value), time_step_s=self.sim.dt)
 
+    def _check_rates(self, changes: dict, settings: Settings, time_step_s: float | None = None) -> str | None:
+        """Why the publishing rates cannot hold with the model's step (None: they can)."""
+        rate = {n: float(changes.get(n, self.get_parameter(n).value)) for n in RATES}
+        if time_step_s is None:
+            time_step_s = settings.time_step or load_robot(settings.robot).time_step_s
+        step_rate = 1.0 / time_step_s
+        if rate["publish_rate"] > step_rate * (1 + 1e-9):
+            return (
+                f"publish_rate {rate['publish_rate']:g} Hz is above the model's step rate {step_rate:g} Hz "
+                f"(time step {time_step_s:g} s): at most one message per step"
+            )
+        for name in RATES[1:]:
+            if rate[name] > rate["publish_rate"] * (1 + 1e-9):
+                return f"{name} {rate[name]:g} Hz must be <= publish_rate {rate['publish_rate']:g} Hz"
+        return None
+
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Validate a change as a whole; structural changes rebuild the simulation."""
+        """Validate a change as a whole (applied by the tick thread, between ticks).
+
+        Structural changes rebuild the model with simulated time going on; every failure
+        of a user's robot file or effect module is a rejection with its reason.
+        """
         changes = {p.name: p.value for p in params}
         structural = {k: v for k, v in changes.items() if k in STRUCTURAL}
+        try:
+            candidate = self._settings(structural)
+            time_step = None
+            if structural:
+                sim, _, _ = self._make_simulation(candidate)
+                time_step = sim.dt
+            elif any(k in RATES for k in changes):
+                time_step = self._pending_dt if self._rebuild_requested else self.sim.dt
+            if time_step is not None:
+                problem = self._check_rates(changes, candidate, time_step)
+                if problem:
+                    return SetParametersResult(successful=False, reason=problem)
+        except Exception as exc:  # noqa: BLE001 - a user's robot file or effect module may raise anything
+            reason = str(exc) if isinstance(exc, (ValueError, ConfigError)) else f"{type(exc).__name__}: {exc}"
+            return SetParametersResult(successful=False, reason=reason)
         if structural:
-            try:
-                candidate = self._settings(structural)
-                self._make_simulation(candidate)
-            except (ValueError, ConfigError, TypeError) as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            self._pending = candidate
+            self._pending, self._pending_dt = candidate, time_step
             self._rebuild_requested = True
         return SetParametersResult(successful=True)
 
@@ -226,25 +304,28 @@ class SimulatorNode(Node):
 
     def _on_square(self, msg: Float64MultiArray) -> None:
         try:
-            waves = [self._through_effects(w) for w in parse_square(msg.data, self.sim.model.n_legs, self.limits())]
+            sim = self.sim  # parsed outside the lock; applied only to the model it was checked on
+            waves = [self._through_effects(w, sim) for w in parse_square(msg.data, sim.model.n_legs, self.limits())]
             with self._lock:
+                if self.sim is not sim:
+                    raise CommandError("square: the model was rebuilt while the command was checked; send it again")
                 self.sim.set_waveforms(waves)
                 self.tables = None
                 self._drive_frequency = max(w.frequency_hz for w in waves)
         except (CommandError, ValueError) as exc:
             self._reject(exc)
 
-    def _through_effects(self, wave: SquareWave) -> SquareWave:
+    def _through_effects(self, wave: SquareWave, sim: Simulation) -> SquareWave:
         """Drive-side effects (actuator gain, chassis resonance) act on commanded square waves."""
         from dataclasses import replace
 
         from ..studies.effects import Experiment, apply_all
 
-        effects = [parse_effect(e) for e in self.settings.effects if e]
+        effects = self.effects
         if not effects or wave.amplitude_v == 0:
             return wave
         cond = Condition(wave.frequency_hz, wave.amplitude_v, self.settings.surface, self.settings.payload_ratio)
-        out = apply_all(Experiment(self.sim.model.robot, self.sim.model.run, cond), effects).condition
+        out = apply_all(Experiment(sim.model.robot, sim.model.run, cond), effects).condition
         return replace(wave, amplitude_v=out.amplitude_v)
 
     def _ensure_tables(self) -> list[LegTable]:
@@ -259,13 +340,17 @@ class SimulatorNode(Node):
 
     def _on_segments(self, msg: JointTrajectory) -> None:
         try:
-            with self._lock:
+            limits, legs = self.limits(), self.legs
+            start = check_start(messages.seconds(msg.header.stamp), self.sim.t, limits, "segments")
+            offsets = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
+            per_leg = parse_segments(
+                msg.joint_names, start, offsets, [p.positions for p in msg.points], legs, limits, now_s=self.sim.t
+            )
+            with self._lock:  # only the tables' update holds the tick thread back
+                if self.legs is not legs:
+                    raise CommandError("segments: the model was rebuilt while the command was checked; send it again")
                 now = self.sim.t
-                start = check_start(messages.seconds(msg.header.stamp), now, self.limits(), "segments")
-                offsets = [messages.seconds(p.time_from_start) for p in msg.points]
-                per_leg = parse_segments(
-                    msg.joint_names, start, offsets, [p.positions for p in msg.points], self.legs, self.limits()
-                )
+                check_start(start, now, limits, "segments")
                 tables = self._ensure_tables()
                 for leg, (times, volts) in per_leg.items():
                     tables[leg].replace_from(times[0], np.maximum(times, now), volts)
@@ -275,10 +360,15 @@ class SimulatorNode(Node):
 
     def _on_voltage(self, msg: JointState) -> None:
         try:
+            limits, legs = self.limits(), self.legs
+            stamp = messages.seconds(msg.header.stamp)
+            check_start(stamp, self.sim.t, limits, "voltage")
+            volts = parse_voltage(msg.name, msg.position, legs, limits)
             with self._lock:
+                if self.legs is not legs:
+                    raise CommandError("voltage: the model was rebuilt while the command was checked; send it again")
                 now = self.sim.t
-                start = check_start(messages.seconds(msg.header.stamp), now, self.limits(), "voltage")
-                volts = parse_voltage(msg.name, msg.position, self.legs, self.limits())
+                start = check_start(stamp, now, limits, "voltage")
                 tables = self._ensure_tables()
                 for leg, v in volts.items():
                     tables[leg].replace_from(start, np.array([max(start, now)]), np.array([v]))
@@ -322,14 +412,18 @@ class SimulatorNode(Node):
 
     # ---- publishing ---------------------------------------------------------------
     def _make_publishers(self) -> None:
-        self.pubs = {}
-        n_legs = self.sim.model.n_legs
-        for topic in messages.simulator_topics(n_legs):
-            cls = messages.message_class(topic.type_name)
-            self.pubs[topic.name] = self.create_publisher(cls, topic.name, qos_profile(topic.qos))
-            self.counts[topic.name] = 0
-        self.pubs["/diagnostics"] = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.counts["/diagnostics"] = 0
+        """Publishers of every topic of the current model; per-leg ones follow its legs."""
+        wanted = {t.name: t for t in messages.simulator_topics(self.sim.model.n_legs)}
+        for name in [n for n in self.pubs if n not in wanted and n != "/diagnostics"]:
+            self.destroy_publisher(self.pubs.pop(name))
+        for name, topic in wanted.items():
+            if name not in self.pubs:
+                cls = messages.message_class(topic.type_name)
+                self.pubs[name] = self.create_publisher(cls, name, qos_profile(topic.qos))
+                self.counts.setdefault(name, 0)
+        if "/diagnostics" not in self.pubs:
+            self.pubs["/diagnostics"] = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+            self.counts["/diagnostics"] = 0
         self._next_due: dict[str, float] = {}
 
     def _due(self, rate_name: str, t: float) -> bool:
@@ -384,6 +478,7 @@ class SimulatorNode(Node):
             st.message = "paused"
         values = {
             **stats,
+            "paused": self._paused,
             "tick_thread_priority": self.tick_thread_priority,
             "rejected_commands": self.rejected_commands,
             "last_rejection": self.last_rejection,
@@ -436,27 +531,41 @@ class SimulatorNode(Node):
         next_diag = time.monotonic()
         diag_sim0 = self.sim.t
         diag_wall0 = time.monotonic()
+        clock_key = None  # (publish_rate, real_time_factor) the deadlines were laid out with
         while self._running and self.context.ok():
             if self._rebuild_requested:
-                self._rebuild_requested = False
+                pending = self._pending
                 try:
-                    self._build(self._pending)
-                except (ValueError, ConfigError) as exc:  # validated already; keep running regardless
+                    self._build(pending, previous=self.settings)
+                except Exception as exc:  # noqa: BLE001 - validated already; keep running regardless
                     self.get_logger().error(f"rebuild failed, keeping the old model: {exc}")
+                if self._pending is pending:  # (a change accepted meanwhile is built next)
+                    self._rebuild_requested = False
                 self._restart_clock = True
             rate = float(self.get_parameter("publish_rate").value)
             rtf = float(self.get_parameter("real_time_factor").value)
             period = 1.0 / rate
+            if (rate, rtf) != clock_key:  # new deadlines from here on: simulated time stays continuous
+                clock_key = (rate, rtf)
+                self._restart_clock = True
+            now = time.monotonic()
             if self._restart_clock:
                 self._restart_clock = False
-                wall0, sim0, tick = time.monotonic(), self.sim.t, 0
+                wall0, sim0, tick = now, self.sim.t, 0
+                diag_sim0, diag_wall0, period_ticks, period_overruns = self.sim.t, now, 0, 0
+                worst_lag = worst_lead = 0.0
             if self._paused:
+                if now >= next_diag and self.context.ok():  # still reporting, and saying paused
+                    self._diagnostics(self._stats(0.0, rtf, 0.0, ticks, overruns, dropped, 0, 0.0, 0.0, 0.0))
+                    next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
+                self._restart_clock = True
                 time.sleep(0.01)
                 continue
             tick += 1
             if rtf > 0:
                 target = sim0 + tick * period
                 steps = int(round((target - self.sim.t) / self.sim.dt))
+                steps = min(steps, CATCH_UP_TICKS * max(1, int(round(period / self.sim.dt))))
             else:
                 steps = max(1, int(round(period / self.sim.dt)))
             try:
@@ -477,34 +586,50 @@ class SimulatorNode(Node):
                 if now > deadline + period / rtf:  # a whole tick late: an overrun
                     overruns += 1
                     period_overruns += 1
-                    if now - deadline > MAX_LAG_S:  # too far behind to catch up: drop ticks, say so
-                        tick += int((now - deadline) * rtf / period)
+                    if now - deadline > MAX_LAG_S:  # too far behind to catch up: give the lag up, say so
+                        wall0, sim0, tick = now, self.sim.t, 0
                         dropped += 1
                     # otherwise the next tick runs at once and the loop catches up
                 elif deadline > now:
                     time.sleep(deadline - now)
             if now >= next_diag and self.context.ok():
                 wall = now - diag_wall0
-                sim_elapsed = self.sim.t - diag_sim0
                 drift = (self.sim.t - sim0) - rtf * (now - wall0) if rtf > 0 else 0.0
                 self._diagnostics(
-                    {
-                        "achieved_rtf": sim_elapsed / wall if wall > 0 else 0.0,
-                        "target_rtf": rtf,
-                        "tick_rate_hz": period_ticks / wall if wall > 0 else 0.0,
-                        "ticks": ticks,
-                        "overruns": overruns,
-                        "dropped_tick_runs": dropped,
-                        "overruns_last_period": period_overruns,
-                        "sim_time_s": self.sim.t,
-                        "drift_ms": 1e3 * drift,
-                        "worst_lag_ms": 1e3 * worst_lag,
-                        "worst_lead_ms": 1e3 * worst_lead,
-                    }
+                    self._stats(
+                        (self.sim.t - diag_sim0) / wall if wall > 0 else 0.0,
+                        rtf,
+                        period_ticks / wall if wall > 0 else 0.0,
+                        ticks,
+                        overruns,
+                        dropped,
+                        period_overruns,
+                        drift,
+                        worst_lag,
+                        worst_lead,
+                    )
                 )
                 next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
                 diag_sim0, diag_wall0, period_ticks, period_overruns = self.sim.t, now, 0, 0
                 worst_lag = worst_lead = 0.0
+
+    def _stats(
+        self, achieved, target, tick_rate, ticks, overruns, dropped, period_overruns, drift, worst_lag, worst_lead
+    ) -> dict:
+        return {
+            "achieved_rtf": achieved,
+            "target_rtf": target,
+            "tick_rate_hz": tick_rate,
+            "ticks": ticks,
+            "overruns": overruns,
+            "dropped_tick_runs": dropped,
+            "overruns_last_period": period_overruns,
+            "sim_time_s": self.sim.t,
+            "drift_ms": 1e3 * drift,
+            "worst_lag_ms": 1e3 * worst_lag,
+            "worst_lead_ms": 1e3 * worst_lead,
+            "dropped_commands": self.dropped_commands,
+        }
 
 
 def main(argv: list[str] | None = None) -> int:

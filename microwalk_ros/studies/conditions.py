@@ -132,3 +132,21 @@ def batch_speeds(
         [e.robot for e in exps], [replace(e.run, time_step_s=dt) for e in exps], waves, num.duration_s, num.transient_s
     )
     return 1e3 * v.reshape(len(conditions), len(robots))
+
+
+def compile_kernels(cfg: RobotConfig, batch: bool = False) -> float:
+    """Compile (or load from numba's cache) the kernels; returns the seconds it took.
+
+    The single-robot kernel always (what ``simulate`` and the simulator node step), the
+    parallel batch kernel of sweeps and diagnosis with ``batch``. Minutes the first time
+    after an install (numba caches per source path), about a second after.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    cond = Condition(cfg.nominal_frequency_hz, 0.0)
+    exp = experiment(cfg, cond, Numerics())
+    Simulation(exp.robot, exp.run, drive(cond, exp.robot.n_legs)).compile()
+    if batch:
+        batch_speeds(cfg, [cond], replace(Numerics(), duration_s=4 * exp.run.time_step_s, transient_s=0.0), [exp.robot])
+    return time.perf_counter() - t0

@@ -1,0 +1,146 @@
+"""Run-time parameter changes on a running simulator: never a freeze, a leap, a rewind or a crash.
+
+The node runs locked to the wall clock (real-time factor 1) in this process, stepped by
+its own thread; the test changes a parameter through the node's parameter interface
+(what ``ros2 param set`` calls) and watches simulated time and the published topics.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosproc import fresh_domain
+
+from microwalk_ros.ros.simulator_node import SimulatorNode
+
+
+@pytest.fixture
+def running():
+    """A real-time simulator node and an executor spinning it from the test."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    sim = SimulatorNode(context=ctx, thread_priority=0)
+    probe = rclpy.create_node("probe", context=ctx)
+    diags: list[dict] = []
+    probe.create_subscription(
+        DiagnosticArray, "/diagnostics", lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}), 10
+    )
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(sim)
+    ex.add_node(probe)
+
+    def spin(seconds: float) -> None:
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.02)
+
+    sim.start()
+    spin(1.0)
+    yield sim, spin, diags
+    sim.stop()
+    sim.destroy_node()
+    probe.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _advance_over(sim, spin, seconds: float) -> tuple[float, float]:
+    """Simulated and wall seconds that pass while spinning ``seconds``."""
+    t0, w0 = sim.sim.t, time.monotonic()
+    spin(seconds)
+    return sim.sim.t - t0, time.monotonic() - w0
+
+
+def _set(sim, name: str, value):
+    return sim.set_parameters([Parameter(name, value=value)])[0]
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "rate"),
+    [("real_time_factor", 0.5, 0.5), ("real_time_factor", 2.0, 2.0), ("publish_rate", 500.0, 1.0)],
+)
+def test_a_rate_change_keeps_simulated_time_continuous(running, name, value, rate, figure):
+    """After the change simulated time runs at the new factor from where it was: no silence, no leap."""
+    sim, spin, _ = running
+    spin(2.0)  # deadlines laid out a while ago: a change computed from the old start would leap
+    before = sim.sim.t
+    assert _set(sim, name, value).successful
+    spin(0.1)
+    jump = sim.sim.t - before
+    sim_s, wall_s = _advance_over(sim, spin, 1.5)
+    figure(f"{name} -> {value}: simulated s per wall s after the change", sim_s / wall_s)
+    figure(f"{name} -> {value}: simulated s in the 0.1 s after the change", jump)
+    assert jump < 0.1 * rate * 3 + 0.05, "simulated time leapt"
+    assert sim_s / wall_s == pytest.approx(rate, rel=0.2), "simulated time froze or ran at the old rate"
+
+
+def test_a_structural_change_keeps_time_and_pose_and_never_rewinds(running):
+    sim, spin, _ = running
+    assert _set(sim, "real_time_factor", 4.0).successful
+    spin(1.0)
+    t_before = sim.sim.t
+    assert _set(sim, "surface", "metal").successful
+    spin(0.5)
+    assert sim.sim.t >= t_before, "simulated time went back on a structural change"
+    assert sim.settings.surface == "metal"
+
+
+def test_another_number_of_legs_rebuilds_the_per_leg_publishers(running):
+    """mm_scale has 30 legs: its foot topics appear and stepping goes on."""
+    sim, spin, _ = running
+    t_before = sim.sim.t
+    assert _set(sim, "robot", "mm_scale").successful
+    spin(2.0)
+    assert sim.sim.model.n_legs == 30
+    assert "/microwalk/feet/leg30/twist" in sim.pubs
+    assert sim.counts["/microwalk/feet/leg30/twist"] > 0, "the new legs' topics were never published"
+    assert sim.sim.t > t_before
+    assert sim._thread.is_alive()
+    assert _set(sim, "robot", "proto_80mm").successful
+    spin(1.0)
+    assert "/microwalk/feet/leg7/twist" not in sim.pubs and sim.sim.model.n_legs == 6
+    assert sim._thread.is_alive()
+
+
+def test_a_failing_robot_file_or_effect_module_is_a_rejection_with_its_reason(running, tmp_path, monkeypatch):
+    sim, spin, _ = running
+    folder = tmp_path / "robot.yaml"
+    folder.mkdir()
+    res = _set(sim, "robot", str(folder))
+    assert not res.successful and res.reason
+    res = _set(sim, "robot", str(tmp_path))
+    assert not res.successful and res.reason
+    (tmp_path / "broken_effect.py").write_text("raise RuntimeError('this module is broken')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    res = _set(sim, "effects", ["broken_effect:Thing"])
+    assert not res.successful and "broken" in res.reason
+    t = sim.sim.t
+    spin(0.3)
+    assert sim.sim.t > t and sim._thread.is_alive()
+
+
+def test_a_publish_rate_above_the_step_rate_is_rejected(running):
+    sim, _, _ = running
+    step, res = sim.set_parameters([Parameter("time_step", value=1e-3), Parameter("publish_rate", value=5000.0)])
+    assert step.successful
+    assert not res.successful and "step rate" in res.reason
+    res = _set(sim, "clock_rate", 2000.0)
+    assert not res.successful and "publish_rate" in res.reason
+
+
+def test_diagnostics_go_on_while_paused_and_say_so(running):
+    sim, spin, diags = running
+    sim.pause(True)
+    spin(0.5)
+    n = len(diags)
+    spin(2.5)
+    assert len(diags) >= n + 2, "no diagnostics while paused"
+    assert diags[-1]["paused"] == "True"
+    sim.pause(False)
+    spin(2.5)
+    assert diags[-1]["paused"] == "False"
+    assert float(diags[-1]["achieved_rtf"]) > 0.8, "the first report after pausing says it cannot keep up"
