@@ -92,3 +92,166 @@ def test_not_an_mcap_file_is_a_clear_error(tmp_path):
     (d / "junk_0.mcap").write_bytes(os.urandom(4096))
     with pytest.raises(BagError, match="not a readable MCAP file"):
         list(read_messages(d))
+
+
+def test_metadata_is_written_as_rosbag2_writes_it(bag):
+    text = (bag / "metadata.yaml").read_text()
+    assert "&id" not in text and "*id" not in text, "YAML anchors, which rosbag2 never writes"
+    from mcap.reader import make_reader
+
+    with open(next(bag.glob("*.mcap")), "rb") as fh:
+        records = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    assert records["rosbag2"]["ROS_DISTRO"] == "jazzy"
+    meta = yaml.safe_load(records["rosbag2"]["serialized_metadata"])
+    assert meta["message_count"] == yaml.safe_load(text)["rosbag2_bagfile_information"]["message_count"]
+    assert not (bag / ".microwalk-reserve").exists()
+
+
+def test_recorded_qos_depth_is_the_offered_one(bag):
+    from microwalk_ros.io.bag import offered_qos
+
+    qos = offered_qos(bag)
+    assert qos["/clock"].depth == 1 and qos["/clock"].reliability == "best_effort"
+    assert qos["/microwalk/markers"].depth == 1
+
+
+class _FullDisk:
+    """A file whose disk fills after ``room`` bytes (ENOSPC), as a full tmpfs behaves."""
+
+    def __init__(self, fh, room: int) -> None:
+        self._fh, self.room = fh, room
+
+    def write(self, data) -> int:
+        import errno
+
+        if len(data) > self.room:
+            n = self._fh.write(bytes(data[: self.room]))  # a partial write, then the error
+            self.room = 0
+            if n:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        self.room -= len(data)
+        return self._fh.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._fh, name)
+
+
+def _write_until_full(path, room: int, n: int = 3000):
+    w = BagWriter(path, chunk_size=16384)
+    w._fh._fh = _FullDisk(w._fh._fh, room)
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    for k in range(n):
+        msg = Clock()
+        msg.clock.nanosec = k
+        w.write("/clock", serialize_message(msg), 1000 + k)
+    w.close()
+    return w
+
+
+def test_a_full_disk_ends_in_a_closed_readable_bag_with_the_loss_counted(tmp_path):
+    path = tmp_path / "full"
+    w = _write_until_full(path, room=60_000)
+    assert w.error is not None and "No space" in str(w.error)
+    assert (path / "metadata.yaml").exists() and not (path / ".microwalk-reserve").exists()
+    kept = sum(1 for _ in read_messages(path))
+    meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert 0 < kept < 3000 and meta["message_count"] == kept
+    assert w.lost == {"/clock": 3000 - kept}
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        assert sum(1 for _ in reader.messages()) == kept
+
+
+def test_a_full_tmpfs_ends_in_a_closed_readable_bag(tmp_path):
+    """The same on a real 2 MiB file system (needs the permission to mount one)."""
+    import subprocess
+
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        w = _write_until_full(mnt / "bag", room=1 << 40, n=60_000)
+        assert w.error is not None
+        kept = sum(1 for _ in read_messages(mnt / "bag"))
+        assert 0 < kept < 60_000 and w.lost["/clock"] == 60_000 - kept
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_an_existing_file_as_the_bag_is_an_error(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    with pytest.raises(BagError, match="is a file"):
+        BagWriter(f)
+
+
+def test_a_split_bag_is_read_whole_in_time_order(bag, tmp_path):
+    split = tmp_path / "split"
+    shutil.copytree(bag, split)
+    first = next(split.glob("*.mcap"))
+    shutil.copy(first, split / "split_1.mcap")  # a second file, as rosbag2 splits them
+    first.rename(split / "split_0.mcap")
+    meta = yaml.safe_load((split / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"]["relative_file_paths"] = ["split_0.mcap", "split_1.mcap"]
+    (split / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    one = sum(1 for _ in read_messages(bag))
+    times = [t for _, _, t, _ in read_messages(split)]
+    assert len(times) == 2 * one and times == sorted(times)
+    (split / "split_1.mcap").unlink()
+    with pytest.raises(BagError, match="split_1.mcap"):
+        list(read_messages(split))
+
+
+def test_a_corrupt_chunk_is_named_not_read(bag, tmp_path):
+    bad = tmp_path / "bad"
+    shutil.copytree(bag, bad)
+    f = next(bad.glob("*.mcap"))
+    from mcap.reader import make_reader
+
+    with open(f, "rb") as fh:
+        chunk = make_reader(fh).get_summary().chunk_indexes[2]
+    data = bytearray(f.read_bytes())
+    mid = chunk.chunk_start_offset + chunk.chunk_length // 2  # inside a chunk's messages
+    data[mid : mid + 20] = bytes(b ^ 0xFF for b in data[mid : mid + 20])
+    f.write_bytes(bytes(data))
+    with pytest.raises(BagError, match="corrupt data"):
+        list(read_messages(bad))
+
+
+def test_metadata_that_disagrees_with_the_files_is_reported(bag, tmp_path):
+    from microwalk_ros.io.bag import metadata_disagreements
+
+    assert metadata_disagreements(bag) == []
+    lying = tmp_path / "lying"
+    shutil.copytree(bag, lying)
+    text = (lying / "metadata.yaml").read_text()
+    meta = yaml.safe_load(text)
+    meta["rosbag2_bagfile_information"]["topics_with_message_count"][0]["message_count"] += 5
+    (lying / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    assert any("metadata.yaml says" in p for p in metadata_disagreements(lying))
+    (lying / "metadata.yaml").unlink()
+    assert any("no metadata.yaml" in p for p in metadata_disagreements(lying))
+
+
+def test_a_truncated_file_says_so_and_a_lone_file_is_repaired_beside_it(bag, tmp_path):
+    f = tmp_path / "cut.mcap"
+    data = next(bag.glob("*.mcap")).read_bytes()
+    f.write_bytes(data[: len(data) // 2])
+    with pytest.raises(BagError, match="truncated"):
+        list(read_messages(f))
+    counts = repair(f)
+    assert counts["/microwalk/odom"] > 0 and (tmp_path / "cut" / "metadata.yaml").exists()
+
+
+def test_bag_info_shows_what_ros2_bag_info_shows(bag, capsys):
+    assert main(["bag", "info", str(bag)]) == 0
+    out = capsys.readouterr().out
+    for field in ("Files:", "Bag size:", "Storage id:", "Duration:", "Start:", "End:", "Messages:"):
+        assert field in out
+    assert "Topic: /microwalk/odom | Type: nav_msgs/msg/Odometry | Count:" in out
+    assert "Serialization Format: cdr | QoS: reliable, volatile, depth 1000" in out

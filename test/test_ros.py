@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import rclpy
 import rclpy.node
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
@@ -491,6 +492,11 @@ def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
         ("simulator_node", {"n_modes": 99}, "Parameter n_modes out of range. Min: 1, Max: 8"),
         ("driver_node", {"frequency": "abc"}, "'frequency' to 'abc' of type 'STRING', expecting type 'DOUBLE'"),
         ("simulator_node", {"params-file": "{file}"}, "Couldn't parse params file"),
+        ("recorder_node", {"output": "{file}"}, "is a file; a bag is a directory"),
+        ("simulator_node", {"robot": "{tmp}"}, "is a directory, not a YAML file"),
+        ("simulator_node", {"effects": "['broken_mod:Cls']"}, "this module is broken"),
+        ("driver_node", {"frequency": -5}, "frequency must be > 0 Hz"),  # an integer for a double
+        ("simulator_node", {"publish_rate": 2000, "time_step": 0.001}, "above the model's step rate"),
     ],
 )
 def test_bad_start_up_parameters_are_one_line_exit_2(tmp_path, module, params, message):
@@ -503,11 +509,12 @@ def test_bad_start_up_parameters_are_one_line_exit_2(tmp_path, module, params, m
     from microwalk_ros.io.bag import BagWriter
 
     (tmp_path / "file").write_text("")
+    (tmp_path / "broken_mod.py").write_text("raise RuntimeError('this module is broken')\n")
     with BagWriter(tmp_path / "bag") as bag:
         bag.add_topic("/note", "std_msgs/msg/String")
         for k in range(2):
             bag.write("/note", serialize_message(String(data=str(k))), 1_000_000_000 + k * 10_000_000)
-    params = {k: str(v).format(file=tmp_path / "file", bag=tmp_path / "bag") for k, v in params.items()}
+    params = {k: str(v).format(file=tmp_path / "file", bag=tmp_path / "bag", tmp=tmp_path) for k, v in params.items()}
     if "params-file" in params:  # an unreadable --params-file: rcl fails to initialise
         (tmp_path / "file").write_text("microwalk_simulator:\n  ros__parameters:\n    robot: [1, 2\n")
         argv = [
@@ -610,3 +617,54 @@ def test_a_shutdown_racing_a_callback_is_a_clean_exit():
     assert ros_main(_ContextGoneInCallback, ["test"]) == 0
     with pytest.raises(RCLError, match="a real rcl failure"):
         ros_main(_ContextGoneInCallback, ["test"], shut_down=False)
+
+
+def test_a_recorder_that_records_nothing_fails(tmp_path):
+    rec = start_node("recorder_node", fresh_domain(), {"output": str(tmp_path / "empty"), "discovery_period": 0.2})
+    time.sleep(4.0)
+    code, _, err = stop_node(rec)
+    assert code == 1 and "nothing was recorded" in err, err
+
+
+def test_a_late_recorder_counts_what_it_missed_from_each_publishers_first_message(tmp_path):
+    """The simulator publishes before the recorder subscribes: those messages are loss too."""
+    domain = fresh_domain()
+    sim = start_node("simulator_node", domain)
+    rec = None
+    try:
+        with client(domain) as (node, ctx):
+            assert spin_until(node, ctx, lambda: node.count_publishers("/microwalk/odom") >= 1, 90)
+            time.sleep(2.0)  # published, unrecorded
+            rec = start_node("recorder_node", domain, {"output": str(tmp_path / "late"), "discovery_period": 0.2})
+            assert spin_until(node, ctx, lambda: node.count_subscribers("/microwalk/odom") >= 1, 60)
+            time.sleep(2.0)
+    finally:
+        code, _, err = stop_node(rec) if rec else (None, "", "")
+        stop_node(sim)
+    assert code == 1 and "LOST" in err and "/microwalk/odom" in err.split("LOST")[1], err
+
+
+def test_a_full_disk_closes_the_bag_and_counts_the_loss(tmp_path):
+    """The recorder on a 3 MiB file system fills it: closed readable, loss counted, exit 1."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    domain = fresh_domain()
+    try:
+        rec = start_node("recorder_node", domain, {"output": str(mnt / "bag"), "discovery_period": 0.2})
+        sim = start_node("simulator_node", domain)
+        try:
+            with client(domain) as (node, ctx):
+                assert spin_until(node, ctx, lambda: node.count_subscribers("/microwalk/odom") >= 1, 90)
+                time.sleep(6.0)  # about 1.3 MB/s: the disk fills
+        finally:
+            code, _, err = stop_node(rec)
+            stop_node(sim)
+        assert code == 1 and "writing the bag failed" in err and "LOST" in err, err
+        assert (mnt / "bag" / "metadata.yaml").exists()
+        kept = sum(1 for _ in read_messages(mnt / "bag"))
+        meta = yaml.safe_load((mnt / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert kept > 1000 and meta["message_count"] == kept
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)

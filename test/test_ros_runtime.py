@@ -128,8 +128,8 @@ def test_a_publish_rate_above_the_step_rate_is_rejected(running):
     step, res = sim.set_parameters([Parameter("time_step", value=1e-3), Parameter("publish_rate", value=5000.0)])
     assert step.successful
     assert not res.successful and "step rate" in res.reason
-    res = _set(sim, "clock_rate", 2000.0)
-    assert not res.successful and "publish_rate" in res.reason
+    res = _set(sim, "clock_rate", 5000.0)
+    assert not res.successful and "step rate" in res.reason
 
 
 def test_diagnostics_go_on_while_paused_and_say_so(running):

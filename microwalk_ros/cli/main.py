@@ -337,18 +337,46 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_bag(args) -> int:
-    from ..io.bag import read_messages, repair
+    from ..io.bag import info, metadata_disagreements, repair
 
     if args.bag_command == "repair":
         counts = repair(args.bag, args.out)
         print(f"repaired {args.out or args.bag}: {sum(counts.values())} messages kept on {len(counts)} topics")
         return 0
-    counts: dict[tuple[str, str], int] = {}
-    for topic, type_name, _, _ in read_messages(args.bag):
-        counts[(topic, type_name)] = counts.get((topic, type_name), 0) + 1
-    for (topic, type_name), n in sorted(counts.items()):
-        print(f"{n:8d}  {topic}  [{type_name}]")
+    print(format_info(info(args.bag)))
+    for problem in metadata_disagreements(args.bag):
+        print(f"microwalk: warning: {problem}", file=sys.stderr)
     return 0
+
+
+def format_info(bag) -> str:
+    """A bag's summary in the layout of ``ros2 bag info``."""
+    from datetime import datetime
+
+    def when(ns: int) -> str:
+        return f"{datetime.fromtimestamp(ns * 1e-9).strftime('%b %d %Y %H:%M:%S.%f')[:-3]} ({ns * 1e-9:.9f})"
+
+    size = bag.size_bytes
+    unit = next(((size / 1024**k, u) for k, u in ((3, "GiB"), (2, "MiB"), (1, "KiB")) if size >= 1024**k), (size, "B"))
+    lines = [
+        f"Files:             {bag.files[0].name}",
+        *[f"                   {f.name}" for f in bag.files[1:]],
+        f"Bag size:          {unit[0]:.1f} {unit[1]}",
+        f"Storage id:        {bag.storage}",
+        f"Duration:          {bag.duration_s:.9f}s",
+        f"Start:             {when(bag.start_ns)}",
+        f"End:               {when(bag.end_ns)}",
+        f"Messages:          {bag.message_count}",
+    ]
+    for i, t in enumerate(bag.topics):
+        qos = t.qos[0] if t.qos else {}
+        profile = f"{qos.get('reliability', '?')}, {qos.get('durability', '?')}, depth {qos.get('depth', '?')}"
+        head = "Topic information: " if i == 0 else "                   "
+        lines.append(
+            f"{head}Topic: {t.name} | Type: {t.type} | Count: {t.count} | "
+            f"Serialization Format: {t.serialization_format} | QoS: {profile}"
+        )
+    return "\n".join(lines)
 
 
 def cmd_diagnose(args) -> int:

@@ -19,7 +19,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 
-from ..io.bag import BagError, read_messages
+from ..io.bag import BagError, metadata_disagreements, offered_qos, read_messages
 from . import messages
 from .runtime import declare, ending_on_shutdown, qos_profile, report, ros_main
 
@@ -50,12 +50,23 @@ class PlayerNode(Node):
         if not bag:
             raise ValueError("parameter 'bag' is required (a bag directory or .mcap file)")
         wanted = [t for t in self.get_parameter("topics").value if t]
+        for problem in metadata_disagreements(bag):
+            self.get_logger().warning(problem)
+        self.clock = bool(self.get_parameter("clock").value)
+        if self.clock and not wanted:
+            wanted_clock = False  # the player's own /clock replaces the recorded one: never two clocks
+        else:
+            wanted_clock = "/clock" in wanted
+        if self.clock and wanted_clock:
+            raise ValueError("clock is true and topics names /clock: the bag's /clock and the player's would mix")
         # Read the whole bag first: a damaged file fails here, before anything is published.
         self.messages = [
             (topic, type_name, t, data)
             for topic, type_name, t, data in read_messages(bag)
-            if not wanted or topic in wanted
+            if (not wanted or topic in wanted) and not (self.clock and topic == "/clock")
         ]
+        if self.clock and not wanted:
+            self.get_logger().info("clock is true: the bag's own /clock is not replayed")
         if not self.messages:
             raise BagError(f"{bag}: no messages" + (f" on {', '.join(wanted)}" if wanted else ""))
         offset_s = float(self.get_parameter("start_offset").value)
@@ -65,14 +76,18 @@ class PlayerNode(Node):
         self.t0 = self.messages[0][2] + int(round(offset_s * 1e9))
         self.messages = [m for m in self.messages if m[2] >= self.t0]
         self.pubs = {}
+        self.qos = offered_qos(bag)  # replayed as recorded: a latched topic stays latched
         for topic, type_name, _, _ in self.messages:
             if topic not in self.pubs:
                 try:
                     cls = messages.message_class(type_name)
                 except (ImportError, AttributeError, ValueError):
                     raise BagError(f"{bag}: message type {type_name!r} of {topic} is not installed") from None
-                self.pubs[topic] = self.create_publisher(cls, topic, qos_profile(messages.SENSOR_QOS))
-        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.get_parameter("clock").value else None
+                self.pubs[topic] = self.create_publisher(
+                    cls, topic, qos_profile(self.qos.get(topic, messages.SENSOR_QOS))
+                )
+        clock_qos = messages.Qos(reliability="best_effort", depth=1)  # as the simulator offers it
+        self.clock_pub = self.create_publisher(Clock, "/clock", qos_profile(clock_qos)) if self.clock else None
         self.paused = threading.Event()
         self.played = 0
         self.create_service(SetBool, "~/pause", self._srv_pause)
@@ -121,8 +136,9 @@ class PlayerNode(Node):
                     self.clock_pub.publish(Clock(clock=messages.stamp_ns(next_clock)))
                     next_clock += clock_period_ns  # whole nanoseconds: bag times are exact
                 delay = due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                while delay > 0 and self.context.ok():  # short sleeps: a stop is seen at once
+                    time.sleep(min(delay, 0.05))
+                    delay = due - time.monotonic()
                 if not self.context.ok():
                     return
                 self.pubs[topic].publish(data)

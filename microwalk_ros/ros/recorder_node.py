@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 
@@ -26,11 +27,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from ..io.bag import BagWriter, Qos
+from ..io.bag import BagError, BagWriter, Qos
 from . import messages
 from .runtime import declare, ending_on_shutdown, qos_profile, report, ros_main
 
 TAKE_PERIOD_S = 0.005  # how often the taker drains the subscriptions
+RECEIVE_DEPTH = 1000  # the readers' history: what may arrive between two takes
+# published by every node from its start, not part of a recording's data: no loss counted
+NOT_COUNTED = ("/diagnostics", "/rosout", "/parameter_events")
 
 DRIVER_TOPICS = [
     ("/microwalk/drive/square", "std_msgs/msg/Float64MultiArray"),
@@ -86,11 +90,14 @@ class RecorderNode(Node):
         self._taker = threading.Thread(target=self._take_loop, name="microwalk-recorder", daemon=True)
         self.subs = {}
         self.received: dict[str, int] = {}
+        self.sequences: dict[str, list[int]] = {}  # per topic: first and last publication sequence number
+        self.publishers_seen: dict[str, int] = {}
+        self._write_error_reported = False
         self._snapshots: list[tuple[dict, dict]] = []  # (published by the simulator, received here)
         self._diag_cls = messages.message_class("diagnostic_msgs/msg/DiagnosticArray")
         self._discover()
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
-        self.get_logger().info(f"recording {len(self.topics)} topics to {self.path}")
+        self.get_logger().info(f"recording to {self.path}: {', '.join(self.topics)}")
 
     def _offered(self, topic: str) -> Qos | None:
         infos = self.get_publishers_info_by_topic(topic)
@@ -101,7 +108,7 @@ class RecorderNode(Node):
         return Qos(
             "reliable" if reliable else "best_effort",
             "transient_local" if latched else "volatile",
-            depth=max(1000, max(i.qos_profile.depth for i in infos)),
+            depth=max(i.qos_profile.depth for i in infos),
         )
 
     def _discover(self) -> None:
@@ -115,10 +122,13 @@ class RecorderNode(Node):
                 continue  # not published yet
             cls = messages.message_class(type_name)
             with self._bag_lock:
-                self.bag.add_topic(topic, type_name, offered)
+                self.bag.add_topic(topic, type_name, offered)  # the bag keeps the offered profile
                 self.received[topic] = 0
-            # taken by _take_all, never called back (the sink node is not spun)
-            self.subs[topic] = self._sink.create_subscription(cls, topic, _unused, qos_profile(offered), raw=True)
+            self.publishers_seen[topic] = len(self.get_publishers_info_by_topic(topic))
+            # taken by _take_all, never called back (the sink node is not spun); DDS keeps what
+            # arrives between takes, so the reader's history is deeper than what is offered
+            reader = replace(offered, depth=max(RECEIVE_DEPTH, offered.depth))
+            self.subs[topic] = self._sink.create_subscription(cls, topic, _unused, qos_profile(reader), raw=True)
 
     def start(self) -> None:
         self._taking = True
@@ -149,7 +159,17 @@ class RecorderNode(Node):
             if self.bag.closed:
                 return
             self.bag.write(topic, data, received, info.get("source_timestamp") or received)
+        if self.bag.error is not None and not self._write_error_reported:
+            self._write_error_reported = True
+            self.get_logger().error(
+                f"writing {self.path} failed ({self.bag.error.strerror or self.bag.error}): recording stopped; "
+                "the bag is closed readable at the end, with what it could not write counted"
+            )
         self.received[topic] += 1
+        seq = info.get("publication_sequence_number")
+        if seq:
+            span = self.sequences.setdefault(topic, [seq, seq])
+            span[0], span[1] = min(span[0], seq), max(span[1], seq)
         if topic == "/diagnostics":
             from rclpy.serialization import deserialize_message
 
@@ -160,6 +180,25 @@ class RecorderNode(Node):
                         kv.key[len("published") :]: int(kv.value) for kv in st.values if kv.key.startswith("published/")
                     }
                     self._snapshots.append((published, dict(self.received)))
+
+    def sequence_losses(self) -> dict[str, int]:
+        """Messages each publisher sent that did not arrive, from its first message on.
+
+        DDS numbers every message of a publisher from 1, so on a topic with one publisher
+        the last number received, less the messages received, were lost (or published
+        before the recorder subscribed). On a latched topic the count starts at the first
+        message received (a late subscriber is sent only the history). Topics with several
+        publishers, whose numbers interleave, are left to :meth:`losses`.
+        """
+        out = {}
+        for topic, (first, last) in self.sequences.items():
+            if topic in NOT_COUNTED or self.publishers_seen.get(topic, 0) != 1:
+                continue
+            start = first if self.bag._topics[topic].qos.durability == "transient_local" else 1
+            missing = (last - start + 1) - self.received[topic]
+            if missing > 0:
+                out[topic] = missing
+        return out
 
     def losses(self) -> dict[str, int]:
         """Messages lost between the first and the last simulator report recorded.
@@ -190,14 +229,28 @@ class RecorderNode(Node):
         if self.context.ok():  # what arrived since the last take (after a signal, DDS is gone)
             with ending_on_shutdown(self.context):
                 self._take_all()
+        close_error = None
         with self._bag_lock:
-            self.bag.close()
+            try:
+                self.bag.close()
+            except BagError as exc:
+                close_error = exc
         self._sink.destroy_node()
         lost = self.losses()
+        for topic, n in self.sequence_losses().items():
+            lost[topic] = max(lost.get(topic, 0), n)
+        for topic, n in self.bag.lost.items():  # received, but not written (a write error)
+            lost[topic] = lost.get(topic, 0) + n
         total = sum(self.bag.counts.values())
         report(f"recorder: {total} messages on {len(self.bag.counts)} topics -> {self.path}")
         for t, n in sorted(self.bag.counts.items()):
             report(f"recorder: {n:9d}  {t}")
+        if self.bag.error is not None:
+            report(f"recorder: error: writing the bag failed ({self.bag.error.strerror or self.bag.error})")
+            self.exit_code = 1
+        if close_error is not None:
+            report(f"recorder: error: {close_error}")
+            self.exit_code = 1
         if lost:
             report(f"recorder: LOST messages (published but not recorded): {lost}")
             self.exit_code = 1

@@ -38,6 +38,7 @@ def declare(node, name: str, default, descriptor) -> None:
     from rclpy.exceptions import ParameterUninitializedException
     from rclpy.parameter import Parameter
 
+    _integers_as_doubles(node, name, default)
     node.declare_parameter(name, default, descriptor)
     if not isinstance(default, list) or not default:
         return
@@ -46,6 +47,30 @@ def declare(node, name: str, default, descriptor) -> None:
     except ParameterUninitializedException:
         typed = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY, bool: Parameter.Type.BOOL_ARRAY}
         node.set_parameters([Parameter(name, typed.get(type(default[0]), Parameter.Type.STRING_ARRAY), [])])
+
+
+def _integers_as_doubles(node, name: str, default) -> None:
+    """A ROS user types ``-p frequency:=-5`` for a double parameter: take the integer as a double.
+
+    ROS 2 parses ``-5`` as an integer and rclpy then refuses it for a double parameter
+    (a type error that does not say what is wrong with the value); the node's own
+    check then judges the number.
+    """
+    from rclpy.parameter import Parameter
+
+    overrides = getattr(node, "_parameter_overrides", {})
+    given = overrides.get(name)
+    if given is None:
+        return
+    if isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+    elif (
+        isinstance(default, list)
+        and default
+        and isinstance(default[0], float)
+        and given.type_ == Parameter.Type.INTEGER_ARRAY
+    ):
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in given.value])
 
 
 GIL_SWITCH_INTERVAL_S = 2e-4  # a timing thread waits at most this long for the GIL

@@ -258,14 +258,13 @@ class SimulatorNode(Node):
         if time_step_s is None:
             time_step_s = settings.time_step or load_robot(settings.robot).time_step_s
         step_rate = 1.0 / time_step_s
-        if rate["publish_rate"] > step_rate * (1 + 1e-9):
-            return (
-                f"publish_rate {rate['publish_rate']:g} Hz is above the model's step rate {step_rate:g} Hz "
-                f"(time step {time_step_s:g} s): at most one message per step"
-            )
-        for name in RATES[1:]:
-            if rate[name] > rate["publish_rate"] * (1 + 1e-9):
-                return f"{name} {rate[name]:g} Hz must be <= publish_rate {rate['publish_rate']:g} Hz"
+        for name in RATES:
+            if rate[name] > step_rate * (1 + 1e-9):
+                return (
+                    f"{name} {rate[name]:g} Hz is above the model's step rate {step_rate:g} Hz "
+                    f"(time step {time_step_s:g} s): at most one message per step"
+                )
+        # the other topics go out on publish ticks: above publish_rate they run at publish_rate
         return None
 
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -499,9 +498,24 @@ class SimulatorNode(Node):
         self._running = False
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
+        self._wait_for_acks(1.0)
         import json
 
         report("simulator: published " + json.dumps(self.counts))
+
+    def _wait_for_acks(self, timeout_s: float) -> None:
+        """Let reliable subscribers acknowledge what was published before the process ends."""
+        from rclpy.duration import Duration
+
+        t_end = time.monotonic() + timeout_s
+        for pub in list(self.pubs.values()):
+            left = t_end - time.monotonic()
+            if left <= 0 or not self.context.ok():
+                return
+            try:
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            except Exception:  # noqa: BLE001 - best effort while shutting down
+                return
 
     def _prioritise(self) -> None:
         """Run the tick thread under SCHED_FIFO, so other processes' work cannot delay a tick.
