@@ -7,6 +7,7 @@ its own thread; the test changes a parameter through the node's parameter interf
 
 from __future__ import annotations
 
+import re
 import time
 
 import pytest
@@ -144,3 +145,92 @@ def test_diagnostics_go_on_while_paused_and_say_so(running):
     spin(2.5)
     assert diags[-1]["paused"] == "False"
     assert float(diags[-1]["achieved_rtf"]) > 0.8, "the first report after pausing says it cannot keep up"
+
+
+@pytest.fixture
+def driver_context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "reason"),
+    [
+        ("phases", [float("nan")] * 6, "phases must be finite"),
+        ("amplitude", 1e6, "amplitude + |offset| must be <= 200 V"),
+        ("offset", -1e6, "amplitude + |offset| must be <= 200 V"),
+        ("frequency", -5.0, "frequency must be > 0"),
+        ("duty", 1.0, "duty must be in (0, 1)"),
+    ],
+)
+def test_the_driver_refuses_what_the_simulator_would_reject(driver_context, name, value, reason):
+    from microwalk_ros.ros.driver_node import DriverNode
+
+    drv = DriverNode(context=driver_context)
+    try:
+        res = drv.set_parameters([Parameter(name, value=value)])[0]
+        assert not res.successful and reason in res.reason, res.reason
+    finally:
+        drv.destroy_node()
+    with pytest.raises(ValueError, match=re.escape(reason)):
+        DriverNode(context=driver_context, **{name: value})
+
+
+def test_segments_the_simulator_could_not_absorb_are_refused_with_the_alternative(driver_context):
+    from microwalk_ros.ros.driver_node import DriverNode
+
+    drv = DriverNode(context=driver_context)
+    try:
+        res = drv.set_parameters_atomically([Parameter("output", value="segments"), Parameter("frequency", value=1e5)])
+        assert not res.successful and "output:=square" in res.reason
+    finally:
+        drv.destroy_node()
+
+
+def test_segment_points_hold_the_kernels_level_from_each_edge(driver_context):
+    from microwalk_ros.core.actuation import SquareWave, level
+    from microwalk_ros.ros.driver_node import DriverNode
+
+    drv = DriverNode(context=driver_context, output="segments", frequency=130.0, amplitude=30.0)
+    try:
+        msg = drv.segments(130.0, 30.0, 0.0, 0.5, [0.0, 0.5, 0.0, 0.5, 0.0, 0.5])
+    finally:
+        drv.destroy_node()
+    times = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
+    assert times[0] == 0.0 and len(times) == round(0.2 * 130 * 2)  # every edge of the 0.2 s look-ahead from t = 0
+    for t, p in zip(times[1:], msg.points[1:], strict=True):
+        assert round(t * 260) == pytest.approx(t * 260, abs=1e-6)  # on an edge instant
+        assert p.positions[0] == level(SquareWave(30.0, 130.0), round(t * 260) / 260)  # (t: whole ns)
+        assert p.positions[1] == -p.positions[0]
+
+
+def test_a_segments_driver_at_its_limit_does_not_stall_the_simulator(figure):
+    """Separate processes, real time: the driver's densest accepted segments keep the simulator on time."""
+    from rosproc import client, spin_until, start_node, stop_node
+
+    domain = fresh_domain()
+    sim = start_node("simulator_node", domain)
+    drv = start_node("driver_node", domain, {"output": "segments", "frequency": 2400.0, "amplitude": 30.0})
+    diags = []
+    try:
+        with client(domain) as (node, ctx):
+            node.create_subscription(
+                DiagnosticArray,
+                "/diagnostics",
+                lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}),
+                10,
+            )
+            assert spin_until(node, ctx, lambda: len(diags) >= 2, 90)
+            n0 = len(diags)
+            spin_until(node, ctx, lambda: len(diags) >= n0 + 8, 20)
+    finally:
+        stop_node(drv)
+        stop_node(sim)
+    steady = diags[n0:]
+    rtf = [float(d["achieved_rtf"]) for d in steady]
+    figure("real-time factor per second under 2400 Hz segments", rtf)
+    figure("rejected commands", int(steady[-1]["rejected_commands"]))
+    assert int(steady[-1]["rejected_commands"]) == 0, steady[-1]["last_rejection"]
+    assert sum(rtf) / len(rtf) > 0.9

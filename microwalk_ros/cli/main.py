@@ -14,6 +14,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+DRIVE_OPTIONS = ("--amplitude", "--offset", "--frequency", "--duty", "phase")
 SURFACE_HELP = "ground surface: a name from config/surfaces.yaml (wood, metal) or FILE.yaml:NAME from your own file"
 
 
@@ -236,6 +237,8 @@ def _condition(args, cfg):
 
     if args.gait not in GAITS:
         raise CliError(f"--gait must be one of {', '.join(GAITS)}, got {args.gait!r}")
+    from ..ros.commands import DEFAULT_MAX_VOLTAGE_V, CommandError, Limits, check_square
+
     freq = args.frequency if args.frequency is not None else cfg.nominal_frequency_hz
     amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
     dt = args.dt or cfg.time_step_s
@@ -245,6 +248,10 @@ def _condition(args, cfg):
             f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
             f"allowed up to {limit:g} Hz (4 steps per square-wave period); lower --dt"
         )
+    try:  # the simulator node's own check of a drive, so both accept the same
+        check_square(amp, args.offset, freq, args.duty, 0.0, Limits(DEFAULT_MAX_VOLTAGE_V, dt), "cli", DRIVE_OPTIONS)
+    except CommandError as exc:
+        raise CliError(str(exc).removeprefix("cli: ")) from None
     cond = Condition(freq, amp, args.surface, args.payload_ratio, args.offset, args.duty, gait=args.gait)
     num = Numerics(args.duration, args.transient, dt, args.modes, args.dofs, True)
     return cond, num
@@ -332,7 +339,8 @@ def cmd_sweep(args) -> int:
     write_csv(rows, args.out / "sweep.csv")
     ground = "surfaces varied" if any(n == "surface" for n, _ in ranges) else args.surface
     plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {ground}, MC {args.mc}")
-    print(f"{len(rows)} conditions x {max(args.mc, 1)} variants -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
+    robots = f"{args.mc} Monte Carlo leg variants" if args.mc > 0 else "the nominal robot only (--mc 0)"
+    print(f"{len(rows)} conditions x {robots} -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
     return 0
 
 
@@ -548,6 +556,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("microwalk: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `microwalk robot ... | head`: the reader has all it wanted
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 0
     finally:
         warnings.showwarning = shown
 

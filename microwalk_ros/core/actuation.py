@@ -178,6 +178,18 @@ def max_frequency_hz(wave: Waveform | type, time_step_s: float) -> float:
     return 1.0 / (STEPS_PER_PERIOD.get(name, 4) * time_step_s)
 
 
+def level(wave: Waveform, t: float) -> float:
+    """A waveform's voltage at ``t``: the kernel's own evaluation (right-continuous at edges)."""
+    p = pack([wave], 1)
+    return float(kernel.voltage(int(p.kind[0]), p.par[0], p.table_t[0], p.table_v[0], int(p.table_n[0]), t))
+
+
+def levels(wave: SquareWave, times: np.ndarray) -> np.ndarray:
+    """A square wave's voltage at each of ``times``, as :func:`level` gives it."""
+    p = pack([wave], 1)
+    return np.array([kernel.voltage(int(p.kind[0]), p.par[0], p.table_t[0], p.table_v[0], 0, float(t)) for t in times])
+
+
 def highest_frequency_hz(waves: list[Waveform]) -> float:
     """Highest drive frequency, for checking the time step resolves it."""
     f = [w.frequency_hz for w in waves if isinstance(w, (SquareWave, SineWave))]

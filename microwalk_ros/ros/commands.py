@@ -30,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.actuation import SampledWave, SquareWave, Waveform, max_frequency_hz
+from ..core.actuation import SampledWave, SquareWave, Waveform, level, max_frequency_hz
 
 SQUARE_FIELDS = ("amplitude_v", "offset_v", "frequency_hz", "duty", "phase")
+DEFAULT_MAX_VOLTAGE_V = 200.0  # the simulator's max_voltage default; the driver and the CLI hold the same
 
 
 class CommandError(ValueError):
@@ -41,8 +42,8 @@ class CommandError(ValueError):
 
 @dataclass(frozen=True)
 class Limits:
-    max_voltage_v: float = 200.0
-    time_step_s: float = 1e-5
+    max_voltage_v: float = DEFAULT_MAX_VOLTAGE_V
+    time_step_s: float | None = 1e-5  # None: the time step is not known here (no resolution check)
     stale_tolerance_s: float = 0.05  # segments may start this far in the simulated past
     horizon_s: float = 10.0  # ... and no further ahead than this
 
@@ -80,36 +81,65 @@ def parse_square(data, n_legs: int, limits: Limits) -> list[SquareWave]:
             f"square: data must hold 5 values ({', '.join(SQUARE_FIELDS)}) x {n_legs} legs, got {arr.size}"
         )
     out = []
-    limit = max_frequency_hz(SquareWave, limits.time_step_s)
     for j, (amp, off, freq, duty, phase) in enumerate(arr.reshape(n_legs, 5)):
-        where = f"square: leg{j + 1}"
-        if not freq > 0:
-            raise CommandError(f"{where}: frequency_hz must be > 0, got {freq:g}")
-        if freq > limit:
-            raise CommandError(
-                f"{where}: frequency_hz {freq:g} cannot be resolved at time step "
-                f"{limits.time_step_s:g} s; allowed up to {limit:g} Hz"
-            )
-        if not 0 < duty < 1:
-            raise CommandError(f"{where}: duty must be in (0, 1), got {duty:g}")
-        if amp < 0:
-            raise CommandError(f"{where}: amplitude_v must be >= 0, got {amp:g}")
-        if abs(amp) + abs(off) > limits.max_voltage_v:
-            raise CommandError(f"{where}: amplitude + |offset| must be <= {limits.max_voltage_v:g} V")
+        check_square(amp, off, freq, duty, phase, limits, f"square: leg{j + 1}")
         out.append(SquareWave(float(amp), float(freq), float(off), float(duty), float(phase) % 1.0))
     return out
 
 
-def check_start(stamp_s: float, now_s: float, limits: Limits, what: str) -> float:
-    """A command's simulated start time: zero means now; stale or far-future ones are rejected."""
+def check_square(
+    amplitude: float,
+    offset: float,
+    frequency: float,
+    duty: float,
+    phase: float,
+    limits: Limits,
+    where: str,
+    names: tuple[str, ...] = SQUARE_FIELDS,
+) -> None:
+    """The one check of a square-wave drive: the simulator's commands, the driver and the CLI.
+
+    Raises :class:`CommandError` naming the field (``names``: how the caller calls them).
+    """
+    for name, value in zip(names, (amplitude, offset, frequency, duty, phase), strict=True):
+        if not math.isfinite(value):
+            raise CommandError(f"{where}: {name} must be finite, got {value}")
+    a, o, f, d, _ = names
+    if not frequency > 0:
+        raise CommandError(f"{where}: {f} must be > 0, got {frequency:g}")
+    if limits.time_step_s is not None:
+        limit = max_frequency_hz(SquareWave, limits.time_step_s)
+        if frequency > limit * (1 + 1e-9):
+            raise CommandError(
+                f"{where}: {f} {frequency:g} cannot be resolved at time step "
+                f"{limits.time_step_s:g} s; allowed up to {limit:g} Hz"
+            )
+    if not 0 < duty < 1:
+        raise CommandError(f"{where}: {d} must be in (0, 1), got {duty:g}")
+    if amplitude < 0:
+        raise CommandError(f"{where}: {a} must be >= 0, got {amplitude:g}")
+    if abs(amplitude) + abs(offset) > limits.max_voltage_v:
+        raise CommandError(
+            f"{where}: {a} + |{o}| must be <= {limits.max_voltage_v:g} V, got {abs(amplitude) + abs(offset):g} V"
+        )
+
+
+def check_start(stamp_s: float, now_s: float, limits: Limits, what: str, span_s: float = 0.0) -> float:
+    """A command's simulated start time: zero means now; stale or far-future ones are rejected.
+
+    A command covering ``span_s`` seconds from its stamp is stale only when all of it lies
+    further in the past than the tolerance (look-ahead segments that arrive late still
+    drive the legs from now on).
+    """
     if stamp_s == 0.0:
         return now_s
     if not math.isfinite(stamp_s):
         raise CommandError(f"{what}: timestamp must be finite")
-    if stamp_s < now_s - limits.stale_tolerance_s:
+    if stamp_s + span_s < now_s - limits.stale_tolerance_s:
         raise CommandError(
-            f"{what}: stale timestamp {stamp_s:.6f} s, simulated time is {now_s:.6f} s "
-            f"(tolerance {limits.stale_tolerance_s:g} s)"
+            f"{what}: stale timestamp {stamp_s:.6f} s"
+            + (f" (its last point at {stamp_s + span_s:.6f} s)" if span_s else "")
+            + f", simulated time is {now_s:.6f} s (tolerance {limits.stale_tolerance_s:g} s)"
         )
     if stamp_s > now_s + limits.horizon_s:
         raise CommandError(
@@ -117,6 +147,15 @@ def check_start(stamp_s: float, now_s: float, limits: Limits, what: str) -> floa
             f"simulated time {now_s:.6f} s"
         )
     return stamp_s
+
+
+def from_now(times: np.ndarray, volts: np.ndarray, now_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The breakpoints still to come: those already past collapse into the value in force now."""
+    past = np.flatnonzero(times <= now_s)
+    if len(past) == 0:
+        return times, volts
+    k = past[-1]
+    return np.concatenate([[now_s], times[k + 1 :]]), np.concatenate([[volts[k]], volts[k + 1 :]])
 
 
 @dataclass
@@ -148,12 +187,7 @@ def table_from(wave: Waveform, now_s: float) -> LegTable:
     """A leg table continuing whatever the leg did until now (its value at ``now_s``)."""
     if isinstance(wave, SampledWave):
         return LegTable(np.asarray(wave.times_s, float), np.asarray(wave.values_v, float), wave.initial_v)
-    if isinstance(wave, SquareWave):
-        s = (now_s * wave.frequency_hz - wave.phase) % 1.0
-        v = wave.offset_v + (wave.amplitude_v if s < wave.duty else -wave.amplitude_v)
-        return LegTable(np.zeros(0), np.zeros(0), v)
-    v = wave.offset_v + wave.amplitude_v * math.sin(2 * math.pi * (wave.frequency_hz * now_s - wave.phase))
-    return LegTable(np.zeros(0), np.zeros(0), v)
+    return LegTable(np.zeros(0), np.zeros(0), level(wave, now_s))
 
 
 def parse_segments(

@@ -19,8 +19,9 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core.actuation import tripod_phases
+from ..core.actuation import SquareWave, levels, tripod_phases
 from . import messages
+from .commands import DEFAULT_MAX_VOLTAGE_V, CommandError, Limits, check_square
 from .runtime import declare, qos_profile, ros_main
 
 LATCHED = messages.Qos(reliability="reliable", durability="transient_local", depth=1)
@@ -38,7 +39,13 @@ PARAMETERS = {
     "output": ("square", "square (waveform description) or segments (timestamped look-ahead)"),
     "lookahead": (0.2, "segments: simulated seconds covered by each message"),
     "republish_period": (0.05, "seconds between messages (simulated time)"),
+    "max_voltage": (DEFAULT_MAX_VOLTAGE_V, "drives with amplitude + |offset| above this are refused (the simulator's)"),
+    "time_step": (0.0, "the simulator's time step (s) to check frequencies against; 0 = leave it to the simulator"),
 }
+# segments carry every switching edge as a trajectory point: more than this many points a
+# second cost the driver and the simulator more CPU than a 2-core machine spares (use square)
+MAX_SEGMENT_POINTS_PER_S = 20_000.0
+DRIVE_NAMES = ("amplitude", "offset", "frequency", "duty", "phases")
 
 
 class DriverNode(Node):
@@ -77,17 +84,13 @@ class DriverNode(Node):
             raise ValueError(f"sweep_variable must be 'frequency' or 'amplitude', got {v['sweep_variable']!r}")
         if not (isinstance(v["legs"], int) and v["legs"] >= 2 and v["legs"] % 2 == 0):
             raise ValueError(f"legs must be an even number >= 2, got {v['legs']!r}")
-        for name in ("frequency", "amplitude", "offset", "duty", "dwell", "lookahead", "republish_period"):
+        for name in ("dwell", "lookahead", "republish_period", "max_voltage", "time_step"):
             if not math.isfinite(float(v[name])):
                 raise ValueError(f"{name} must be finite")
-        if not v["frequency"] > 0:
-            raise ValueError(f"frequency must be > 0 Hz, got {v['frequency']}")
-        if v["amplitude"] < 0:
-            raise ValueError(f"amplitude must be >= 0 V, got {v['amplitude']}")
-        if not 0 < v["duty"] < 1:
-            raise ValueError(f"duty must be in (0, 1), got {v['duty']}")
         if not v["dwell"] > 0 or not v["lookahead"] > 0 or not v["republish_period"] > 0:
             raise ValueError("dwell, lookahead and republish_period must be > 0 s")
+        if v["max_voltage"] < 0 or v["time_step"] < 0:
+            raise ValueError("max_voltage and time_step must be >= 0")
         if v["output"] == "segments" and v["lookahead"] <= v["republish_period"]:
             raise ValueError("lookahead must exceed republish_period, or edges would be missed")
         phases = list(v["phases"])
@@ -97,10 +100,31 @@ class DriverNode(Node):
             vals = list(v["sweep_values"])
             if not vals or not all(math.isfinite(x) for x in vals):
                 raise ValueError("sweep_values must be a non-empty list of finite numbers")
-            if v["sweep_variable"] == "frequency" and min(vals) <= 0:
-                raise ValueError("sweep_values: frequencies must be > 0 Hz")
-            if v["sweep_variable"] == "amplitude" and min(vals) < 0:
-                raise ValueError("sweep_values: amplitudes must be >= 0 V")
+        limits = Limits(float(v["max_voltage"]), float(v["time_step"]) or None)
+        drives = [(float(v["frequency"]), float(v["amplitude"]))]
+        if v["mode"] == "sweep":
+            drives = [(x, drives[0][1]) if v["sweep_variable"] == "frequency" else (drives[0][0], x) for x in vals]
+        for freq, amp in drives:
+            for p in phases:
+                try:  # the simulator's own check of a square-wave drive
+                    check_square(
+                        amp, float(v["offset"]), freq, float(v["duty"]), float(p), limits, "driver", DRIVE_NAMES
+                    )
+                except CommandError as exc:
+                    where = " (a sweep value)" if v["mode"] == "sweep" else ""
+                    raise ValueError(f"{str(exc).removeprefix('driver: ')}{where}") from None
+            if v["output"] == "segments":
+                n_phase = len(
+                    {round(float(p) % 1.0, 12) for p in phases}
+                    | {round((float(p) + float(v["duty"])) % 1.0, 12) for p in phases}
+                )
+                per_s = freq * n_phase * float(v["lookahead"]) / float(v["republish_period"])
+                if per_s > MAX_SEGMENT_POINTS_PER_S:
+                    raise ValueError(
+                        f"segments at {freq:g} Hz would carry {per_s:.0f} points a second (more than "
+                        f"{MAX_SEGMENT_POINTS_PER_S:.0f}): shorten lookahead, lengthen republish_period, "
+                        "or use output:=square, whose edges the simulator places itself"
+                    )
 
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
         try:
@@ -145,31 +169,27 @@ class DriverNode(Node):
         self.published += 1
 
     def segments(self, freq, amp, off, duty, phases) -> JointTrajectory:
-        """Every switching instant of every leg over the look-ahead window, as trajectory points."""
+        """Every switching instant of every leg over the look-ahead window, as trajectory points.
+
+        Each point holds every leg's level from its instant on, as the simulator's kernel
+        evaluates the square wave there (right-continuous at an edge).
+        """
         start = self.now_s()
         end = start + float(self.get_parameter("lookahead").value)
-        edges = {start}
-        for p in phases:
-            for n in range(math.floor(start * freq - p) - 1, math.ceil(end * freq - p) + 1):
-                for frac in (0.0, duty):
-                    te = (n + frac + p) / freq
-                    if start < te < end:
-                        edges.add(te)
-        times = sorted(edges)
+        phases = np.asarray(phases, dtype=float)
+        n = np.arange(math.floor(start * freq - phases.max()) - 1, math.ceil(end * freq - phases.min()) + 2)
+        edges = (n[:, None, None] + np.array([0.0, duty])[None, :, None] + phases[None, None, :]) / freq
+        edges = edges.ravel()
+        times = np.unique(np.concatenate([[start], edges[(edges > start) & (edges < end)]]))
+        waves = [SquareWave(amp, freq, off, duty, float(p) % 1.0) for p in phases]
+        volts = np.stack([levels(w, times) for w in waves], axis=1)
         msg = JointTrajectory()
         msg.header.stamp = messages.stamp(start)
         msg.joint_names = messages.leg_names(len(phases))
-        for i, te in enumerate(times):
-            pt = JointTrajectoryPoint()
-            volts = []
-            probe = 0.5 * (te + times[i + 1]) if i + 1 < len(times) else te + 0.25 / freq * min(duty, 1 - duty)
-            for p in phases:
-                s = (probe * freq - p) % 1.0
-                volts.append(off + (amp if s < duty else -amp))
-            pt.positions = volts
-            dt = te - start
-            pt.time_from_start = messages.duration(dt)
-            msg.points.append(pt)
+        msg.points = [
+            JointTrajectoryPoint(positions=row.tolist(), time_from_start=messages.duration(te - start))
+            for te, row in zip(times, volts, strict=True)
+        ]
         return msg
 
 

@@ -35,6 +35,7 @@ from .commands import (
     LegTable,
     Limits,
     check_start,
+    from_now,
     parse_segments,
     parse_square,
     parse_voltage,
@@ -173,7 +174,8 @@ class SimulatorNode(Node):
         self._make_publishers()
         for kind, topic in DRIVE_TOPICS.items():
             msg_type = {"square": Float64MultiArray, "segments": JointTrajectory, "voltage": JointState}[kind]
-            self.create_subscription(msg_type, topic, getattr(self, f"_on_{kind}"), qos_profile(COMMAND_QOS))
+            handler = getattr(self, f"_on_{kind}")
+            self.create_subscription(msg_type, topic, self._counting(kind, handler), qos_profile(COMMAND_QOS))
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(SetBool, "~/pause", self._srv_pause)
         self.create_service(Trigger, "~/step", self._srv_step)
@@ -296,6 +298,27 @@ class SimulatorNode(Node):
         return SetParametersResult(successful=True)
 
     # ---- commands -----------------------------------------------------------------
+    def _counting(self, kind: str, handler):
+        """A command callback that also counts commands dropped before it ran.
+
+        A publisher numbers its messages 1, 2, ...; a gap in the numbers reaching the
+        callback is commands the subscription's queue (depth 10) overwrote under a flood.
+        A number lower than the last one is another publisher (or a restarted one): the
+        count starts again from it.
+        """
+        last: dict[str, int] = {}
+
+        def callback(msg, info) -> None:
+            seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+            if seq:
+                prev = last.get(kind)
+                if prev is not None and seq > prev + 1:
+                    self.dropped_commands += seq - prev - 1
+                last[kind] = seq
+            handler(msg)
+
+        return callback
+
     def _reject(self, exc: Exception) -> None:
         self.rejected_commands += 1
         self.last_rejection = str(exc)
@@ -340,8 +363,9 @@ class SimulatorNode(Node):
     def _on_segments(self, msg: JointTrajectory) -> None:
         try:
             limits, legs = self.limits(), self.legs
-            start = check_start(messages.seconds(msg.header.stamp), self.sim.t, limits, "segments")
             offsets = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
+            span = max(offsets) if offsets else 0.0
+            start = check_start(messages.seconds(msg.header.stamp), self.sim.t, limits, "segments", span)
             per_leg = parse_segments(
                 msg.joint_names, start, offsets, [p.positions for p in msg.points], legs, limits, now_s=self.sim.t
             )
@@ -349,10 +373,11 @@ class SimulatorNode(Node):
                 if self.legs is not legs:
                     raise CommandError("segments: the model was rebuilt while the command was checked; send it again")
                 now = self.sim.t
-                check_start(start, now, limits, "segments")
+                check_start(start, now, limits, "segments", span)
                 tables = self._ensure_tables()
                 for leg, (times, volts) in per_leg.items():
-                    tables[leg].replace_from(times[0], np.maximum(times, now), volts)
+                    times, volts = from_now(times, volts, now)
+                    tables[leg].replace_from(times[0], times, volts)
                 self._apply_tables()
         except (CommandError, ValueError) as exc:
             self._reject(exc)
