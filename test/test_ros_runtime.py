@@ -234,3 +234,41 @@ def test_a_segments_driver_at_its_limit_does_not_stall_the_simulator(figure):
     figure("rejected commands", int(steady[-1]["rejected_commands"]))
     assert int(steady[-1]["rejected_commands"]) == 0, steady[-1]["last_rejection"]
     assert sum(rtf) / len(rtf) > 0.9
+
+
+def test_a_giant_segments_message_does_not_freeze_the_tick_thread(figure):
+    """100 000 valid points in one message: parsed beside the tick thread, not inside its lock."""
+    from rosproc import client, spin_until, start_node, stop_node
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from microwalk_ros.ros import messages
+
+    domain = fresh_domain()
+    sim = start_node("simulator_node", domain)
+    diags = []
+    try:
+        with client(domain) as (node, ctx):
+            node.create_subscription(
+                DiagnosticArray,
+                "/diagnostics",
+                lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}),
+                10,
+            )
+            pub = node.create_publisher(JointTrajectory, "/microwalk/drive/segments", 10)
+            assert spin_until(node, ctx, lambda: len(diags) >= 3 and pub.get_subscription_count() >= 1, 90)
+            msg = JointTrajectory(joint_names=messages.leg_names(6))
+            n = 100_000
+            for k in range(n):
+                p = JointTrajectoryPoint(positions=[30.0 if k % 2 else -30.0] * 6)
+                p.time_from_start = messages.duration(1e-4 * k)
+                msg.points.append(p)
+            n0 = len(diags)
+            pub.publish(msg)
+            spin_until(node, ctx, lambda: len(diags) >= n0 + 4, 20)
+    finally:
+        stop_node(sim)
+    after = diags[n0:]
+    worst = max(float(d["worst_lag_ms"]) for d in after)
+    figure("worst tick lag (ms) in the 4 s after a 100 000-point segments message", worst)
+    assert int(after[-1]["rejected_commands"]) == 0, after[-1]["last_rejection"]
+    assert worst < 250, "the tick thread froze"

@@ -7,6 +7,7 @@ from the stated free deflection), and fails with :class:`ConfigError` naming the
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -72,7 +73,11 @@ class RobotConfig:
 
 def config_dir() -> Path:
     """Where the shipped configs are: next to the package in a source tree or installed share."""
-    candidates = [CONFIG_DIR, Path(__file__).resolve().parents[2] / "config"]
+    candidates = [
+        CONFIG_DIR,
+        Path(__file__).resolve().parents[2] / "config",  # a source tree
+        Path(sys.prefix) / "share" / "microwalk_ros" / "config",  # pip install (setup.py's data_files)
+    ]
     try:
         from ament_index_python.packages import get_package_share_directory  # optional, ROS installs
 

@@ -207,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     compile_first(args.robot)
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)  # a venv of the PyPI wheels: no sourced install
     py = [sys.executable, "-m"]
     procs = {
         "recorder": subprocess.Popen(

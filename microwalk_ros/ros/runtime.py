@@ -24,8 +24,13 @@ def report(line: str) -> None:
 
 
 def local_dds_defaults() -> None:
-    """Keep DDS discovery on this host unless the user chose otherwise (set before rclpy.init)."""
+    """Keep DDS discovery on this host unless the user chose otherwise (set before rclpy.init).
+
+    Outside a sourced ROS 2 install (the PyPI wheels in a venv) the interface packages
+    live under this interpreter's prefix, which the ament index then looks in.
+    """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 
 def declare(node, name: str, default, descriptor) -> None:
