@@ -338,7 +338,12 @@ def cmd_sweep(args) -> int:
         return 130
     write_csv(rows, args.out / "sweep.csv")
     ground = "surfaces varied" if any(n == "surface" for n, _ in ranges) else args.surface
-    plot(rows, [n for n, _ in ranges], args.out / "sweep.png", f"{cfg.params.name}, {ground}, MC {args.mc}")
+    plot(
+        rows,
+        [n for n, _ in ranges],
+        args.out / "sweep.png",
+        f"{cfg.params.name} on {ground}, " + (f"{args.mc} leg variants" if args.mc else "nominal legs"),
+    )
     robots = f"{args.mc} Monte Carlo leg variants" if args.mc > 0 else "the nominal robot only (--mc 0)"
     print(f"{len(rows)} conditions x {robots} -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
     return 0

@@ -192,18 +192,26 @@ def plots(report: dict, out: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+
+    from ..studies.conditions import label
 
     rows = report["gap"]["per_condition"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, var in zip(axes, ("frequency_hz", "amplitude_v"), strict=True):
+    varied = [v for v in ("frequency_hz", "amplitude_v") if len({r[v] for r in rows}) > 1] or ["frequency_hz"]
+    fig, axes = plt.subplots(1, len(varied), figsize=(5.5 * len(varied), 4.2), squeeze=False)
+    for ax, var in zip(axes[0], varied, strict=True):
         x = np.array([r[var] for r in rows])
-        for key, shift, fmt, label in (("measured", 0.0, "ko", "measured"), ("simulated", 0.3, "r^", "nominal model")):
+        shift = 0.005 * (x.max() - x.min() or 1.0)  # side by side, not on top of each other
+        for key, dx, fmt, name in (
+            ("measured", 0.0, "ko", "measured (+-1 SD over trials)"),
+            ("simulated", shift, "r^", "nominal model (+-1 SD over leg variants)"),
+        ):
             y = [r[f"{key}_mm_s"] for r in rows]
             err = [r[f"{key}_std_mm_s"] for r in rows]
-            ax.errorbar(x + shift, y, yerr=err, fmt=fmt, ms=4, capsize=2, label=label)
+            ax.errorbar(x + dx, y, yerr=err, fmt=fmt, ms=4, capsize=2, label=name)
         if rows and rows[0].get("corrected_mm_s") is not None:
-            ax.plot(x - 0.3, [r["corrected_mm_s"] for r in rows], "bs", ms=4, label="corrected model")
-        ax.set_xlabel(var)
+            ax.plot(x - shift, [r["corrected_mm_s"] for r in rows], "bs", ms=4, label="corrected model")
+        ax.set_xlabel(label(var))
         ax.set_ylabel("forward velocity (mm/s)")
         ax.legend(fontsize=8)
     fig.suptitle(f"verdict: {report['verdict']['effect']}")
@@ -211,16 +219,19 @@ def plots(report: dict, out: Path) -> None:
     fig.savefig(out / "speed.png", dpi=110)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    residual = [r["residual_mm_s"] for r in rows]
+    bound = max([abs(v) for v in residual] + [1e-9])
     sc = ax.scatter(
         [r["frequency_hz"] for r in rows],
         [r["amplitude_v"] for r in rows],
-        c=[r["residual_mm_s"] for r in rows],
+        c=residual,
         cmap="coolwarm",
+        norm=TwoSlopeNorm(vcenter=0.0, vmin=-bound, vmax=bound),  # white is no gap
         s=80,
     )
     fig.colorbar(sc, label="measured - simulated (mm/s)")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("amplitude (V)")
+    ax.set_xlabel(label("frequency_hz"))
+    ax.set_ylabel(label("amplitude_v"))
     ax.set_title("residual map")
     fig.tight_layout()
     fig.savefig(out / "residuals.png", dpi=110)

@@ -42,6 +42,35 @@ class Condition:
             raise ValueError(f"vertical_over_forward must be > 0, got {self.vertical_over_forward}")
 
 
+# how plots and tables name a Condition's fields: the quantity and its unit
+LABELS = {
+    "frequency_hz": "drive frequency (Hz)",
+    "amplitude_v": "drive amplitude (V)",
+    "surface": "surface",
+    "payload_ratio": "total mass / robot mass",
+    "offset_v": "drive offset (V)",
+    "duty": "duty cycle",
+    "cof": "coefficient of friction",
+    "cor": "coefficient of restitution",
+    "gait": "gait",
+    "vertical_over_forward": "vertical / forward actuation ratio",
+}
+
+
+def label(field: str) -> str:
+    """``frequency_hz`` -> ``drive frequency (Hz)``; an unknown field as it is."""
+    return LABELS.get(field, field)
+
+
+def short_label(field: str, value) -> str:
+    """``amplitude_v``, 20 -> ``20 V``; ``cof``, 0.3 -> ``CoF 0.3`` (legend entries)."""
+    text = value if isinstance(value, str) else format(value, "g")
+    unit = {"frequency_hz": " Hz", "amplitude_v": " V", "offset_v": " V offset"}.get(field)
+    if unit:
+        return f"{text}{unit}"
+    return f"{LABELS.get(field, field).split(' (')[0]} {text}"
+
+
 @dataclass(frozen=True)
 class Numerics:
     """How a condition is simulated."""

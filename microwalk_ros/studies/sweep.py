@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.config import RobotConfig, surface
-from .conditions import Condition, Numerics, simulate, variants
+from .conditions import Condition, Numerics, label, short_label, simulate, variants
 
 CATEGORICAL = ("surface", "gait")  # swept by name: V1,V2,... (Fig. 10's wood against metal)
 SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor", "vertical_over_forward")
@@ -197,14 +197,14 @@ def plot(rows: list[SweepRow], varied: list[str], path: Path, title: str) -> Non
         xs = [getattr(r.condition, x_name) for r in rs]
         m = [r.stats["forward_velocity_mm_s"][0] for r in rs]
         s = [r.stats["forward_velocity_mm_s"][1] for r in rs]
-        label = ", ".join(f"{k}={v if isinstance(v, str) else format(v, 'g')}" for k, v in key) or "simulation"
+        name = ", ".join(short_label(_FIELD[k], v) for k, v in key) or "simulation"
         style = "none" if varied[0] in CATEGORICAL else "-"  # names on the axis: no line between them
-        ax.errorbar(xs, m, yerr=s, marker="o", ms=3, capsize=3, ls=style, label=label)
+        ax.errorbar(xs, m, yerr=s, marker="o", ms=3, capsize=3, ls=style, label=name)
     ax.axhline(0.0, color="0.7", lw=0.8)
-    ax.set_xlabel(x_name)
+    ax.set_xlabel(label(x_name))
     ax.set_ylabel("average forward velocity (mm/s)")
     ax.set_title(title)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, title="error bars: +-1 SD over leg variants", title_fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
