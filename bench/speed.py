@@ -13,12 +13,7 @@ condition, for the nominal robot and the batch's 255 Monte Carlo variants
 off by more); at 130 Hz / 80 us 255 of the 256 within 2 % or 0.01 mm/s (254 within 2 %),
 the batch's mean speed -0.31 %, variant 60 (2.14 mm/s) the one outside, by -2.04 %.
 The 80 mm robot's nominal 130 Hz / 30 V drive sits on the model's gait transition
-(the speed falls from 2.6 mm/s at 120 Hz to 0.9 mm/s, four feet sliding), where the speed
-converges more slowly. Until resting feet's contact forces went through the leg dampers
-(``held_force_response`` in ``core/robot.py``) 130 Hz needed 30 us, and until they did so
-in the parts of a step split at a landing (``kernel.MIXED``), 50 us. The 30 mm robot
-needed 10 us (+7.5 % at 20 us) until a landing's instant was found from both ends of the
-step instead of extrapolated back from its end. The first call of
+(four feet sliding), where the speed converges more slowly than at 110 Hz. The first call of
 each kernel compiles it (numba, cached on disk); compile time is excluded by a warm-up
 run. Each figure is measured ``--repeat`` times and the best and the
 median are printed: on a shared virtual machine other tenants only ever slow a run down,

@@ -23,8 +23,10 @@ def test_model_core_imports_no_ros():
 def test_the_readmes_python_example_runs_without_ros():
     """The README's library example is code a user copies: it must run as written, without ROS."""
     text = (REPO / "README.md").read_text()
-    section = text[text.index("## Python library") :]
+    section = text[text.index("**The Python library**") :]
     code = section[section.index("```python\n") + len("```python\n") : section.index("\n```\n")]
+    imports = [line for line in code.splitlines() if line.startswith(("import ", "from "))]
+    assert len(imports) <= 3 and all(".core." not in i and ".studies." not in i for i in imports), imports
     check = "\nimport sys; bad = [m for m in sys.modules if m.startswith(('rclpy', 'rosidl'))]; assert not bad, bad\n"
     r = subprocess.run([sys.executable, "-c", code + check], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -407,8 +407,10 @@ def test_recorder_bag_holds_every_message_and_player_replays_it(tmp_path):
                 first_odom_ns = t  # where the player's time line starts
     assert published["/microwalk/odom"] > 3000
     for topic, n in published.items():
-        if n:
+        if n and topic != "/diagnostics":
             assert recorded.get(topic, 0) == n, topic
+    # reported while paused too: one may be published as the node stops, and not delivered
+    assert recorded["/diagnostics"] >= published["/diagnostics"] - 1
     # the independent reader sees the same bag
     from rosbags.highlevel import AnyReader
 
@@ -475,7 +477,7 @@ def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
     t0 = time.monotonic()
     proc = start_node("player_node", fresh_domain(), {"bag": str(bad)})
     code, _, err = stop_node(proc, sig=None, timeout=60)
-    assert code == 2 and "not a readable MCAP file" in err
+    assert code == 2 and "truncated" in err and "bag repair" in err
     assert time.monotonic() - t0 < 60
 
 
@@ -495,7 +497,7 @@ def test_player_rejects_a_corrupt_bag_quickly(tmp_path):
         ("recorder_node", {"output": "{file}"}, "is a file; a bag is a directory"),
         ("simulator_node", {"robot": "{tmp}"}, "is a directory, not a YAML file"),
         ("simulator_node", {"effects": "['broken_mod:Cls']"}, "this module is broken"),
-        ("driver_node", {"frequency": -5}, "frequency must be > 0 Hz"),  # an integer for a double
+        ("driver_node", {"frequency": -5}, "frequency must be > 0, got -5"),  # an integer for a double
         ("simulator_node", {"publish_rate": 2000, "time_step": 0.001}, "above the model's step rate"),
     ],
 )

@@ -329,8 +329,8 @@ def _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, 
 
     Column by column over the modes' body Jacobian transposed (``jac_t``, body coordinate
     by column): every loop over the columns is contiguous and vectorises (the loops grouped
-    by (leg, axis) it replaced took a quarter of a step). Inlined: as a function of its own
-    (called with some 100 scalar arguments) the step was 7-8 % slower.
+    by (leg, axis) would take a quarter of a step). Inlined: a function of its own would be
+    called with some 100 scalar arguments.
     """
     n_body = jac_t.shape[0]
     _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs)
@@ -545,8 +545,7 @@ def _exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag
     The status changes a few times a cycle and returns to a few patterns, so the
     inverses of the last ``EXACT_SLOTS`` statuses' systems are kept, and a step mostly costs
     one small matrix product instead of Gauss-Seidel sweeps (3.8 feet, 3 sweeps at 130 Hz)
-    or two triangular solves, whose back substitution is a chain of dependent divisions (a
-    step taken apart: the solve's usual path about 195 ns with them, 66 ns without).
+    or two triangular solves, whose back substitution is a chain of dependent divisions.
     The solution stands if it is what the status assumed: no foot pulled, every stuck foot
     inside its friction cone, every sliding foot's friction opposing its slip, no foot apart
     approaching. Otherwise every foot that broke its status takes the other one and the

@@ -26,8 +26,9 @@
    null: no effect is named where the gain alone does better by ``null_margin`` (a tether
    and a weaker robot look alike, so the null cannot be required to lose).
 4. **Pairs.** When the best effect alone still leaves a significant gap (chi-square on
-   all conditions), the best two are fitted together (warm-started from their single fits); the pair enters the ranking
-   only if it shrinks the held-out gap clearly more (``pair_margin``) than either alone.
+   all conditions), the best is fitted together with each of the next two (warm-started
+   from their single fits); a pair enters the ranking only if it shrinks the held-out gap
+   clearly more (``pair_margin``) than either alone.
 5. **Verdict.** ``none`` without a significant gap; the best effect (or pair) if it shrinks
    the held-out gap by at least ``min_shrink``; ``unexplained`` otherwise: nothing is invented.
 
@@ -78,9 +79,10 @@ class Settings:
     param_penalty: float = 0.05  # score = shrink - penalty x parameters
     default_rel_std: float = 0.10  # measurement spread when the set gives none
     floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
-    # a pair is named only if it shrinks this much more than either alone: pairs fitted to one hidden
-    # effect gained at most 0.06 (seed 4's full benchmark); a hidden pair (the test suite's) 0.146
+    # a pair is named only if it shrinks this much more than either alone: between what a pair
+    # fitted to one hidden effect gains and what a hidden pair gains
     pair_margin: float = 0.1
+    pair_partners: int = 2  # the best effect is paired with this many of the next ones
     fit_step_factor: float = 2.0  # fits run at this multiple of the robot's time step (1: the same step)
     fit_average_s: float | None = 0.6  # fits average the speed this long after the transient (None: as the gap)
     max_step_correction: float = 0.5  # RMS numerics correction / spread above which fits use the gap's numerics
@@ -270,10 +272,9 @@ class _HeldOut:
     variants' included). A model is judged on what is left, ``r_h - C_ht C_tt^-1 r_t``
     (mm/s). Judging the raw residual instead blames an effect for the spread of the robot's
     own legs where they scatter most (a weak tether on a robot whose stronger legs cancel it
-    near resonance: -74 % by the raw residual, +35 % so). Whitening what is left as well
-    would weigh the conditions near a stall most, where a few variants understate the
-    spread and a stall boundary a little off costs many sigmas (an adhesion fitted beside
-    the robot's gain: -74 % on its low-voltage region so, against +53-77 % on the others).
+    near resonance). Whitening what is left as well would weigh the conditions near a stall
+    most, where a few variants understate the spread and a stall boundary a little off
+    costs many sigmas.
     """
 
     label: str
@@ -654,17 +655,20 @@ def diagnose(
         and len(results) >= 2
         and chi2_dist.sf(_chi2(meas - fitted[results[0].name], cov), len(conds)) < settings.alpha
     ):
-        ra, rb = results[0], results[1]
-        if progress:
-            progress(f"pair: {ra.name}+{rb.name}")
-        pair, result, fitted[f"{ra.name}+{rb.name}"] = _fit_pair(ra, rb, objects, fold_bests, data)
-        objects[pair.name] = pair
-        if progress:
-            progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
-        clearly_better = result.heldout_shrink >= max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
-        if clearly_better:
-            results = sorted(results + [result], key=lambda r: -r.score)
-        tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": clearly_better})
+        # the best effect with each of the next few: the runners-up may be all but tied
+        ra = results[0]
+        for rb in [r for r in results[1:] if "+" not in r.name][: settings.pair_partners]:
+            if progress:
+                progress(f"pair: {ra.name}+{rb.name}")
+            pair, result, fitted[f"{ra.name}+{rb.name}"] = _fit_pair(ra, rb, objects, fold_bests, data)
+            objects[pair.name] = pair
+            if progress:
+                progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
+            margin = max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
+            clearly_better = result.heldout_shrink >= margin
+            if clearly_better:
+                results = sorted(results + [result], key=lambda r: -r.score)
+            tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": clearly_better})
     parts: list = []
     if not significant:
         verdict = {

@@ -16,8 +16,7 @@ def report(line: str) -> None:
 
     The nodes bringup starts share its stderr. Under ``PYTHONUNBUFFERED`` (or ``-u``) stderr
     writes through, and ``print`` writes a line's text and its newline in two calls, so one
-    node's line could land between another's text and newline (a fresh-clone CI run missed
-    the simulator's count line, printed while the recorder printed its table).
+    node's line could land between another's text and newline.
     """
     sys.stderr.write(line + "\n")
     sys.stderr.flush()
@@ -87,8 +86,8 @@ def short_pauses() -> None:
     Two things stall a Python thread for milliseconds: waiting for the GIL while another
     thread runs (Python's default switch interval is 5 ms), and a full garbage collection
     over every object the imports created (numba, rclpy, numpy). A 0.2 ms switch interval
-    bounds the first; freezing the start-up objects out of the collector bounds the second.
-    Measured with ``python bench/realtime.py``: tick overruns halved, the drift within 1 ms.
+    bounds the first; freezing the start-up objects out of the collector bounds the second
+    (``python bench/realtime.py`` shows the overruns and the drift).
     """
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     gc.collect()

@@ -545,8 +545,8 @@ class SimulatorNode(Node):
     def _prioritise(self) -> None:
         """Run the tick thread under SCHED_FIFO, so other processes' work cannot delay a tick.
 
-        Measured with ``python bench/realtime.py`` (simulator, driver and recorder on two
-        cores): tick overruns 3700 -> 500 a minute and the drift within 1 ms. The thread
+        With the simulator, driver and recorder sharing two cores, other processes' work
+        otherwise delays ticks (``python bench/realtime.py`` counts the overruns). The thread
         sleeps most of each tick, so it leaves the other threads their share.
         """
         priority = int(self.get_parameter("thread_priority").value)

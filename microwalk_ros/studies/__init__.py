@@ -1,0 +1,22 @@
+"""Experiments on the model: conditions, sweeps, data sheets and the unmodelled-effect library."""
+
+from .conditions import Condition, Numerics, batch_speeds, compile_kernels, experiment, simulate, variants
+from .datasheet import Datasheet, datasheet
+from .effects import BUILTIN, Effect, Experiment, parse_effect, resolve
+
+__all__ = [
+    "BUILTIN",
+    "Condition",
+    "Datasheet",
+    "Effect",
+    "Experiment",
+    "Numerics",
+    "batch_speeds",
+    "compile_kernels",
+    "datasheet",
+    "experiment",
+    "parse_effect",
+    "resolve",
+    "simulate",
+    "variants",
+]
