@@ -272,3 +272,26 @@ def test_a_giant_segments_message_does_not_freeze_the_tick_thread(figure):
     figure("worst tick lag (ms) in the 4 s after a 100 000-point segments message", worst)
     assert int(after[-1]["rejected_commands"]) == 0, after[-1]["last_rejection"]
     assert worst < 250, "the tick thread froze"
+
+
+def test_a_failing_tick_thread_stops_the_node_with_exit_code_1():
+    """A node whose stepping died would otherwise stay up, publish nothing and exit 0."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    sim = SimulatorNode(context=ctx, thread_priority=0)
+    try:
+
+        def broken(*_):
+            raise FloatingPointError("the model blew up")
+
+        sim.sim.step = broken
+        sim.start()
+        t_end = time.monotonic() + 10
+        while ctx.ok() and time.monotonic() < t_end:
+            time.sleep(0.05)
+        assert not ctx.ok(), "the node kept running without its tick thread"
+        assert sim.exit_code == 1
+    finally:
+        sim.stop()
+        sim.destroy_node()
+        rclpy.try_shutdown(context=ctx)

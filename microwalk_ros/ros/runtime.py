@@ -120,14 +120,13 @@ def ending_on_shutdown(context) -> Iterator[None]:
     """Treat an rcl failure as the shutdown it is when ``context`` has been shut down.
 
     SIGINT/SIGTERM shut the context down from rclpy's signal handling while a callback or
-    a node's own thread is inside an rcl call; that call then raises ``RCLError``. Raised
-    while the context is still alive, it is a real failure and propagates.
+    a node's own thread is inside an rcl call; that call then raises ``RCLError`` (or a
+    plain ``RuntimeError`` from a take). Raised while the context is still alive, it is a
+    real failure and propagates.
     """
-    from rclpy._rclpy_pybind11 import RCLError  # rcl failures; exported nowhere public
-
     try:
         yield
-    except RCLError:
+    except RuntimeError:  # RCLError, and rclpy's "context is not valid" from a take or publish
         if context.ok():
             raise
 

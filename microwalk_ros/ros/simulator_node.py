@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -562,6 +561,20 @@ class SimulatorNode(Node):
             )
 
     def _loop(self) -> None:
+        """The tick thread; a failure in it ends the node (exit 1) rather than leave it silent."""
+        try:
+            self._run_loop()
+        except Exception as exc:  # noqa: BLE001 - reported, then the node stops
+            import traceback
+
+            self.get_logger().error(f"the tick thread failed, stopping: {type(exc).__name__}: {exc}")
+            report(traceback.format_exc().rstrip())
+            self.exit_code = 1
+            import rclpy
+
+            rclpy.try_shutdown(context=self.context)
+
+    def _run_loop(self) -> None:
         self._prioritise()
         self._restart_clock = True
         ticks = overruns = dropped = 0
@@ -612,7 +625,9 @@ class SimulatorNode(Node):
                     tr = self.sim.step(max(steps, 0), max(steps, 1)) if steps > 0 else None
                     if tr is not None:
                         self._publish(tr)
-            except RCLError:  # the context went away under us: shutting down
+            except RuntimeError:  # RCLError and kin: the context went away under us, shutting down
+                if self.context.ok():
+                    raise
                 break
             ticks += 1
             period_ticks += 1
