@@ -9,4 +9,4 @@ fi
 . "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$ROOT"
 ruff check microwalk_ros test bench launch
-python -m pytest -q -ra "$@" test
+python -m pytest -q -ra --durations=15 "$@" test

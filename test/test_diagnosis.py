@@ -19,6 +19,8 @@ from microwalk_ros.io.config import load_robot
 from microwalk_ros.studies.conditions import Condition, Numerics, experiment, simulate
 from microwalk_ros.studies.effects import BUILTIN, parse_effect
 
+pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
+
 PLUGINS = str(Path(__file__).resolve().parent / "plugins")
 
 

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from rosproc import fresh_domain, node_env
 
+pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
+
 REPO = Path(__file__).resolve().parents[1]
 IGNORED = shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "*.egg-info", "__pycache__", ".*cache")
 

@@ -19,6 +19,8 @@ from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import surface
 from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
 
+pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
+
 FACTS = yaml.safe_load((REPO / "data" / "paper_facts.yaml").read_text())
 RESULTS = {r["id"]: r for r in FACTS["results"]}
 

@@ -128,6 +128,7 @@ def test_adhesion_holds_the_feet_of_a_weakly_driven_robot(proto_80mm):
     assert mm_s(strong, adhesion) == pytest.approx(mm_s(strong, []), rel=0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", robot_names())
 def test_ten_seconds_without_nan_or_penetration(name):
     cfg = load_robot(name)
@@ -139,6 +140,7 @@ def test_ten_seconds_without_nan_or_penetration(name):
     assert summary.max_penetration_um <= slop + 0.05
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "robot,cond,duration_s,pulloff_mn",
     [
@@ -403,6 +405,7 @@ def test_a_landing_inside_a_coarse_step_takes_the_impact_a_fine_step_gives(proto
     assert np.quantile(errors, 0.95) < 0.01
 
 
+@pytest.mark.slow
 def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm, figure):
     """bench/speed.py steps the 30 mm robot at 20 us: the mean speed of four robots within 1.5 % of 1 us.
 
@@ -421,6 +424,7 @@ def test_30mm_robot_converges_at_the_benchmark_step(proto_30mm, figure):
     assert coarse.mean() == pytest.approx(fine.mean(), rel=0.015)
 
 
+@pytest.mark.slow
 def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm, figure):
     """At 60 V the 30 mm robot's flight is chaotic: a single robot's mean speed moves by a
     few per cent with the rounding of any step, which is averaging noise, not a step error,
@@ -442,6 +446,7 @@ def test_30mm_chaotic_drive_converges_over_a_long_window(proto_30mm, figure):
         assert coarse.mean() == pytest.approx(fine.mean(), rel=0.01 + 2 * scatter), f"{dt * 1e6:g} us"
 
 
+@pytest.mark.slow
 def test_110hz_drive_converges_at_the_batch_benchmark_step(proto_80mm, figure):
     """bench/speed.py steps the 110 Hz batch at 100 us: five of its robots within 2 % of 1 us.
 
@@ -466,6 +471,7 @@ def batch_130hz(proto_80mm):
     return fine, coarse
 
 
+@pytest.mark.slow
 def test_nominal_drive_converges_at_the_batch_benchmark_step(batch_130hz, figure):
     """bench/speed.py steps the 130 Hz batch at 80 us: its robots' speeds as a 1 us run gives them.
 

@@ -36,6 +36,8 @@ from microwalk_ros.ros.driver_node import DriverNode
 from microwalk_ros.ros.simulator_node import SimulatorNode
 from microwalk_ros.studies.conditions import Condition, Numerics, simulate
 
+pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
+
 TRIPOD_130 = [x for j in range(6) for x in (30.0, 0.0, 130.0, 0.5, 0.0 if j % 2 == 0 else 0.5)]
 RAW_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)

@@ -19,6 +19,8 @@ from rosproc import fresh_domain
 
 from microwalk_ros.ros.simulator_node import SimulatorNode
 
+pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
+
 
 @pytest.fixture
 def running():

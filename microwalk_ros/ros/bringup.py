@@ -149,6 +149,7 @@ def check(args: argparse.Namespace, out: Path) -> str | None:
     """What is wrong with the options, found before any node starts (None: nothing)."""
     from ..core.actuation import SquareWave, max_frequency_hz
     from ..io.config import ConfigError, load_robot, surface
+    from .commands import CommandError, Limits, check_square
     from .simulator_node import PARAMETERS
 
     rtf_max = PARAMETERS["real_time_factor"][2][1]
@@ -178,6 +179,19 @@ def check(args: argparse.Namespace, out: Path) -> str | None:
             f"--frequency {args.frequency:g} Hz cannot be resolved with {cfg.params.name}'s time step "
             f"{cfg.time_step_s:g} s: allowed up to {limit:g} Hz"
         )
+    try:  # the drive the driver will publish passes the simulator's own check
+        check_square(
+            args.amplitude,
+            0.0,
+            args.frequency,
+            0.5,
+            0.0,
+            Limits(volt_max, cfg.time_step_s),
+            "bringup",
+            ("--amplitude", "offset", "--frequency", "duty", "phase"),
+        )
+    except CommandError as exc:
+        return str(exc).removeprefix("bringup: ")
     if out.is_dir() and any(out.iterdir()):
         return f"{out} exists and is not empty"
     try:
