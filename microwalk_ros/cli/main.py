@@ -486,6 +486,30 @@ def cmd_compile(args) -> int:
     return 0
 
 
+# commands that step the model, and whether they use the parallel batch kernel too
+NEEDS_KERNELS = {"simulate": False, "robot": False, "sweep": False, "diagnose": True, "predict": True}
+
+
+def _ensure_compiled(args, batch: bool) -> None:
+    """Compile the kernels before the command's work (and its timing) begins, saying so if it is slow."""
+    from ..io.config import ConfigError, load_robot
+    from ..studies.conditions import compile_kernels
+
+    try:
+        cfg = load_robot(getattr(args, "robot", None) or "proto_80mm")
+    except ConfigError:
+        return  # the command itself says what is wrong with its robot
+
+    def notice() -> None:
+        print(
+            "microwalk: compiling the model's kernels (numba; 1-3 min once after an install, cached after)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    compile_kernels(cfg, batch=batch, slow_notice=notice)
+
+
 def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
     """Warnings (an unknown measurement column, say) as one line, like the errors."""
     print(f"microwalk: warning: {message}", file=sys.stderr)
@@ -554,6 +578,8 @@ def main(argv: list[str] | None = None) -> int:
             "robot": cmd_robot,
             "compile": cmd_compile,
         }[args.command]
+        if args.command in NEEDS_KERNELS:
+            _ensure_compiled(args, batch=NEEDS_KERNELS[args.command])
         return handler(args)
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
         print(f"microwalk: error: {exc}", file=sys.stderr)

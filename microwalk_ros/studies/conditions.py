@@ -163,13 +163,28 @@ def batch_speeds(
     return 1e3 * v.reshape(len(conditions), len(robots))
 
 
-def compile_kernels(cfg: RobotConfig, batch: bool = False) -> float:
+def compile_kernels(cfg: RobotConfig, batch: bool = False, slow_notice=None, after_s: float = 2.0) -> float:
     """Compile (or load from numba's cache) the kernels; returns the seconds it took.
 
     The single-robot kernel always (what ``simulate`` and the simulator node step), the
     parallel batch kernel of sweeps and diagnosis with ``batch``. Minutes the first time
-    after an install (numba caches per source path), about a second after.
+    after an install (numba caches per source path), about a second after. ``slow_notice``
+    is called once if it takes longer than ``after_s`` (to tell a user what is happening).
     """
+    import threading
+
+    timer = threading.Timer(after_s, slow_notice) if slow_notice else None
+    if timer:
+        timer.daemon = True
+        timer.start()
+    try:
+        return _compile(cfg, batch)
+    finally:
+        if timer:
+            timer.cancel()
+
+
+def _compile(cfg: RobotConfig, batch: bool) -> float:
     import time
 
     t0 = time.perf_counter()
