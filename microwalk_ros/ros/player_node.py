@@ -86,8 +86,8 @@ class PlayerNode(Node):
                 self.pubs[topic] = self.create_publisher(
                     cls, topic, qos_profile(self.qos.get(topic, messages.SENSOR_QOS))
                 )
-        clock_qos = messages.Qos(reliability="best_effort", depth=1)  # as the simulator offers it
-        self.clock_pub = self.create_publisher(Clock, "/clock", qos_profile(clock_qos)) if self.clock else None
+        # its own /clock reliable, which every subscriber matches (best effort and reliable alike)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.clock else None
         self.paused = threading.Event()
         self.played = 0
         self.create_service(SetBool, "~/pause", self._srv_pause)
