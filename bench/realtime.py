@@ -123,7 +123,8 @@ def main() -> None:
         if topic == "/diagnostics":
             st = deserialize_message(data, DiagnosticArray).status[0]
             diags.append({kv.key: kv.value for kv in st.values} | {"log_ns": log_ns})
-    steady = diags[5:]
+    running = [d for d in diags if d.get("paused") != "True"]  # reports while paused say 0
+    steady = running[5:]
     ticks = int(steady[-1]["ticks"]) - int(steady[0]["ticks"])
     sim_span = float(steady[-1]["sim_time_s"]) - float(steady[0]["sim_time_s"])
     print(f"window: {sim_span:.1f} s simulated over {len(steady)} diagnostics reports")
