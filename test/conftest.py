@@ -42,6 +42,18 @@ def speed(cfg, cond: Condition, num: Numerics | None = None, effects=()) -> floa
 
 
 @pytest.fixture
+def context():
+    """An rclpy context of the test's own, on a DDS domain of its own."""
+    import rclpy
+    from rosproc import fresh_domain
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
 def figure(record_property):
     """Record a figure the test measured (pytest's ``record_property``); the run's summary
     lists them all, so the figures a note quotes come from the test command itself,

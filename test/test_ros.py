@@ -51,14 +51,6 @@ def _published_counts(stderr: str) -> dict:
     return json.JSONDecoder().raw_decode(stderr, stderr.index(key) + len(key))[0]
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=fresh_domain())
-    yield ctx
-    rclpy.shutdown(context=ctx)
-
-
 def _spin(ex, predicate, timeout):
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import pytest
-import rclpy
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from rosproc import fresh_domain
 from std_msgs.msg import Float64MultiArray
 
 from microwalk_ros.io.bag import BagWriter, Qos
@@ -32,14 +30,6 @@ def recorded(tmp_path):
             w.write("/other", serialize_message(Float64MultiArray(data=[float(k)])), t)
         w.write("/microwalk/drive/square", serialize_message(Float64MultiArray(data=[1.0])), 2_000_000)
     return path
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=fresh_domain())
-    yield ctx
-    rclpy.shutdown(context=ctx)
 
 
 def test_replayed_topics_keep_their_recorded_qos(recorded, context):

@@ -149,14 +149,6 @@ def test_diagnostics_go_on_while_paused_and_say_so(running):
     assert float(diags[-1]["achieved_rtf"]) > 0.8, "the first report after pausing says it cannot keep up"
 
 
-@pytest.fixture
-def driver_context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=fresh_domain())
-    yield ctx
-    rclpy.shutdown(context=ctx)
-
-
 @pytest.mark.parametrize(
     ("name", "value", "reason"),
     [
@@ -167,23 +159,23 @@ def driver_context():
         ("duty", 1.0, "duty must be in (0, 1)"),
     ],
 )
-def test_the_driver_refuses_what_the_simulator_would_reject(driver_context, name, value, reason):
+def test_the_driver_refuses_what_the_simulator_would_reject(context, name, value, reason):
     from microwalk_ros.ros.driver_node import DriverNode
 
-    drv = DriverNode(context=driver_context)
+    drv = DriverNode(context=context)
     try:
         res = drv.set_parameters([Parameter(name, value=value)])[0]
         assert not res.successful and reason in res.reason, res.reason
     finally:
         drv.destroy_node()
     with pytest.raises(ValueError, match=re.escape(reason)):
-        DriverNode(context=driver_context, **{name: value})
+        DriverNode(context=context, **{name: value})
 
 
-def test_segments_the_simulator_could_not_absorb_are_refused_with_the_alternative(driver_context):
+def test_segments_the_simulator_could_not_absorb_are_refused_with_the_alternative(context):
     from microwalk_ros.ros.driver_node import DriverNode
 
-    drv = DriverNode(context=driver_context)
+    drv = DriverNode(context=context)
     try:
         res = drv.set_parameters_atomically([Parameter("output", value="segments"), Parameter("frequency", value=1e5)])
         assert not res.successful and "output:=square" in res.reason
@@ -191,11 +183,11 @@ def test_segments_the_simulator_could_not_absorb_are_refused_with_the_alternativ
         drv.destroy_node()
 
 
-def test_segment_points_hold_the_kernels_level_from_each_edge(driver_context):
+def test_segment_points_hold_the_kernels_level_from_each_edge(context):
     from microwalk_ros.core.actuation import SquareWave, level
     from microwalk_ros.ros.driver_node import DriverNode
 
-    drv = DriverNode(context=driver_context, output="segments", frequency=130.0, amplitude=30.0)
+    drv = DriverNode(context=context, output="segments", frequency=130.0, amplitude=30.0)
     try:
         msg = drv.segments(130.0, 30.0, 0.0, 0.5, [0.0, 0.5, 0.0, 0.5, 0.0, 0.5])
     finally:
@@ -208,6 +200,13 @@ def test_segment_points_hold_the_kernels_level_from_each_edge(driver_context):
         assert p.positions[1] == -p.positions[0]
 
 
+def _collect_diagnostics(node, into: list) -> None:
+    """Every /diagnostics report the node receives, as a dict of its values."""
+    node.create_subscription(
+        DiagnosticArray, "/diagnostics", lambda m: into.append({kv.key: kv.value for kv in m.status[0].values}), 10
+    )
+
+
 def test_a_segments_driver_at_its_limit_does_not_stall_the_simulator(figure):
     """Separate processes, real time: the driver's densest accepted segments keep the simulator on time."""
     from rosproc import client, spin_until, start_node, stop_node
@@ -218,12 +217,7 @@ def test_a_segments_driver_at_its_limit_does_not_stall_the_simulator(figure):
     diags = []
     try:
         with client(domain) as (node, ctx):
-            node.create_subscription(
-                DiagnosticArray,
-                "/diagnostics",
-                lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}),
-                10,
-            )
+            _collect_diagnostics(node, diags)
             assert spin_until(node, ctx, lambda: len(diags) >= 2, 90)
             n0 = len(diags)
             spin_until(node, ctx, lambda: len(diags) >= n0 + 8, 20)
@@ -250,12 +244,7 @@ def test_a_giant_segments_message_does_not_freeze_the_tick_thread(figure):
     diags = []
     try:
         with client(domain) as (node, ctx):
-            node.create_subscription(
-                DiagnosticArray,
-                "/diagnostics",
-                lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}),
-                10,
-            )
+            _collect_diagnostics(node, diags)
             pub = node.create_publisher(JointTrajectory, "/microwalk/drive/segments", 10)
             assert spin_until(node, ctx, lambda: len(diags) >= 3 and pub.get_subscription_count() >= 1, 90)
             msg = JointTrajectory(joint_names=messages.leg_names(6))
