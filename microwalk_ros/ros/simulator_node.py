@@ -158,7 +158,8 @@ class SimulatorNode(Node):
         self.counts: dict[str, int] = {}
         self.pubs: dict = {}
         self.dropped_commands = 0
-        self._pending: Settings | None = None
+        # an accepted change not yet applied: (settings, its time step, the model it was validated with)
+        self._pending: tuple | None = None
         settings = self._settings()
         problem = self._check_rates({}, settings)
         if problem:
@@ -215,7 +216,7 @@ class SimulatorNode(Node):
         sim.path[:3] = (s.initial_x, s.initial_y, s.initial_heading)
         return sim, cfg, effects
 
-    def _build(self, s: Settings, previous: Settings | None = None) -> None:
+    def _build(self, s: Settings, previous: Settings | None = None, built: tuple | None = None) -> None:
         """Build the model of ``s``; with ``previous`` (a change at run time) time goes on.
 
         A run-time rebuild keeps the simulated time, the planar pose and odometer (unless
@@ -223,7 +224,7 @@ class SimulatorNode(Node):
         new model has as many legs and its step resolves it); the robot restarts at rest on
         its feet, since its coordinates are the new model's.
         """
-        sim, cfg, effects = self._make_simulation(s)
+        sim, cfg, effects = built or self._make_simulation(s)
         with self._lock:
             if previous is not None:
                 old = self.sim
@@ -280,10 +281,10 @@ class SimulatorNode(Node):
             candidate = self._settings(structural)
             time_step = None
             if structural:
-                sim, _, _ = self._make_simulation(candidate)
-                time_step = sim.dt
+                built = self._make_simulation(candidate)  # validated by being built; applied as built
+                time_step = built[0].dt
             elif any(k in RATES for k in changes):
-                time_step = self._pending_dt if self._rebuild_requested else self.sim.dt
+                time_step = self._pending[1] if self._rebuild_requested else self.sim.dt
             if time_step is not None:
                 problem = self._check_rates(changes, candidate, time_step)
                 if problem:
@@ -292,7 +293,7 @@ class SimulatorNode(Node):
             reason = str(exc) if isinstance(exc, (ValueError, ConfigError)) else f"{type(exc).__name__}: {exc}"
             return SetParametersResult(successful=False, reason=reason)
         if structural:
-            self._pending, self._pending_dt = candidate, time_step
+            self._pending = (candidate, time_step, built)  # one object: the tick thread reads it whole
             self._rebuild_requested = True
         return SetParametersResult(successful=True)
 
@@ -588,7 +589,7 @@ class SimulatorNode(Node):
             if self._rebuild_requested:
                 pending = self._pending
                 try:
-                    self._build(pending, previous=self.settings)
+                    self._build(pending[0], previous=self.settings, built=pending[2])
                 except Exception as exc:  # noqa: BLE001 - validated already; keep running regardless
                     self.get_logger().error(f"rebuild failed, keeping the old model: {exc}")
                 if self._pending is pending:  # (a change accepted meanwhile is built next)
