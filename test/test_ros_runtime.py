@@ -126,6 +126,15 @@ def test_a_failing_robot_file_or_effect_module_is_a_rejection_with_its_reason(ru
     assert sim.sim.t > t and sim._thread.is_alive()
 
 
+def test_an_integer_for_a_double_parameter_is_taken_as_a_double(running):
+    """What ``ros2 param set /microwalk_simulator real_time_factor 2`` sends: an INTEGER."""
+    sim, spin, _ = running
+    assert _set(sim, "real_time_factor", 2).successful
+    assert sim.get_parameter("real_time_factor").value == 2.0
+    res = _set(sim, "publish_rate", 99999)
+    assert not res.successful  # and still judged: above the declared range
+
+
 def test_a_publish_rate_above_the_step_rate_is_rejected(running):
     sim, _, _ = running
     step, res = sim.set_parameters([Parameter("time_step", value=1e-3), Parameter("publish_rate", value=5000.0)])

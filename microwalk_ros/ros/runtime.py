@@ -43,6 +43,9 @@ def declare(node, name: str, default, descriptor) -> None:
     from rclpy.parameter import Parameter
 
     _integers_as_doubles(node, name, default)
+    if not getattr(node, "_microwalk_integers_as_doubles", False):  # once per node: changes at run time
+        node._microwalk_integers_as_doubles = True
+        node.add_pre_set_parameters_callback(lambda params: _doubles(node, params))
     node.declare_parameter(name, default, descriptor)
     if not isinstance(default, list) or not default:
         return
@@ -75,6 +78,21 @@ def _integers_as_doubles(node, name: str, default) -> None:
         and given.type_ == Parameter.Type.INTEGER_ARRAY
     ):
         overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in given.value])
+
+
+def _doubles(node, params: list) -> list:
+    """``ros2 param set /node rate 2``: an integer for a declared double is taken as a double."""
+    from rclpy.parameter import Parameter
+
+    out = []
+    for p in params:
+        declared = node.get_parameter(p.name).type_ if node.has_parameter(p.name) else None
+        if declared == Parameter.Type.DOUBLE and p.type_ == Parameter.Type.INTEGER:
+            p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+        elif declared == Parameter.Type.DOUBLE_ARRAY and p.type_ == Parameter.Type.INTEGER_ARRAY:
+            p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+        out.append(p)
+    return out
 
 
 GIL_SWITCH_INTERVAL_S = 2e-4  # a timing thread waits at most this long for the GIL
