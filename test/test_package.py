@@ -36,6 +36,7 @@ def test_the_readmes_python_example_runs_without_ros():
     assert spread.startswith("[") and "[" in sheet
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("colcon") is None, reason="colcon not installed")
 def test_colcon_build_installs_executables(tmp_path):
     ws = tmp_path / "ws"
