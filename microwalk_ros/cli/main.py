@@ -278,6 +278,7 @@ def cmd_simulate(args) -> int:
     need = math.ceil(20 * cond.frequency_hz * bag_every * num.time_step_s)
     decimate = next((d for d in range(max(1, need), bag_every + 1) if bag_every % d == 0), bag_every)
     every = bag_every // decimate
+    _ensure_compiled(args)
     t0 = time.perf_counter()
     summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=1.0 / (every * num.time_step_s), effects=effects)
     wall = time.perf_counter() - t0
@@ -328,6 +329,7 @@ def cmd_sweep(args) -> int:
                 f"{num.time_step_s:g} s: allowed up to {max_frequency_hz(SquareWave, num.time_step_s):g} Hz"
             )
     _output_dir(args.out, "the sweep directory")
+    _ensure_compiled(args)
     try:
         rows = run_sweep(
             cfg, conds, num, args.mc, args.seed, args.workers, progress=True, effects=_effects(args.effect)
@@ -401,6 +403,7 @@ def cmd_diagnose(args) -> int:
     mset = load(args.set)
     effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
     _output_dir(args.out, "the report directory")
+    _ensure_compiled(argparse.Namespace(robot=mset.robot), batch=True)
     settings = Settings(mc=args.mc, seed=args.seed)
     if args.converged_fits:  # no correction between numerics: a check of the default's shortcut
         settings = replace(settings, fit_step_factor=1.0, fit_average_s=None)
@@ -438,6 +441,7 @@ def cmd_predict(args) -> int:
     cfg = load_robot(model.robot)
     rows, conds = load_conditions(args.conditions, default_surface)
     _output_file(args.out)
+    _ensure_compiled(argparse.Namespace(robot=model.robot), batch=True)
     num = Numerics(duration_s=2.0, transient_s=0.5)
     v = batch_speeds(cfg, conds, num, variants(cfg, args.mc, args.seed), model.effects)
     columns = [c for c in rows[0] if c is not None]  # a None key holds a row's surplus fields
@@ -486,12 +490,9 @@ def cmd_compile(args) -> int:
     return 0
 
 
-# commands that step the model, and whether they use the parallel batch kernel too
-NEEDS_KERNELS = {"simulate": False, "robot": False, "sweep": False, "diagnose": True, "predict": True}
-
-
-def _ensure_compiled(args, batch: bool) -> None:
-    """Compile the kernels before the command's work (and its timing) begins, saying so if it is slow."""
+def _ensure_compiled(args, batch: bool = False) -> None:
+    """Compile the kernels once the command's input is checked and before its work (and its
+    timing) begins, saying so if that is slow (the first run after an install)."""
     from ..io.config import ConfigError, load_robot
     from ..studies.conditions import compile_kernels
 
@@ -519,7 +520,9 @@ def cmd_robot(args) -> int:
     from ..io.config import load_robot
     from ..studies.datasheet import datasheet
 
-    sheet = datasheet(load_robot(args.robot), args.modes, args.surface)
+    cfg = load_robot(args.robot)
+    _ensure_compiled(args)
+    sheet = datasheet(cfg, args.modes, args.surface)
     if args.json:
         print(json.dumps(sheet.as_dict(), indent=2))
         return 0
@@ -578,8 +581,6 @@ def main(argv: list[str] | None = None) -> int:
             "robot": cmd_robot,
             "compile": cmd_compile,
         }[args.command]
-        if args.command in NEEDS_KERNELS:
-            _ensure_compiled(args, batch=NEEDS_KERNELS[args.command])
         return handler(args)
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
         print(f"microwalk: error: {exc}", file=sys.stderr)
