@@ -84,3 +84,49 @@ def test_the_package_alone_writes_a_bag_from_the_command_line(fresh_venv, tmp_pa
     )
     assert r.returncode == 0, r.stderr[-4000:]
     assert (bag / "metadata.yaml").exists() and "bag written" in r.stdout
+
+
+@pytest.mark.skipif(shutil.which("colcon") is None, reason="colcon not installed")
+def test_a_colcon_install_runs_the_first_time(fresh_venv, tmp_path, figure):
+    """The colcon-installed copy (its own source path: numba compiles anew) records a full bag.
+
+    Run with the fresh venv's interpreter and the install on PYTHONPATH, as a sourced
+    workspace does; the development venv's editable install would shadow the installed copy.
+    """
+    ws = tmp_path / "ws"
+    shutil.copytree(REPO, ws / "src" / "microwalk_ros", ignore=IGNORED)
+    r = subprocess.run(["colcon", "build", "--base-paths", "src"], cwd=ws, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    install = ws / "install" / "microwalk_ros"
+    for exe in ("microwalk", "simulator", "driver", "recorder", "player", "bringup"):
+        assert (install / "lib" / "microwalk_ros" / exe).exists(), exe
+    assert (install / "share" / "microwalk_ros" / "config" / "robots" / "proto_80mm.yaml").exists()
+    assert (install / "share" / "ament_index" / "resource_index" / "packages" / "microwalk_ros").exists()
+    site = next((install / "lib").glob("python3*/site-packages"))
+    cache = tmp_path / "numba-cache"
+    cache.mkdir()
+    env = _env(fresh_venv, cache)
+    env["PYTHONPATH"] = str(site)
+    env["AMENT_PREFIX_PATH"] = f"{ws / 'install' / 'microwalk_ros'}{os.pathsep}{fresh_venv}"
+    python = str(fresh_venv / "bin" / "python")
+    where = subprocess.run(
+        [python, "-c", "import microwalk_ros; print(microwalk_ros.__file__)"],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,  # (not the source tree, which python -c would import from)
+    )
+    assert where.stdout.startswith(str(site)), where.stdout + where.stderr
+    bag = tmp_path / "bag"
+    run = subprocess.run(
+        [python, "-m", "microwalk_ros.ros.bringup", "--duration", "2", "--out", str(bag)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=tmp_path,
+    )
+    assert run.returncode == 0, run.stderr[-4000:]
+    n = int(run.stdout.split("(")[-1].split()[0])
+    figure("first bringup of a colcon install: odometry messages in 2 s", n)
+    assert n >= 1500 and "kernels ready in" in run.stderr

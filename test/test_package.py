@@ -1,14 +1,13 @@
-"""ROS 2 package layout: colcon build installs the executables under lib/microwalk_ros."""
+"""The package: its core imports no ROS, its README example runs, its env script keeps one log dir.
+
+(The colcon build and its first run: ``test_install.py``.)
+"""
 
 import os
-import shutil
 import subprocess
 import sys
 
-import pytest
 from conftest import REPO
-
-EXECUTABLES = ("microwalk", "simulator", "driver", "recorder", "player", "bringup")
 
 
 def test_model_core_imports_no_ros():
@@ -34,25 +33,6 @@ def test_the_readmes_python_example_runs_without_ros():
     assert speed.endswith("]") and " mm/s, feet in contact [" in speed
     assert float(speed.split()[0]) > 1.0  # the 80 mm robot walks at 120 Hz, 30 V
     assert spread.startswith("[") and "[" in sheet
-
-
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("colcon") is None, reason="colcon not installed")
-def test_colcon_build_installs_executables(tmp_path):
-    ws = tmp_path / "ws"
-    src = ws / "src" / "microwalk_ros"
-    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "*.egg-info"))
-    r = subprocess.run(["colcon", "build", "--base-paths", "src"], cwd=ws, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
-    lib = ws / "install" / "microwalk_ros" / "lib" / "microwalk_ros"
-    for exe in EXECUTABLES:
-        assert (lib / exe).exists(), exe
-    share = ws / "install" / "microwalk_ros" / "share" / "microwalk_ros"
-    assert (share / "package.xml").exists()
-    assert (share / "config" / "robots" / "proto_80mm.yaml").exists()
-    assert (
-        ws / "install" / "microwalk_ros" / "share" / "ament_index" / "resource_index" / "packages" / "microwalk_ros"
-    ).exists()
 
 
 def test_env_script_keeps_one_log_directory_however_often_it_is_sourced(tmp_path):
