@@ -86,7 +86,10 @@ def _doubles(node, params: list) -> list:
 
     out = []
     for p in params:
-        declared = node.get_parameter(p.name).type_ if node.has_parameter(p.name) else None
+        try:
+            declared = node.get_parameter(p.name).type_
+        except Exception:  # noqa: BLE001 - undeclared, or declared without a value yet (an empty list)
+            declared = None
         if declared == Parameter.Type.DOUBLE and p.type_ == Parameter.Type.INTEGER:
             p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
         elif declared == Parameter.Type.DOUBLE_ARRAY and p.type_ == Parameter.Type.INTEGER_ARRAY:
