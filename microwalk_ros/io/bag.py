@@ -601,19 +601,21 @@ def _plain(stream):
 
 def offered_qos(bag: Path) -> dict[str, Qos]:
     """The QoS each topic's publishers offered when it was recorded (rosbag2's offered_qos_profiles)."""
-    out = {}
-    for t in info(bag).topics:
-        prof = t.qos[0] if t.qos else {}
-        try:
-            out[t.name] = Qos(
-                prof.get("reliability", "reliable"),
-                prof.get("durability", "volatile"),
-                prof.get("history", "keep_last"),
-                int(prof.get("depth", 10)),
-            )
-        except (AttributeError, TypeError, ValueError):
-            out[t.name] = Qos()
-    return out
+    return {t.name: _qos_of(t.qos) for t in info(bag).topics}
+
+
+def _qos_of(profiles) -> Qos:
+    """The first of rosbag2's offered_qos_profiles as a :class:`Qos` (the default if unreadable)."""
+    try:
+        prof = profiles[0]
+        return Qos(
+            prof.get("reliability", "reliable"),
+            prof.get("durability", "volatile"),
+            prof.get("history", "keep_last"),
+            int(prof.get("depth", 10)),
+        )
+    except (AttributeError, IndexError, KeyError, TypeError, ValueError):
+        return Qos()
 
 
 def metadata_disagreements(bag: Path) -> list[str]:
@@ -683,18 +685,11 @@ def repair(bag: Path, out: Path | None = None) -> dict[str, int]:
         schema = schemas.get(ch.schema_id)
         if schema is None:
             continue
-        qos = Qos()
         try:
-            prof = yaml.safe_load(ch.metadata.get("offered_qos_profiles", ""))[0]
-            qos = Qos(
-                prof.get("reliability", "reliable"),
-                prof.get("durability", "volatile"),
-                prof.get("history", "keep_last"),
-                int(prof.get("depth", 10)),
-            )
-        except Exception:  # noqa: BLE001 - keep the default profile
-            pass
-        writer.add_topic(ch.topic, schema.name, qos)
+            profiles = yaml.safe_load(ch.metadata.get("offered_qos_profiles", "")) or []
+        except yaml.YAMLError:
+            profiles = []
+        writer.add_topic(ch.topic, schema.name, _qos_of(profiles))
     by_id = {ch.id: ch.topic for ch in channels.values() if ch.schema_id in schemas}
     for m in sorted(messages, key=lambda m: m.log_time):
         if m.channel_id in by_id:
