@@ -622,6 +622,40 @@ def test_a_recorder_that_records_nothing_fails(tmp_path):
     assert code == 1 and "nothing was recorded" in err, err
 
 
+def test_the_recorder_s_loss_count_is_exact_and_a_lagging_take_is_no_loss():
+    """Counts taken while the recorder lags behind the simulator's reports are not loss;
+    a topic one publisher numbers is counted from its numbers; a real deficit is loss."""
+    from types import SimpleNamespace
+
+    from microwalk_ros.ros.recorder_node import RecorderNode
+
+    def fake(received, snapshots, sequences, publishers):
+        r = SimpleNamespace(
+            received=received,
+            _snapshots=snapshots,
+            sequences=sequences,
+            publishers_seen=publishers,
+            subs=dict.fromkeys(received),
+            bag=SimpleNamespace(
+                _topics={t: SimpleNamespace(qos=SimpleNamespace(durability="volatile")) for t in received}
+            ),
+        )
+        r._numbered = lambda: RecorderNode._numbered(r)
+        return r
+
+    # 1000 a second on /a and /b; each report taken 0.3 s late, so its received counts run
+    # 300 ahead of what was published by it; everything arrived in the end
+    pubs = [{"/a": 1000 * k, "/b": 1000 * k} for k in range(1, 6)]
+    recvs = [{"/a": 1000 * k + 300, "/b": 1000 * k + 300} for k in range(1, 6)]
+    lagging = fake({"/a": 5000, "/b": 5000}, list(zip(pubs, recvs, strict=True)), {"/a": [1, 5000]}, {"/a": 1, "/b": 2})
+    assert RecorderNode.losses(lagging) == {} and RecorderNode.sequence_losses(lagging) == {}
+    # 7 of /a's numbers never arrived; /b (two publishers) stopped arriving after report 2
+    recvs = [{"/a": 1000 * k + 300, "/b": min(1000 * k, 2000) + 300} for k in range(1, 6)]
+    lossy = fake({"/a": 4993, "/b": 2300}, list(zip(pubs, recvs, strict=True)), {"/a": [1, 5000]}, {"/a": 1, "/b": 2})
+    assert RecorderNode.sequence_losses(lossy) == {"/a": 7}
+    assert RecorderNode.losses(lossy) == {"/b": 1000}  # 2000 published from report 2 to 4, less the margin
+
+
 def test_a_late_recorder_counts_what_it_missed_from_each_publishers_first_message(tmp_path):
     """The simulator publishes before the recorder subscribes: those messages are loss too."""
     domain = fresh_domain()

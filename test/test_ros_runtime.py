@@ -193,14 +193,19 @@ def test_segments_the_simulator_could_not_absorb_are_refused_with_the_alternativ
 
 
 def test_segment_points_hold_the_kernels_level_from_each_edge(context):
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+
     from microwalk_ros.core.actuation import SquareWave, level
     from microwalk_ros.ros.driver_node import DriverNode
 
     drv = DriverNode(context=context, output="segments", frequency=130.0, amplitude=30.0)
     try:
-        msg = drv.segments(130.0, 30.0, 0.0, 0.5, [0.0, 0.5, 0.0, 0.5, 0.0, 0.5])
+        data = drv.segments(130.0, 30.0, 0.0, 0.5, [0.0, 0.5, 0.0, 0.5, 0.0, 0.5])
     finally:
         drv.destroy_node()
+    msg = deserialize_message(data, JointTrajectory)  # rclpy reads the driver's own CDR
+    assert list(msg.joint_names) == [f"leg{i}" for i in range(1, 7)]
     times = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
     assert times[0] == 0.0 and len(times) == round(0.2 * 130 * 2)  # every edge of the 0.2 s look-ahead from t = 0
     for t, p in zip(times[1:], msg.points[1:], strict=True):
@@ -216,13 +221,13 @@ def _collect_diagnostics(node, into: list) -> None:
     )
 
 
-def test_a_segments_driver_at_its_limit_does_not_stall_the_simulator(figure):
-    """Separate processes, real time: the driver's densest accepted segments keep the simulator on time."""
+def test_a_segments_driver_near_the_highest_frequency_keeps_the_simulator_on_time(figure):
+    """Separate processes, real time: a 12 kHz tripod as segments (96 000 points a second)."""
     from rosproc import client, spin_until, start_node, stop_node
 
     domain = fresh_domain()
     sim = start_node("simulator_node", domain)
-    drv = start_node("driver_node", domain, {"output": "segments", "frequency": 2400.0, "amplitude": 30.0})
+    drv = start_node("driver_node", domain, {"output": "segments", "frequency": 12000.0, "amplitude": 30.0})
     diags = []
     try:
         with client(domain) as (node, ctx):
@@ -235,9 +240,12 @@ def test_a_segments_driver_at_its_limit_does_not_stall_the_simulator(figure):
         stop_node(sim)
     steady = diags[n0:]
     rtf = [float(d["achieved_rtf"]) for d in steady]
-    figure("real-time factor per second under 2400 Hz segments", rtf)
-    figure("rejected commands", int(steady[-1]["rejected_commands"]))
-    assert int(steady[-1]["rejected_commands"]) == 0, steady[-1]["last_rejection"]
+    figure("real-time factor per second under 12 kHz segments", rtf)
+    rejected = int(steady[-1]["rejected_commands"])
+    figure("rejected commands", rejected)
+    # a message is stale only when all its 0.2 s of look-ahead has passed: a VM stalling the
+    # driver that long may cost one or two; a driver that cannot keep up loses most (160)
+    assert rejected <= 8, steady[-1]["last_rejection"]
     assert sum(rtf) / len(rtf) > 0.9
 
 

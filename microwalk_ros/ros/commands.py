@@ -208,14 +208,16 @@ def parse_segments(
             f"segments: the last point (time_from_start {offsets[-1]:g} s) lies more than "
             f"{limits.horizon_s:g} s ahead of simulated time {now:.6f} s"
         )
-    for k, pos in enumerate(positions):
-        if len(pos) != len(legs):
-            raise CommandError(f"segments: point {k} has {len(pos)} positions for {len(legs)} joint_names")
-    volts = _voltages(
-        np.array([np.asarray(pos, dtype=float) for pos in positions]).reshape(-1, len(legs)),
-        limits,
-        "segments: positions",
-    )
+    if isinstance(positions, np.ndarray) and positions.ndim == 2 and positions.shape[1] == len(legs):
+        table = positions
+    else:
+        for k, pos in enumerate(positions):
+            if len(pos) != len(legs):
+                raise CommandError(f"segments: point {k} has {len(pos)} positions for {len(legs)} joint_names")
+        table = np.array([np.asarray(pos, dtype=float) for pos in positions]).reshape(-1, len(legs))
+    if len(table) != len(offsets):
+        raise CommandError(f"segments: {len(table)} points of positions for {len(offsets)} times")
+    volts = _voltages(table, limits, "segments: positions")
     times = start_s + offsets
     return {leg: (times, volts[:, i]) for i, leg in enumerate(legs)}
 

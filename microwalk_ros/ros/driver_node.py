@@ -17,10 +17,10 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from ..core.actuation import SquareWave, levels, tripod_phases
-from . import messages
+from . import messages, trajectory_cdr
 from .commands import DEFAULT_MAX_VOLTAGE_V, CommandError, Limits, check_square
 from .runtime import declare, qos_profile, ros_main
 
@@ -42,9 +42,10 @@ PARAMETERS = {
     "max_voltage": (DEFAULT_MAX_VOLTAGE_V, "drives with amplitude + |offset| above this are refused (the simulator's)"),
     "time_step": (0.0, "the simulator's time step (s) to check frequencies against; 0 = leave it to the simulator"),
 }
-# segments carry every switching edge as a trajectory point: more than this many points a
-# second cost the driver and the simulator more CPU than a 2-core machine spares (use square)
-MAX_SEGMENT_POINTS_PER_S = 20_000.0
+# segments carry every switching edge as a trajectory point; 96 000 a second (a 12 kHz
+# tripod, near the simulator's highest frequency) hold real time on two cores, and a
+# configuration past this bound is a mistake (use square, whose edges the simulator places)
+MAX_SEGMENT_POINTS_PER_S = 200_000.0
 DRIVE_NAMES = ("amplitude", "offset", "frequency", "duty", "phases")
 
 
@@ -168,11 +169,13 @@ class DriverNode(Node):
             self.segments_pub.publish(self.segments(freq, amp, off, duty, phases))
         self.published += 1
 
-    def segments(self, freq, amp, off, duty, phases) -> JointTrajectory:
-        """Every switching instant of every leg over the look-ahead window, as trajectory points.
+    def segments(self, freq, amp, off, duty, phases) -> bytes:
+        """Every switching instant of every leg over the look-ahead window, as a JointTrajectory's CDR.
 
         Each point holds every leg's level from its instant on, as the simulator's kernel
-        evaluates the square wave there (right-continuous at an edge).
+        evaluates the square wave there (right-continuous at an edge). The bytes are built
+        with numpy (trajectory_cdr) and published raw: one rclpy object per point cost
+        about 25 us, and as many again to read on the simulator's side.
         """
         start = self.now_s()
         end = start + float(self.get_parameter("lookahead").value)
@@ -183,14 +186,7 @@ class DriverNode(Node):
         times = np.unique(np.concatenate([[start], edges[(edges > start) & (edges < end)]]))
         waves = [SquareWave(amp, freq, off, duty, float(p) % 1.0) for p in phases]
         volts = np.stack([levels(w, times) for w in waves], axis=1)
-        msg = JointTrajectory()
-        msg.header.stamp = messages.stamp(start)
-        msg.joint_names = messages.leg_names(len(phases))
-        msg.points = [
-            JointTrajectoryPoint(positions=row.tolist(), time_from_start=messages.duration(te - start))
-            for te, row in zip(times, volts, strict=True)
-        ]
-        return msg
+        return trajectory_cdr.encode(start, messages.leg_names(len(phases)), times - start, volts)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -191,31 +191,39 @@ class RecorderNode(Node):
         publishers, whose numbers interleave, are left to :meth:`losses`.
         """
         out = {}
-        for topic, (first, last) in self.sequences.items():
-            if topic in NOT_COUNTED or self.publishers_seen.get(topic, 0) != 1:
-                continue
+        for topic in self._numbered():
+            first, last = self.sequences[topic]
             start = first if self.bag._topics[topic].qos.durability == "transient_local" else 1
             missing = (last - start + 1) - self.received[topic]
             if missing > 0:
                 out[topic] = missing
         return out
 
-    def losses(self) -> dict[str, int]:
-        """Messages lost between the first and the last simulator report recorded.
+    def _numbered(self) -> list[str]:
+        """Topics whose loss the publisher's sequence numbers count exactly (one publisher)."""
+        return [t for t in self.sequences if t not in NOT_COUNTED and self.publishers_seen.get(t, 0) == 1]
 
-        From report 0 to report k-1 the simulator published ``pub[k-1] - pub[0]`` messages
-        on a topic; all of them must have arrived by report k (one report period later),
-        so fewer received than that between reports 0 and k is loss.
+    def losses(self) -> dict[str, int]:
+        """Messages lost on the simulator's topics that sequence numbers do not count.
+
+        A report's received counts are read when the report is taken, which may be before
+        or after messages published just before or after it were taken (even by a
+        millisecond: a message of the next tick). So between the reports 1 and k-1 the
+        simulator published ``pub[k-1] - pub[1]`` messages, and all of them were taken
+        between reports 0 and k: fewer is loss. This sees only losses larger than the
+        two report periods of margin; topics one publisher numbers are counted exactly.
         """
-        if len(self._snapshots) < 3:
+        if len(self._snapshots) < 4:
             return {}
-        pub0, recv0 = self._snapshots[0]
-        pub1, _ = self._snapshots[-2]
-        _, recv1 = self._snapshots[-1]
+        _, recv0 = self._snapshots[0]
+        pub1, _ = self._snapshots[1]
+        pub2, _ = self._snapshots[-2]
+        _, recv3 = self._snapshots[-1]
+        exact = set(self._numbered())
         out = {}
-        for t in pub1:
-            if t in self.subs and t != "/diagnostics" and t in pub0:
-                deficit = (pub1[t] - pub0[t]) - (recv1.get(t, 0) - recv0.get(t, 0))
+        for t in pub2:
+            if t in self.subs and t not in NOT_COUNTED and t not in exact and t in pub1:
+                deficit = (pub2[t] - pub1[t]) - (recv3.get(t, 0) - recv0.get(t, 0))
                 if deficit > 0:
                     out[t] = deficit
         return out

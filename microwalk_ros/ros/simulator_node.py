@@ -28,7 +28,7 @@ from ..core.simulation import Simulation
 from ..io.config import ConfigError, load_robot
 from ..studies.conditions import Condition, Numerics, experiment, variants
 from ..studies.effects import parse_effect
-from . import messages
+from . import messages, trajectory_cdr
 from .commands import (
     CommandError,
     LegTable,
@@ -175,7 +175,11 @@ class SimulatorNode(Node):
         for kind, topic in DRIVE_TOPICS.items():
             msg_type = {"square": Float64MultiArray, "segments": JointTrajectory, "voltage": JointState}[kind]
             handler = getattr(self, f"_on_{kind}")
-            self.create_subscription(msg_type, topic, self._counting(kind, handler), qos_profile(COMMAND_QOS))
+            # segments arrive as CDR bytes, read with numpy (trajectory_cdr): thousands of points
+            # as rclpy objects would hold the interpreter lock the tick thread needs
+            self.create_subscription(
+                msg_type, topic, self._counting(kind, handler), qos_profile(COMMAND_QOS), raw=kind == "segments"
+            )
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(SetBool, "~/pause", self._srv_pause)
         self.create_service(Trigger, "~/step", self._srv_step)
@@ -360,14 +364,17 @@ class SimulatorNode(Node):
             tb.prune(self.sim.t)
         self.sim.set_waveforms([tb.wave() for tb in self.tables])
 
-    def _on_segments(self, msg: JointTrajectory) -> None:
+    def _on_segments(self, data: bytes) -> None:
         try:
             limits, legs = self.limits(), self.legs
-            offsets = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in msg.points]
-            span = max(offsets) if offsets else 0.0
-            start = check_start(messages.seconds(msg.header.stamp), self.sim.t, limits, "segments", span)
+            try:
+                msg = trajectory_cdr.decode(data)
+            except trajectory_cdr.CdrError as exc:
+                raise CommandError(f"segments: {exc}") from None
+            span = float(np.max(msg.offsets_s)) if len(msg.offsets_s) else 0.0
+            start = check_start(msg.stamp_s, self.sim.t, limits, "segments", span)
             per_leg = parse_segments(
-                msg.joint_names, start, offsets, [p.positions for p in msg.points], legs, limits, now_s=self.sim.t
+                msg.joint_names, start, msg.offsets_s, msg.positions, legs, limits, now_s=self.sim.t
             )
             with self._lock:  # only the tables' update holds the tick thread back
                 if self.legs is not legs:
