@@ -23,7 +23,8 @@ import argparse
 import numpy as np
 
 from microwalk_ros.io.config import load_robot
-from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, simulate, variants
+from microwalk_ros.studies.conditions import batch_speeds, simulate, variants
+from microwalk_ros.studies.experiment import Condition, Numerics
 
 CASES = {
     "proto_80mm": (

@@ -20,7 +20,8 @@ if "ROS_LOG_DIR" not in os.environ:  # a log dir of this run's own, removed when
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 from microwalk_ros.io.config import load_robot  # noqa: E402
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate  # noqa: E402
+from microwalk_ros.studies.conditions import simulate
+from microwalk_ros.studies.experiment import Condition, Numerics  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

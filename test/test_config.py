@@ -15,7 +15,8 @@ from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, mode_parameters
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.diagnosis.measurements import load as load_set
 from microwalk_ros.io.config import load_robot, load_surfaces, surface
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
+from microwalk_ros.studies.conditions import simulate, variants
+from microwalk_ros.studies.experiment import Condition, Numerics
 
 PAPER_ROBOT = (REPO / "config" / "robots" / "proto_80mm.yaml").read_text()
 BEAM_THEORY = next(line for line in PAPER_ROBOT.splitlines(keepends=True) if "higher_modes:" in line)

@@ -16,8 +16,9 @@ from microwalk_ros.cli.main import main
 from microwalk_ros.diagnosis import benchmark, measurements
 from microwalk_ros.diagnosis.measurements import MeasurementError
 from microwalk_ros.io.config import load_robot
-from microwalk_ros.studies.conditions import Condition, Numerics, experiment, simulate
+from microwalk_ros.studies.conditions import experiment, simulate
 from microwalk_ros.studies.effects import BUILTIN, parse_effect
+from microwalk_ros.studies.experiment import Condition, Numerics
 
 pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
 

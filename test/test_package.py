@@ -46,3 +46,70 @@ def test_env_script_keeps_one_log_directory_however_often_it_is_sourced(tmp_path
     seen = {r.stdout for r in runs}
     assert seen == {f"{tmp_path}/microwalk-roslog-{os.getuid()} LOCALHOST"}
     assert [p.name for p in tmp_path.iterdir()] == [f"microwalk-roslog-{os.getuid()}"]
+
+
+# which subpackage may import which: the model core at the bottom, the shells on top
+LAYERS = {
+    "core": set(),
+    "io": {"core"},
+    "studies": {"core", "io"},
+    "diagnosis": {"core", "io", "studies"},
+    "ros": {"core", "io", "studies"},
+    "cli": {"core", "io", "studies", "diagnosis", "ros"},
+}
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module -> the package modules it imports, function-local imports included."""
+    import ast
+
+    root = REPO / "microwalk_ros"
+    mods = {}
+    for p in root.rglob("*.py"):
+        name = ".".join(p.relative_to(REPO).with_suffix("").parts)
+        mods[name.removesuffix(".__init__")] = p
+    graph = {m: set() for m in mods}
+    for m, p in mods.items():
+        pkg = m if p.name == "__init__.py" else m.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = pkg.split(".")[: len(pkg.split(".")) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else []))
+                subs = [f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in mods]
+                names = subs if len(subs) == len(node.names) else [target, *subs]  # from . import module
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            graph[m] |= {t for t in names if t in mods and t != m}
+    return graph
+
+
+def test_imports_point_one_way_and_form_no_cycle():
+    graph = _import_graph()
+    assert len(graph) > 30  # the walk found the package
+    layer = {m: (m.split(".") + ["top"])[1] for m in graph}
+    wrong = sorted(
+        f"{m} -> {t}"
+        for m, ts in graph.items()
+        for t in ts
+        if layer[m] in LAYERS and layer[t] != layer[m] and layer[t] not in LAYERS[layer[m]]
+    )
+    assert not wrong, wrong
+    seen, stack, cycles = set(), [], []
+
+    def visit(m: str) -> None:  # depth-first: a module met again on the current path is a cycle
+        if m in stack:
+            cycles.append(stack[stack.index(m) :] + [m])
+            return
+        if m in seen:
+            return
+        seen.add(m)
+        stack.append(m)
+        for t in sorted(graph[m]):
+            visit(t)
+        stack.pop()
+
+    for m in sorted(graph):
+        visit(m)
+    assert not cycles, cycles

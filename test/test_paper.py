@@ -17,7 +17,8 @@ from microwalk_ros.core.actuation import SquareWave
 from microwalk_ros.core.robot import RunParams
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import surface
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate, variants
+from microwalk_ros.studies.conditions import simulate, variants
+from microwalk_ros.studies.experiment import Condition, Numerics
 
 pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
 

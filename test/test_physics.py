@@ -11,7 +11,8 @@ from microwalk_ros.core.actuation import SquareWave, tripod
 from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import load_robot, robot_names
-from microwalk_ros.studies.conditions import Condition, Numerics, batch_speeds, drive, experiment, simulate, variants
+from microwalk_ros.studies.conditions import batch_speeds, experiment, simulate, variants
+from microwalk_ros.studies.experiment import Condition, Numerics, drive
 
 WOOD = Surface("wood", 0.59, 0.27)
 

@@ -11,7 +11,7 @@ import pytest  # noqa: E402
 
 from microwalk_ros.diagnosis import report  # noqa: E402
 from microwalk_ros.studies import sweep  # noqa: E402
-from microwalk_ros.studies.conditions import Condition, label, short_label  # noqa: E402
+from microwalk_ros.studies.experiment import Condition, label, short_label  # noqa: E402
 
 
 @pytest.fixture

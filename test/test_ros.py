@@ -34,7 +34,8 @@ from microwalk_ros.io.config import load_robot
 from microwalk_ros.ros import messages
 from microwalk_ros.ros.driver_node import DriverNode
 from microwalk_ros.ros.simulator_node import SimulatorNode
-from microwalk_ros.studies.conditions import Condition, Numerics, simulate
+from microwalk_ros.studies.conditions import simulate
+from microwalk_ros.studies.experiment import Condition, Numerics
 
 pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
 

@@ -233,7 +233,7 @@ def _load(args):
 
 def _condition(args, cfg):
     from ..core.actuation import GAITS, SquareWave, max_frequency_hz
-    from ..studies.conditions import Condition, Numerics
+    from ..studies.experiment import Condition, Numerics
 
     if args.gait not in GAITS:
         raise CliError(f"--gait must be one of {', '.join(GAITS)}, got {args.gait!r}")
@@ -429,7 +429,8 @@ def cmd_predict(args) -> int:
     from ..diagnosis.measurements import load_conditions
     from ..diagnosis.report import Model, load_model
     from ..io.config import load_robot, surface
-    from ..studies.conditions import Numerics, batch_speeds, variants
+    from ..studies.conditions import batch_speeds, variants
+    from ..studies.experiment import Numerics
 
     model = Path(args.model)
     if model.suffix in (".yaml", ".yml") and model.exists() and "microwalk-model/" in model.read_text():
@@ -476,15 +477,12 @@ def cmd_benchmark(args) -> int:
 
 
 def cmd_compile(args) -> int:
+    from ..core.simulation import COMPILE_NOTICE
     from ..io.config import load_robot
     from ..studies.conditions import compile_kernels
 
     cfg = load_robot(args.robot)
-    print(
-        "microwalk: compiling the model's kernels (numba; 1-3 min the first time after an install, cached after)",
-        file=sys.stderr,
-        flush=True,
-    )
+    print(f"microwalk: {COMPILE_NOTICE}", file=sys.stderr, flush=True)
     seconds = compile_kernels(cfg, batch=args.batch)
     print(f"microwalk: kernels ready in {seconds:.1f} s", file=sys.stderr)
     return 0
@@ -493,6 +491,7 @@ def cmd_compile(args) -> int:
 def _ensure_compiled(args, batch: bool = False) -> None:
     """Compile the kernels once the command's input is checked and before its work (and its
     timing) begins, saying so if that is slow (the first run after an install)."""
+    from ..core.simulation import COMPILE_NOTICE
     from ..io.config import ConfigError, load_robot
     from ..studies.conditions import compile_kernels
 
@@ -502,11 +501,7 @@ def _ensure_compiled(args, batch: bool = False) -> None:
         return  # the command itself says what is wrong with its robot
 
     def notice() -> None:
-        print(
-            "microwalk: compiling the model's kernels (numba; 1-3 min once after an install, cached after)",
-            file=sys.stderr,
-            flush=True,
-        )
+        print(f"microwalk: {COMPILE_NOTICE}", file=sys.stderr, flush=True)
 
     compile_kernels(cfg, batch=batch, slow_notice=notice)
 

@@ -11,6 +11,8 @@ from .actuation import SquareWave, Waveform, highest_frequency_hz, max_frequency
 from .robot import Model, RobotParams, RunParams, assemble
 
 EVENT_CAPACITY = 200_000
+# what every command and node says while :meth:`Simulation.compile` runs
+COMPILE_NOTICE = "loading the model's compiled kernels (compiling them takes 1-3 min once after an install)"
 
 
 @dataclass

@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ..io.config import load_robot
-from ..studies.conditions import Condition, Numerics, batch_speeds, variants
+from ..studies.conditions import batch_speeds, variants
 from ..studies.effects import BUILTIN
+from ..studies.experiment import Condition, Numerics
 from . import measurements
 from .diagnose import Settings, diagnose
 

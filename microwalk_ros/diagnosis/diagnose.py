@@ -55,8 +55,9 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.stats import chi2 as chi2_dist
 
 from ..io.config import load_robot
-from ..studies.conditions import Numerics, batch_speeds, variants
+from ..studies.conditions import batch_speeds, variants
 from ..studies.effects import BUILTIN, Combination, Effect, RobotGain
+from ..studies.experiment import Numerics
 from . import traces
 from .measurements import MeasurementSet
 

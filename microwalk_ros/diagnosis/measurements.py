@@ -30,7 +30,7 @@ import yaml
 from ..core.actuation import GAITS
 from ..io.config import ConfigError, absolute_surface
 from ..io.config import surface as known_surface
-from ..studies.conditions import Condition
+from ..studies.experiment import Condition
 
 FORMAT = "microwalk-measurements/1"
 REQUIRED = ("condition", "frequency_hz", "amplitude_v", "velocity_mm_s")

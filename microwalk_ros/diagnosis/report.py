@@ -194,7 +194,7 @@ def plots(report: dict, out: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
-    from ..studies.conditions import label
+    from ..studies.experiment import label
 
     rows = report["gap"]["per_condition"]
     varied = [v for v in ("frequency_hz", "amplitude_v") if len({r[v] for r in rows}) > 1] or ["frequency_hz"]

@@ -29,7 +29,8 @@ from scipy.signal import welch
 
 from ..core import kernel
 from ..io.bag import BagError, read_messages
-from ..studies.conditions import Numerics, simulate
+from ..studies.conditions import simulate
+from ..studies.experiment import Numerics
 
 FEET_TOPIC = "/microwalk/feet/state"
 ODOM_TOPIC = "/microwalk/odom"

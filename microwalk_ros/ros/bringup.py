@@ -133,14 +133,11 @@ START_TIMEOUT_S = 600.0
 
 def compile_first(robot: str) -> None:
     """Compile the kernels here, before any node starts, so no clock starts on a compile."""
+    from ..core.simulation import COMPILE_NOTICE
     from ..io.config import load_robot
     from ..studies.conditions import compile_kernels
 
-    print(
-        "bringup: loading the model's compiled kernels (compiling them takes 1-3 min once after an install)",
-        file=sys.stderr,
-        flush=True,
-    )
+    print(f"bringup: {COMPILE_NOTICE}", file=sys.stderr, flush=True)
     seconds = compile_kernels(load_robot(robot))
     print(f"bringup: kernels ready in {seconds:.1f} s", file=sys.stderr, flush=True)
 

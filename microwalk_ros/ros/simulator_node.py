@@ -24,10 +24,11 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.actuation import SquareWave
-from ..core.simulation import Simulation
+from ..core.simulation import COMPILE_NOTICE, Simulation
 from ..io.config import ConfigError, load_robot
-from ..studies.conditions import Condition, Numerics, experiment, variants
+from ..studies.conditions import experiment, variants
 from ..studies.effects import parse_effect
+from ..studies.experiment import Condition, Numerics
 from . import messages, trajectory_cdr
 from .commands import (
     CommandError,
@@ -189,7 +190,7 @@ class SimulatorNode(Node):
     def _compile(self) -> None:
         """Compile the kernel before anything is published or the clock starts."""
         log = self.get_logger()
-        log.info("loading the model's compiled kernels (compiling them takes 1-3 min once after an install)")
+        log.info(COMPILE_NOTICE)
         seconds = self.sim.compile()
         log.info(f"kernels ready in {seconds:.1f} s")
 
@@ -345,7 +346,7 @@ class SimulatorNode(Node):
         """Drive-side effects (actuator gain, chassis resonance) act on commanded square waves."""
         from dataclasses import replace
 
-        from ..studies.effects import Experiment, apply_all
+        from ..studies.experiment import Experiment, apply_all
 
         effects = self.effects
         if not effects or wave.amplitude_v == 0:

@@ -1,8 +1,9 @@
 """Experiments on the model: conditions, sweeps, data sheets and the unmodelled-effect library."""
 
-from .conditions import Condition, Numerics, batch_speeds, compile_kernels, experiment, simulate, variants
+from .conditions import batch_speeds, compile_kernels, experiment, simulate, variants
 from .datasheet import Datasheet, datasheet
-from .effects import BUILTIN, Effect, Experiment, parse_effect, resolve
+from .effects import BUILTIN, Effect, parse_effect, resolve
+from .experiment import Condition, Experiment, Numerics
 
 __all__ = [
     "BUILTIN",

@@ -15,21 +15,11 @@ from __future__ import annotations
 
 import importlib
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
-from ..core.robot import RobotParams, RunParams
-from .conditions import Condition
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """Everything one simulated run depends on: what effects modify."""
-
-    robot: RobotParams
-    run: RunParams
-    condition: Condition
+from .experiment import Condition, Experiment, apply_all
 
 
 class Effect:
@@ -311,12 +301,6 @@ def parse_effect(spec: str) -> tuple[Effect, dict[str, float]]:
         except ValueError:
             raise ValueError(f"effect {spec!r}: {k} must be a number, got {v!r}") from None
     return effect, effect.check(values)
-
-
-def apply_all(exp: Experiment, effects: list[tuple[Effect, dict[str, float]]]) -> Experiment:
-    for effect, values in effects:
-        exp = effect.apply(exp, values)
-    return exp
 
 
 def from_config(specs) -> list[tuple[Effect, dict[str, float]]]:

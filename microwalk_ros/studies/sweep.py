@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from ..io.config import RobotConfig, surface
-from .conditions import Condition, Numerics, label, short_label, simulate, variants
+from .conditions import simulate, variants
+from .experiment import Condition, Numerics, label, short_label
 
 CATEGORICAL = ("surface", "gait")  # swept by name: V1,V2,... (Fig. 10's wood against metal)
 SWEEPABLE = ("frequency", "amplitude", "payload_ratio", "offset", "duty", "cof", "cor", "vertical_over_forward")

@@ -2,7 +2,7 @@
 
 from dataclasses import replace
 
-from microwalk_ros.studies.effects import Effect, Experiment
+from microwalk_ros.studies import Effect, Experiment
 
 
 class AmplitudeScale(Effect):
