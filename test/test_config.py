@@ -199,7 +199,10 @@ def test_a_leg_beam_given_by_its_layers_is_its_mass(tmp_path, capsys):
         (("actuator:\n", "actuator:\n  gain: {value: 1, unit: m/s^2/V, source: x}\n"), "exactly one of 'gain'"),
         (("  calibration:\n", "  calibraton:\n"), "actuator: unknown field 'calibraton'"),
         ((BEAM_THEORY, "  higher_modes:\n    frequncy: {value: [800], unit: Hz}\n"), "unknown field 'frequncy'"),
-        ((BEAM_THEORY, "  higher_modes:\n    damping_ratio: {value: [0.1], unit: '1'}\n"), "one of 'frequency' or"),
+        (
+            (BEAM_THEORY, "  higher_modes:\n    damping_ratio: {value: [0.1], unit: '1'}\n"),
+            "one of 'frequency', 'frequency_ratio' or 'stiffness'",
+        ),
         (
             (BEAM_THEORY, "  higher_modes:\n    frequency: {value: [[800, 800, 800, 100, 800, 800]], unit: Hz}\n"),
             "mode 2 of leg 4 must lie above mode 1",

@@ -16,7 +16,7 @@ legs:
   first_mode_stiffness:
     value: 2.0e6
     unit: kN/m/kg
-    source: "assumed: thin-film PZT legs of [11] resonate near 10 kHz, 7.1 kHz with the foot mass: k = (2 pi 7.1 kHz)^2 (until the twelfth session 2.0e5, a tenth of that, 2.25 kHz: found by microwalk robot)"
+    source: "assumed: thin-film PZT legs of [11] resonate near 10 kHz, 7.1 kHz with the foot mass: k = (2 pi 7.1 kHz)^2"
   first_mode_damping:
     value: 4500
     unit: Ns/m/kg
@@ -24,7 +24,7 @@ legs:
   higher_modes: {value: beam_theory, source: "assumed: Euler-Bernoulli frequency ratio"}
   foot_clearance: {value: 0, unit: um, source: "assumed: no offsets"}
 actuator:
-  gain:          {value: 400, unit: m/s^2/V, source: "assumed: ~2 um static tip deflection at 10 V for thin-film PZT legs of [11]: gain = 2 um x k / 10 V (until the twelfth session 2.0e3, 100 um with the stiffness then)"}
+  gain:          {value: 400, unit: m/s^2/V, source: "assumed: ~2 um static tip deflection at 10 V for thin-film PZT legs of [11]: gain = 2 um x k / 10 V"}
   vertical_over_forward: {value: 3, unit: "1", source: "assumed: legs designed with 2DOF in series (Fig. 2b) have comparable in-plane and vertical motion"}
   forward_sign:  {value: 1, unit: "1", source: "assumed, as for the prototypes"}
 air_drag:        {value: 6e-7, unit: kg/m, source: "derived: 0.5 rho_air C_d A with C_d = 1.2, 2x10 mm body"}
@@ -35,4 +35,4 @@ variation:
 nominal_drive:
   frequency:   {value: 7000, unit: Hz, source: "assumed: near the assumed first leg resonance"}
   amplitude:   {value: 10, unit: V, source: "assumed: thin-film PZT drive"}
-time_step:     {value: 1, unit: us, source: "assumed: 140 steps per drive period; checked (python bench/convergence.py --robot mm_scale --duration 6 --variants 3, twentieth session): against 0.5 us every robot within 1.3 %, against 0.25 us the mean -1.3 %, three of the four within 2 % (the worst -2.1 %)"}
+time_step:     {value: 1, unit: us, source: "assumed: 140 steps per drive period; checked (python bench/convergence.py --robot mm_scale --duration 6 --variants 3): against 0.5 us every robot within 1.3 %, against 0.25 us the mean -1.3 %, three of the four within 2 % (the worst -2.1 %)"}

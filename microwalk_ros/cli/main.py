@@ -512,6 +512,8 @@ def _warning_line(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def cmd_robot(args) -> int:
+    import numpy as np
+
     from ..io.config import load_robot
     from ..studies.datasheet import datasheet
 
@@ -547,6 +549,13 @@ def cmd_robot(args) -> int:
             f"{1e6 * d.free_amplitude_m[j]:9.1f} {1e6 * d.resonant_amplitude_m[j]:8.1f} "
             f"{d.resonant_frequency_hz[j]:8.0f} {1e6 * d.load_deflection_m[j]:8.2f}"
         )
+    if not np.array_equal(d.forward_mode_frequency_hz, d.mode_frequency_hz):  # legs that bend in two axes
+        print("forward (y) bending modes, Hz (the vertical ones above times legs.forward_frequency_ratio):")
+        for j in range(d.n_legs):
+            print(f"{j + 1:3d}" + "".join(f"{d.forward_mode_frequency_hz[j, i]:7.0f}" for i in modes))
+    if not np.all(d.mode_axes == 1.0):
+        forward, vertical = (", ".join(f"{v:g}" for v in row) for row in d.mode_axes)
+        print(f"mode drive relative to the leg's (legs.mode_axes): forward {forward}; vertical {vertical}")
     print(
         f"free: a held leg's foot (half peak to peak) at the nominal drive; peak: at the nominal voltage at its own "
         f"resonance; load: the foot pushed up by the ground with the robot at rest on {args.surface}, "

@@ -74,6 +74,15 @@ class RobotParams:
     # (3, modes) kg: modal (m_imp), pulse (m_pls) and participation masses of modes 1, 2, ... (e.g.
     # from FEA); None: from the mode shapes of a clamped beam with its foot (Eqs. 1-3)
     effective_masses_kg: np.ndarray | None = None
+    # (2, given modes): each mode's forward (y) and vertical (z) actuation relative to the
+    # leg's: forward in units of the leg's forward_per_vertical, vertical of its gain. None:
+    # every mode along the leg's one axis (a straight foot path); modes beyond those given too
+    mode_axes: np.ndarray | None = None
+    # (legs,) the forward (y) bending frequencies over the vertical (z) ones, every mode: a
+    # rectangular leg bends at frequencies in proportion to its extent in the bending plane,
+    # so width / thickness when it bends vertically through its thickness. None: 1 (a leg as
+    # stiff forward as vertically, whose free foot runs on a line)
+    forward_frequency_ratio: np.ndarray | None = None
 
     @property
     def n_legs(self) -> int:
@@ -252,6 +261,32 @@ def mode_parameters(robot: RobotParams, n_modes: int) -> tuple[np.ndarray, np.nd
     return k, b, shapes
 
 
+def forward_frequency_ratios(robot: RobotParams) -> np.ndarray:
+    """(legs,): each leg's forward over vertical bending frequencies (1 when the robot gives none)."""
+    if robot.forward_frequency_ratio is None:
+        return np.ones(robot.n_legs)
+    ratio = np.broadcast_to(np.asarray(robot.forward_frequency_ratio, dtype=float), (robot.n_legs,))
+    if not np.all(np.isfinite(ratio) & (ratio > 0)):
+        raise ValueError(f"robot {robot.name!r}: forward_frequency_ratio must be finite and > 0, got {ratio}")
+    return np.array(ratio)
+
+
+def mode_axis_scales(robot: RobotParams, n_modes: int) -> np.ndarray:
+    """(2, n_modes): each mode's forward and vertical actuation relative to the leg's (1: as the leg's).
+
+    Modes driven along different directions and resonating at different frequencies move
+    the free foot on a loop (the paper's pseudo-elliptical trajectories), not a line.
+    """
+    scales = np.ones((2, n_modes))
+    if robot.mode_axes is not None:
+        axes = np.asarray(robot.mode_axes, dtype=float)
+        if axes.ndim != 2 or axes.shape[0] != 2 or not np.all(np.isfinite(axes)):
+            raise ValueError(f"robot {robot.name!r}: mode_axes must be finite, (2, modes): forward and vertical rows")
+        given = min(n_modes, axes.shape[1])
+        scales[:, :given] = axes[:, :given]
+    return scales
+
+
 def leg_masses(robot: RobotParams, n_modes: int) -> LegModes:
     """The effective masses of the first ``n_modes`` leg modes: the robot's own, or beam theory's (Eqs. 1-3).
 
@@ -320,6 +355,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     m_mode = shapes.modal_mass_kg
     p_mode = shapes.participation_mass_kg
     pulse_ratio = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg  # Eq. 3, relative to mode 1
+    axes = mode_axis_scales(robot, n_modes)
 
     # Rigid-body mass matrix in all five coordinates: chassis + payload boxes, legs as
     # point masses at their feet (the same points their modal momentum acts at).
@@ -343,21 +379,24 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     mode_par = np.zeros((n_cols, kernel.N_MODE_PAR))
     mode_leg = np.zeros(n_cols, dtype=np.int64)
     mode_jac = np.zeros((n_cols, n_body))
-    props = propagators(k, b, dt)  # (legs, modes, 6)
+    # the forward family: the same mode shapes at its own frequencies, the same damping ratios
+    ratio = forward_frequency_ratios(robot)[:, None]
+    k_axis = (k * ratio**2, k) if robot.forward_frequency_ratio is not None else (k, k)
+    b_axis = (b * ratio, b) if robot.forward_frequency_ratio is not None else (b, b)
+    props = [propagators(ka, ba, dt) for ka, ba in zip(k_axis, b_axis, strict=True)]  # (legs, modes, 6) each
     for j in range(n_legs):
         for axis in (0, 1):
             for i in range(n_modes):
                 c = (2 * j + axis) * n_modes + i
                 gain = robot.actuator_gain_m_s2_per_v[j] * pulse_ratio[i]
-                if axis == 0:
-                    gain *= robot.forward_per_vertical[j]
-                mode_par[c, kernel.MP_K] = k[j, i]
-                mode_par[c, kernel.MP_B] = b[j, i]
+                gain *= robot.forward_per_vertical[j] * axes[0, i] if axis == 0 else axes[1, i]
+                mode_par[c, kernel.MP_K] = k_axis[axis][j, i]
+                mode_par[c, kernel.MP_B] = b_axis[axis][j, i]
                 mode_par[c, kernel.MP_GAIN] = gain
                 mode_par[c, kernel.MP_GRAV] = -GRAVITY_M_S2 * p_mode[i] / m_mode[i] if axis == 1 else 0.0
                 mode_par[c, kernel.MP_P_OVER_M] = p_mode[i] / m_mode[i]
                 mode_par[c, kernel.MP_P] = p_mode[i]
-                mode_par[c, kernel.MP_PHI11 : kernel.MP_G2 + 1] = props[j, i]
+                mode_par[c, kernel.MP_PHI11 : kernel.MP_G2 + 1] = props[axis][j, i]
                 mode_leg[c] = j
                 mode_jac[c] = jf[j] if axis == 0 else jv[j]
 

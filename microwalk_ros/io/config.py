@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from ..core.calibration import gain_for_free_amplitude
-from ..core.robot import RobotParams, Surface, mode_parameters
+from ..core.robot import RobotParams, Surface, mode_axis_scales, mode_parameters
 from .units import to_si
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
@@ -31,9 +31,10 @@ ROBOT_FIELDS = {
         "mass": "total leg_beam foot",
         "chassis": "size",
         "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance "
-        "effective_masses beam",
+        "effective_masses mode_axes forward_frequency_ratio beam",
         "legs.beam": "length width thickness density",
-        "legs.higher_modes": "frequency stiffness damping_ratio damping source",
+        "legs.higher_modes": "frequency frequency_ratio stiffness damping_ratio damping source",
+        "legs.mode_axes": "forward vertical source",
         "legs.effective_masses": "modal pulse participation source",
         "actuator": "gain calibration scaled_from vertical_over_forward forward_sign",
         "actuator.calibration": "free_vertical_amplitude amplitude",
@@ -315,6 +316,11 @@ def _parse_robot(path: Path) -> RobotConfig:
     clearance = legs.quantity("foot_clearance", minimum=0, maximum=0.01, length=n_legs)
     higher_k, higher_b = _higher_modes(legs.child("higher_modes", required=False), n_legs, k1)
     masses = _effective_masses(legs.child("effective_masses", required=False), beam + foot)
+    axes = _mode_axes(legs.child("mode_axes", required=False))
+    # forward over vertical bending frequencies (every mode); absent: 1, one axis
+    forward_ratio = legs.quantity(
+        "forward_frequency_ratio", minimum=0, exclusive=True, maximum=100, length=n_legs, required=False
+    )
     act = r.child("actuator")
     ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True, length=n_legs)  # measured per leg
     sign_node = act.child("forward_sign")
@@ -340,6 +346,8 @@ def _parse_robot(path: Path) -> RobotConfig:
         higher_mode_stiffness_per_mass=higher_k,
         higher_mode_damping_per_mass=higher_b,
         effective_masses_kg=masses,
+        mode_axes=axes,
+        forward_frequency_ratio=forward_ratio,
     )
     gain = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
@@ -402,7 +410,8 @@ def _higher_modes(node: _Reader | None, n_legs: int, first_k: np.ndarray) -> tup
 
     ``{value: beam_theory}`` (or no entry): none given, every higher mode from beam theory.
     Otherwise ``frequency`` (the undamped natural frequency, ``sqrt(k) / 2 pi``, where a
-    free leg's response peaks for light damping) or ``stiffness`` (per mass, as Table 3),
+    free leg's response peaks for light damping), ``frequency_ratio`` (to the leg's first
+    mode, as a derivation gives it) or ``stiffness`` (per mass, as Table 3),
     and optionally ``damping_ratio`` or ``damping`` (per mass), for the same modes.
     """
     if node is None or (isinstance(node.data, dict) and node.data.get("value") == "beam_theory"):
@@ -410,11 +419,13 @@ def _higher_modes(node: _Reader | None, n_legs: int, first_k: np.ndarray) -> tup
             node.only("value", "source")
         return None, None
     node.only(*ROBOT_FIELDS["legs.higher_modes"])
-    given = [key for key in ("frequency", "stiffness") if key in node.data]
+    given = [key for key in ("frequency", "frequency_ratio", "stiffness") if key in node.data]
     if len(given) != 1:
-        raise node.fail("needs one of 'frequency' or 'stiffness' (or value: beam_theory)")
+        raise node.fail("needs one of 'frequency', 'frequency_ratio' or 'stiffness' (or value: beam_theory)")
     if given[0] == "frequency":
         stiffness = (2.0 * np.pi * node.per_mode("frequency", n_legs, minimum=0.0)) ** 2
+    elif given[0] == "frequency_ratio":  # to each leg's first mode (a width-bending mode: width / thickness)
+        stiffness = first_k[:, None] * node.per_mode("frequency_ratio", n_legs, minimum=0.0) ** 2
     else:
         stiffness = node.per_mode("stiffness", n_legs, minimum=0.0)
     below = np.diff(np.column_stack([first_k, stiffness]), axis=1) <= 0.0
@@ -464,6 +475,20 @@ def _effective_masses(node: _Reader | None, leg_mass_kg: float) -> np.ndarray | 
     return np.array([modal, pulse, participation])
 
 
+def _mode_axes(node: _Reader | None) -> np.ndarray | None:
+    """Each mode's forward and vertical actuation relative to the leg's, (2, modes); None: one axis."""
+    if node is None:
+        return None
+    node.only(*ROBOT_FIELDS["legs.mode_axes"])
+    forward = node.series("forward", "mode", minimum=None)
+    vertical = node.series("vertical", "mode", minimum=None)
+    if forward.shape != vertical.shape:
+        raise node.child("vertical").fail(
+            f"value lists {vertical.size} modes, forward {forward.size}: give one of each per mode"
+        )
+    return np.array([forward, vertical])
+
+
 def _actuator_gain(act: _Reader, params: RobotParams) -> float:
     """First-mode actuator gain: given, calibrated to a free amplitude, or scaled."""
     ways = [key for key in ("gain", "calibration", "scaled_from") if key in act.data]
@@ -473,7 +498,7 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
         return act.quantity("gain", minimum=0, exclusive=True)
     given = params.effective_masses_kg
     k, b, shapes = mode_parameters(params, 2 if given is None else min(2, given.shape[1]))
-    relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg
+    relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg * mode_axis_scales(params, len(shapes.pulse_mass_kg))[1]
     if ways[0] == "calibration":
         cal = act.child("calibration")
         cal.only(*ROBOT_FIELDS["actuator.calibration"])

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core import kernel
 from ..core.calibration import free_foot_amplitude, resonant_amplitude
-from ..core.robot import GRAVITY_M_S2, RunParams, mode_parameters
+from ..core.robot import GRAVITY_M_S2, RunParams, forward_frequency_ratios, mode_axis_scales, mode_parameters
 from ..core.simulation import Simulation
 from ..io.config import RobotConfig, surface
 
@@ -34,6 +34,7 @@ class Datasheet:
     chassis_mass_kg: float
     leg_mass_kg: float
     mode_frequency_hz: np.ndarray  # (legs, modes): undamped, sqrt(k) / 2 pi
+    forward_mode_frequency_hz: np.ndarray  # (legs, modes): the forward (y) bending family's
     damping_ratio: np.ndarray  # (legs, modes)
     higher_modes: str  # "measured" or "beam theory"
     modal_mass_kg: np.ndarray  # (modes,): m_imp, Eq. 2
@@ -42,6 +43,7 @@ class Datasheet:
     effective_masses: str  # "config" or "beam theory"
     actuator_gain_m_s2_per_v: np.ndarray  # (legs,)
     vertical_over_forward: np.ndarray  # (legs,)
+    mode_axes: np.ndarray  # (2, modes): each mode's forward and vertical drive relative to the leg's
     free_amplitude_m: np.ndarray  # (legs,): held leg, nominal drive
     resonant_amplitude_m: np.ndarray  # (legs,): held leg, nominal voltage at its own resonance
     resonant_frequency_hz: np.ndarray  # (legs,)
@@ -68,6 +70,7 @@ class Datasheet:
             },
             "modes": {
                 "frequency_hz": self.mode_frequency_hz.tolist(),
+                "forward_frequency_hz": self.forward_mode_frequency_hz.tolist(),
                 "damping_ratio": self.damping_ratio.tolist(),
                 "higher_modes": self.higher_modes,
             },
@@ -80,6 +83,7 @@ class Datasheet:
             "actuator": {
                 "gain_m_s2_per_v": self.actuator_gain_m_s2_per_v.tolist(),
                 "vertical_over_forward": self.vertical_over_forward.tolist(),
+                "mode_axes_forward_vertical": self.mode_axes.tolist(),
             },
             "free_foot_amplitude_um": {
                 "nominal_drive": (1e6 * self.free_amplitude_m).tolist(),
@@ -100,7 +104,9 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
     """Derive the data sheet of ``cfg`` with ``n_modes`` modes per leg, resting on ``surface_name``."""
     robot = cfg.params
     k, b, masses = mode_parameters(robot, n_modes)
-    relative_gain = masses.pulse_mass_kg[0] / masses.pulse_mass_kg  # Eq. 3, each mode against the first
+    axes = mode_axis_scales(robot, n_modes)
+    # Eq. 3, each mode against the first, times its vertical drive (the free amplitude is vertical)
+    relative_gain = masses.pulse_mass_kg[0] / masses.pulse_mass_kg * axes[1]
     free, peak, peak_hz = [], [], []
     for j in range(robot.n_legs):
         modal_gain = robot.actuator_gain_m_s2_per_v[j] * relative_gain
@@ -121,6 +127,7 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
         chassis_mass_kg=robot.chassis_mass_kg,
         leg_mass_kg=robot.leg_mass_kg,
         mode_frequency_hz=np.sqrt(k) / (2 * np.pi),
+        forward_mode_frequency_hz=np.sqrt(k) / (2 * np.pi) * forward_frequency_ratios(robot)[:, None],
         damping_ratio=b / (2 * np.sqrt(k)),
         higher_modes="beam theory" if robot.higher_mode_stiffness_per_mass is None else "measured",
         modal_mass_kg=masses.modal_mass_kg,
@@ -129,6 +136,7 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
         effective_masses="beam theory" if robot.effective_masses_kg is None else "config",
         actuator_gain_m_s2_per_v=np.asarray(robot.actuator_gain_m_s2_per_v, dtype=float),
         vertical_over_forward=1.0 / np.abs(robot.forward_per_vertical),
+        mode_axes=axes,
         free_amplitude_m=np.array(free),
         resonant_amplitude_m=np.array(peak),
         resonant_frequency_hz=np.array(peak_hz),
