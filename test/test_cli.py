@@ -128,6 +128,29 @@ def test_simulate_prints_speed_and_subprocess_exit_code():
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
+def test_simulate_runs_at_the_fast_step_and_says_so_unless_dt_is_given(capsys):
+    """The default step is the config's fast one for the drive, cut to divide the bag period."""
+    assert main(["simulate", "--frequency", "130", "--duration", "1"]) == 0
+    out = capsys.readouterr().out.splitlines()[0]
+    assert "dt 7.69231e-05 s: the longest converged for this drive; --dt to choose" in out  # 1 ms / 13
+    assert main(["simulate", "--frequency", "130", "--duration", "1", "--dt", "2e-5"]) == 0
+    out = capsys.readouterr().out.splitlines()[0]
+    assert out.endswith("dt 2e-05 s)")
+
+
+def test_a_closed_pipe_ends_the_output_quietly():
+    """``microwalk simulate | head -1``: exit 0, no error about the pipe."""
+    r = subprocess.run(
+        f"{sys.executable} -m microwalk_ros.cli.main simulate --duration 1 | head -1; exit ${{PIPESTATUS[0]}}",
+        shell=True,
+        executable="/bin/bash",
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0 and r.stdout.startswith("robot proto_80mm") and "error" not in r.stderr, r.stderr
+
+
 def test_sweep_writes_csv_and_plot(tmp_path):
     out = tmp_path / "sweep"
     assert (

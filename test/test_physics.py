@@ -503,3 +503,24 @@ def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz
         f"130 Hz, {BATCH_130HZ_STEP_S * 1e6:g} us against 1 us: the mean (relative)", coarse.mean() / fine.mean() - 1
     )
     assert abs(coarse.mean() - fine.mean()) <= 0.005 * fine.mean()
+
+
+@pytest.mark.slow
+def test_the_default_fast_step_converges_at_faster_drives(proto_80mm, figure):
+    """simulate and sweep run at the config's fast step: at drives faster than the ones it
+    was derived at (the period rule, not the 100 us cap, sets it) five robots' speeds are a
+    1 us run's, within 2 % or 0.01 mm/s, and their mean within 1 %."""
+    robots = [proto_80mm.params] + variants(proto_80mm, 4, seed=0)
+    conds = [Condition(160, 40), Condition(200, 60), Condition(300, 100)]
+    for cond in conds:
+        dt = proto_80mm.fast_step_s(cond.frequency_hz)
+        assert dt < proto_80mm.fast_time_step_s  # the period rule sets it
+        fine = batch_speeds(proto_80mm, [cond], Numerics(duration_s=3.0, time_step_s=1e-6), robots)[0]
+        fast = batch_speeds(proto_80mm, [cond], Numerics(duration_s=3.0, fast=True), robots)[0]
+        figure(
+            f"{cond.frequency_hz:g} Hz {cond.amplitude_v:g} V at {dt * 1e6:g} us: against 1 us (relative)",
+            fast / fine - 1,
+        )
+        error = np.abs(fast - fine)
+        assert np.all((error <= 0.02 * np.abs(fine)) | (error <= 0.01)), (cond, fast, fine)
+        assert fast.mean() == pytest.approx(fine.mean(), rel=0.01)

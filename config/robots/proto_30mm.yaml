@@ -38,3 +38,6 @@ nominal_drive:
   frequency:   {value: 1400, unit: Hz, source: "Table 2 text: 1400 Hz square wave"}
   amplitude:   {value: 15, unit: V, source: "30 V peak-to-peak square wave"}
 time_step:     {value: 10, unit: us, source: "derived: forward speed against a 1 us run over 10 s at 15 V for the nominal robot and 31 leg variants: the mean -0.19 % at 10 us (all within 1.6 %), +0.88 % at 20 us (all within 1.8 %); at 60 V (nominal and 15 variants) the mean +0.3 % at 10 us and +1.6 % at 20 us, single robots scattering by up to 4 % (bench/convergence.py --robot proto_30mm). The flight is chaotic: rounding alone moves a single 10 s mean by 1-2 %. bench/speed.py steps it at 20 us; 10 us keeps a margin for the 60 V drive and the ROS simulator"}
+fast_time_step:   # what simulate and sweep run at unless --dt is given
+  longest:          {value: 20, unit: us, source: "derived: at 1400 Hz / 15 V the mean of four robots within 1.5 % of a 1 us run (test_physics.py::test_30mm_robot_converges_at_the_benchmark_step); at 60 V about +2 % (test_30mm_chaotic_drive_converges_over_a_long_window records it): use --dt 10e-6 there"}
+  steps_per_period: {value: 35, unit: "1", source: "derived: 20 us at 1400 Hz (35.7 steps a period)"}

@@ -107,7 +107,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--transient", type=_nonnegative("--transient"), default=0.5, help="seconds discarded by the summary"
     )
-    p.add_argument("--dt", type=_positive("--dt"), default=None, help="time step (s); default: the robot config's")
+    p.add_argument(
+        "--dt",
+        type=_positive("--dt"),
+        default=None,
+        help="time step (s); default: the longest the robot config says is converged for each drive",
+    )
     p.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
     p.add_argument("--dofs", choices=("5dof", "3dof", "held"), default="5dof", help="body degrees of freedom")
     p.add_argument(
@@ -241,7 +246,7 @@ def _condition(args, cfg):
 
     freq = args.frequency if args.frequency is not None else cfg.nominal_frequency_hz
     amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
-    dt = args.dt or cfg.time_step_s
+    dt = args.dt or cfg.fast_step_s(freq)
     limit = max_frequency_hz(SquareWave, dt)
     if freq > limit * (1 + 1e-9):
         raise CliError(
@@ -268,6 +273,9 @@ def cmd_simulate(args) -> int:
 
     cfg = _load(args)
     cond, num = _condition(args, cfg)
+    if not args.dt:  # the fast step, shortened to divide the bag's sample period exactly
+        period = 1.0 / args.sample_rate
+        num = replace(num, time_step_s=period / math.ceil(period / num.time_step_s * (1 - 1e-9)))
     robot = variants(cfg, 1, args.seed)[0] if args.seed is not None else None
     effects = _effects(args.effect)
     if args.out is not None:
@@ -289,7 +297,9 @@ def cmd_simulate(args) -> int:
         print(
             f"robot {cfg.params.name}  {cond.gait} {cond.frequency_hz:g} Hz  {cond.amplitude_v:g} V  {cond.surface}  "
             f"payload x{cond.payload_ratio:g}  {num.duration_s:g} s "
-            f"({num.dofs}, {num.n_modes} modes, dt {num.time_step_s:g} s)"
+            f"({num.dofs}, {num.n_modes} modes, dt {num.time_step_s:g} s"
+            + ("" if args.dt else ": the longest converged for this drive; --dt to choose")
+            + ")"
         )
         print(f"forward velocity    {s.forward_velocity_mm_s:8.3f} mm/s")
         print(f"heading change      {s.heading_change_rad:8.4f} rad")
@@ -314,6 +324,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_sweep(args) -> int:
     from ..core.actuation import SquareWave, max_frequency_hz
+    from ..studies.experiment import time_step
     from ..studies.sweep import SweepInterrupted, grid, parse_range, plot, run_sweep, write_csv
 
     cfg = _load(args)
@@ -321,14 +332,22 @@ def cmd_sweep(args) -> int:
     if args.frequency is None and any(n == "frequency" for n, _ in ranges):
         args.frequency = float(max(max(v) for n, v in ranges if n == "frequency"))
     base, num = _condition(args, cfg)
+    num = replace(num, time_step_s=args.dt, fast=True)  # without --dt: each condition's own step
     conds = grid(base, ranges)
-    for c in conds:
-        if c.frequency_hz > max_frequency_hz(SquareWave, num.time_step_s) * (1 + 1e-9):
+    steps = [time_step(cfg, c, num) for c in conds]
+    for c, dt in zip(conds, steps, strict=True):
+        if c.frequency_hz > max_frequency_hz(SquareWave, dt) * (1 + 1e-9):
             raise CliError(
                 f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
-                f"{num.time_step_s:g} s: allowed up to {max_frequency_hz(SquareWave, num.time_step_s):g} Hz"
+                f"{dt:g} s: allowed up to {max_frequency_hz(SquareWave, dt):g} Hz"
             )
     _output_dir(args.out, "the sweep directory")
+    if not args.dt:
+        print(
+            f"microwalk: time step {1e6 * min(steps):.3g} to {1e6 * max(steps):.3g} us, the longest converged "
+            "for each drive (--dt to choose)",
+            file=sys.stderr,
+        )
     _ensure_compiled(args)
     try:
         rows = run_sweep(
@@ -586,17 +605,17 @@ def main(argv: list[str] | None = None) -> int:
             "compile": cmd_compile,
         }[args.command]
         return handler(args)
+    except BrokenPipeError:  # `microwalk robot ... | head`: the reader has all it wanted (before OSError)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 0
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
         print(f"microwalk: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("microwalk: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # `microwalk robot ... | head`: the reader has all it wanted
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
-        return 0
     finally:
         warnings.showwarning = shown
 

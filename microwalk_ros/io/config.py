@@ -7,6 +7,7 @@ from the stated free deflection), and fails with :class:`ConfigError` naming the
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -27,7 +28,9 @@ QUANTITY_KEYS = ("value", "unit", "source", "spread")
 ROBOT_FIELDS = {
     section: tuple(keys.split())
     for section, keys in {
-        "": "format name description mass chassis legs actuator air_drag variation nominal_drive time_step effects",
+        "": "format name description mass chassis legs actuator air_drag variation nominal_drive time_step "
+        "fast_time_step effects",
+        "fast_time_step": "longest steps_per_period source",
         "mass": "total leg_beam foot",
         "chassis": "size",
         "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance "
@@ -70,6 +73,20 @@ class RobotConfig:
     time_step_s: float
     path: Path
     effects: tuple = field(default=())  # ({'name': ..., 'params': {...}}, ...): unmodelled effects added
+    # the step studies run at by default: the longest the speed is converged at, and no longer
+    # than a drive period over ``fast_steps_per_period``; None: time_step_s
+    fast_time_step_s: float | None = None
+    fast_steps_per_period: float | None = None
+
+    def fast_step_s(self, frequency_hz: float) -> float:
+        """The longest converged step for a drive at ``frequency_hz``: ``fast_time_step`` or a
+        period over ``steps_per_period``, whichever is shorter, rounded down to two significant
+        figures, and never shorter than ``time_step_s`` (which it is without a fast step)."""
+        if self.fast_time_step_s is None:
+            return self.time_step_s
+        dt = min(self.fast_time_step_s, 1.0 / (self.fast_steps_per_period * frequency_hz))
+        scale = 10.0 ** (math.floor(math.log10(dt)) - 1)
+        return max(self.time_step_s, math.floor(dt / scale * (1 + 1e-9)) * scale)
 
 
 def config_dir() -> Path:
@@ -373,14 +390,23 @@ def _parse_robot(path: Path) -> RobotConfig:
                 raise ConfigError(f"{path}: effects[{i}].params: must map parameter names to numbers")
             effects.append({"name": item["name"], "params": {k: float(v) for k, v in params.items()}})
     drive = r.child("nominal_drive")
+    time_step = r.quantity("time_step", minimum=0, exclusive=True, maximum=1e-3)
+    fast_step, fast_per_period = None, None
+    fast = r.child("fast_time_step", required=False)
+    if fast is not None:
+        fast.only(*ROBOT_FIELDS["fast_time_step"])
+        fast_step = fast.quantity("longest", minimum=time_step, maximum=1e-3)
+        fast_per_period = fast.quantity("steps_per_period", minimum=4)
     return RobotConfig(
         params=params,
         variation=variation,
         nominal_frequency_hz=drive.quantity("frequency", minimum=0, exclusive=True),
         nominal_amplitude_v=drive.quantity("amplitude", minimum=0),
-        time_step_s=r.quantity("time_step", minimum=0, exclusive=True, maximum=1e-3),
+        time_step_s=time_step,
         path=path,
         effects=tuple(effects),
+        fast_time_step_s=fast_step,
+        fast_steps_per_period=fast_per_period,
     )
 
 

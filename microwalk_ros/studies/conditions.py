@@ -62,7 +62,7 @@ def batch_speeds(
     from ..core.batch import forward_speeds
 
     exps = [experiment(cfg, c, num, r, effects) for c in conditions for r in robots]
-    dt = exps[0].run.time_step_s
+    dt = min(e.run.time_step_s for e in exps)  # one step for the batch: the finest any condition asks for
     waves = [drive(e.condition, e.robot.n_legs) for e in exps]
     v = forward_speeds(
         [e.robot for e in exps], [replace(e.run, time_step_s=dt) for e in exps], waves, num.duration_s, num.transient_s

@@ -79,10 +79,18 @@ class Numerics:
 
     duration_s: float = 3.0
     transient_s: float = 0.5
-    time_step_s: float | None = None  # None: the robot config's
+    time_step_s: float | None = None  # None: the robot config's (``time_step``, or with ``fast`` its fast step)
     n_modes: int = 2
     dofs: DofSet = "5dof"
     ground: bool = True
+    fast: bool = False  # with no time_step_s: the longest step converged for each condition's drive
+
+
+def time_step(cfg: RobotConfig, cond: Condition, num: Numerics) -> float:
+    """The step a condition runs at: the one asked for, else the config's fast one for its drive or its reference."""
+    if num.time_step_s:
+        return num.time_step_s
+    return cfg.fast_step_s(cond.frequency_hz) if num.fast else cfg.time_step_s
 
 
 def run_params(cfg: RobotConfig, cond: Condition, num: Numerics) -> RunParams:
@@ -99,7 +107,7 @@ def run_params(cfg: RobotConfig, cond: Condition, num: Numerics) -> RunParams:
         dofs=num.dofs,
         ground=num.ground,
         n_modes=num.n_modes,
-        time_step_s=num.time_step_s or cfg.time_step_s,
+        time_step_s=time_step(cfg, cond, num),
     )
 
 
