@@ -219,7 +219,7 @@ def test_a_leg_beam_given_by_its_layers_is_its_mass(tmp_path, capsys):
     ],
 )
 def test_a_misspelt_or_inconsistent_robot_field_is_one_line_naming_it(tmp_path, capsys, change, needle):
-    """A misspelt optional field used to be ignored (``units: mm`` read a length in metres)."""
+    """A misspelt optional field is an error, not ignored (``units: mm`` would read a length in metres)."""
     path = tmp_path / "bad.yaml"
     text = PAPER_ROBOT.replace(*change)
     assert text != PAPER_ROBOT

@@ -494,9 +494,8 @@ def test_split_steps_keep_the_mean_speed_at_the_batch_benchmark_step(batch_130hz
     within 0.5 % of 1 us.
 
     A landing splits its step; a resting foot's force over the parts takes its share of the
-    held response (``kernel.MIXED``). Through ``M^-1`` alone, as before, the damper's share
-    was missed in every step with a landing, and these five robots' mean was -1.0 % off at
-    80 us (the whole batch of 256: -1.15 %).
+    held response (``kernel.MIXED``); through ``M^-1`` alone the damper's share would be
+    missed in every step with a landing.
     """
     fine, coarse = batch_130hz
     figure(
