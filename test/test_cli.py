@@ -24,6 +24,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--duration", "-1"], "--duration must be a finite number > 0"),
         (["simulate", "--frequency", "20000"], "cannot be resolved with time step"),
         (["simulate", "--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
+        (["simulate", "--plot", "run.txt"], "--plot run.txt: give a .png, .pdf or .svg file"),
         (["simulate", "--modes", "0"], "--modes must be an integer >= 1, got 0"),
         (["simulate", "--seed", "-3"], "--seed must be an integer >= 0, got -3"),
         (["simulate", "--seed", "two"], "--seed must be an integer >= 0, got 'two'"),
@@ -136,6 +137,13 @@ def test_simulate_runs_at_the_fast_step_and_says_so_unless_dt_is_given(capsys):
     assert main(["simulate", "--frequency", "130", "--duration", "1", "--dt", "2e-5"]) == 0
     out = capsys.readouterr().out.splitlines()[0]
     assert out.endswith("dt 2e-05 s)")
+
+
+def test_simulate_draws_the_run_with_plot(tmp_path, capsys):
+    out = tmp_path / "figs" / "run.svg"
+    assert main(["simulate", "--duration", "1", "--plot", str(out)]) == 0
+    assert f"plot written to {out}" in capsys.readouterr().out
+    assert out.read_text().lstrip().startswith("<?xml") and "gait diagram" in out.read_text()
 
 
 def test_a_closed_pipe_ends_the_output_quietly():

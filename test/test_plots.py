@@ -67,3 +67,24 @@ def test_a_one_amplitude_set_has_no_amplitude_panel(tmp_path, captured):
     report.plots(_report((30.0,)), tmp_path)
     speed = captured[0]
     assert [ax.get_xlabel() for ax in speed.axes] == ["drive frequency (Hz)"]
+
+
+def test_the_run_plot_draws_feet_gait_body_and_foot_paths(tmp_path, captured):
+    from microwalk_ros.io.config import load_robot
+    from microwalk_ros.studies.conditions import simulate
+    from microwalk_ros.studies.experiment import Numerics
+    from microwalk_ros.studies.run_plot import plot_run
+
+    cfg = load_robot("proto_80mm")
+    _, traj = simulate(cfg, Condition(130, 30), Numerics(duration_s=0.3, transient_s=0.1), sample_rate_hz=13000)
+    plot_run(traj, 130.0, tmp_path / "run.png", "title")
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    fig = captured[0]
+    z, gait, body, path, pitch = fig.axes
+    assert z.get_ylabel() == "foot z relative to the body (um)" and len(z.get_lines()) == 6
+    assert [t.get_text() for t in gait.get_yticklabels()] == [f"leg {j}" for j in range(1, 7)]
+    assert len(gait.collections) == 6  # one bar set per foot
+    assert body.get_ylabel().endswith("(um)") and pitch.get_ylabel() == "body pitch (mrad)"
+    assert path.get_xlabel() == "foot y relative to the body (um)" and len(path.get_lines()) == 6
+    span = z.get_lines()[0].get_xdata()
+    assert span[-1] == pytest.approx(5 / 130 * 1e3, rel=0.05)  # the last five periods, in ms

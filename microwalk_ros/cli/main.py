@@ -69,17 +69,20 @@ def _output_dir(path: Path, what: str, empty: bool = False) -> None:
         raise CliError(f"--out {path}: cannot create {what} ({exc.strerror or exc})") from None
 
 
-def _output_file(path: Path) -> None:
-    """Check that ``--out`` can be written before any work is done."""
+def _output_file(path: Path, option: str = "--out") -> None:
+    """Check that ``option``'s file can be written before any work is done."""
     if path.is_dir():
-        raise CliError(f"--out {path}: is a directory; give a file name")
-    _output_dir(path.parent, "its directory")
+        raise CliError(f"{option} {path}: is a directory; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"{option} {path}: cannot create its directory ({exc.strerror or exc})") from None
     existed = path.exists()
     try:
         with open(path, "a"):
             pass
     except OSError as exc:
-        raise CliError(f"--out {path}: cannot write ({exc.strerror or exc})") from None
+        raise CliError(f"{option} {path}: cannot write ({exc.strerror or exc})") from None
     if not existed:
         path.unlink()
 
@@ -147,6 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=_integer("--seed", 0), default=None, help="draw one Monte Carlo leg variant with this seed"
     )
     sim.add_argument("--out", type=Path, default=None, help="write the run as a rosbag2 MCAP bag directory")
+    sim.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        help="draw the last drive periods (foot heights, gait diagram, body z and pitch, foot paths): .png, .pdf, .svg",
+    )
     sim.add_argument("--sample-rate", type=_positive("--sample-rate"), default=1000.0, help="bag sample rate (Hz)")
     sim.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -280,6 +289,10 @@ def cmd_simulate(args) -> int:
     effects = _effects(args.effect)
     if args.out is not None:
         _output_dir(args.out, "the bag directory", empty=True)
+    if args.plot is not None:
+        if args.plot.suffix.lower() not in (".png", ".pdf", ".svg"):
+            raise CliError(f"--plot {args.plot}: give a .png, .pdf or .svg file")
+        _output_file(args.plot, "--plot")
     # Record every `every` steps; the bag takes every `decimate`-th sample, so that the bag
     # rate sits exactly on the time-step grid and the summary sees >= 20 samples a period.
     bag_every = max(1, round(1.0 / (args.sample_rate * num.time_step_s)))
@@ -310,6 +323,16 @@ def cmd_simulate(args) -> int:
         print(f"body z first peak   {s.body_z_first_peak_hz:8.1f} Hz (dominant {s.body_z_dominant_hz:.1f} Hz)")
         print(f"max penetration     {s.max_penetration_um:8.3f} um")
         print(f"wall time           {wall:8.2f} s (real-time factor {num.duration_s / wall:.1f})")
+    if args.plot is not None:
+        from ..studies.run_plot import plot_run
+
+        title = (
+            f"{cfg.params.name}, {cond.gait} {cond.frequency_hz:g} Hz {cond.amplitude_v:g} V on {cond.surface}: "
+            f"{summary.forward_velocity_mm_s:.3g} mm/s forward"
+        )
+        plot_run(traj, cond.frequency_hz, args.plot, title)
+        if not args.json:
+            print(f"plot written to {args.plot}")
     if args.out is not None:
         from ..io.bag import BagWriter
         from ..ros.messages import SampleConverter, write_trajectory_bag

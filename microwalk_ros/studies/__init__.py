@@ -4,6 +4,7 @@ from .conditions import batch_speeds, compile_kernels, experiment, simulate, var
 from .datasheet import Datasheet, datasheet
 from .effects import BUILTIN, Effect, parse_effect, resolve
 from .experiment import Condition, Experiment, Numerics
+from .run_plot import plot_run
 
 __all__ = [
     "BUILTIN",
@@ -17,6 +18,7 @@ __all__ = [
     "datasheet",
     "experiment",
     "parse_effect",
+    "plot_run",
     "resolve",
     "simulate",
     "variants",
