@@ -30,7 +30,11 @@ setup(
         "mcap>=1.1",
         "rosbags>=0.10",
     ],
-    extras_require={"ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]},
+    extras_require={
+        "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
+        "cluster": ["dask[distributed]>=2024.1"],  # --scheduler: studies on a Dask cluster
+        "sensitivity": ["SALib>=1.4"],  # microwalk sensitivity: Sobol indices
+    },
     zip_safe=True,
     maintainer="microwalk_ros developers",
     maintainer_email="dev@microwalk.invalid",

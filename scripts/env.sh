@@ -15,7 +15,7 @@ if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
   python -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
   python -m pip install --quiet -r "$ROOT/requirements-dev.txt" 2>&1 | grep -v "^WARNING: Location" >&2 || true
   python -m pip install --quiet --no-deps -e "$ROOT" 2>&1 | grep -v "^WARNING: Location" >&2 || true
-  python -c "import rclpy, numba, mcap, rosbags, hypothesis" || { echo "microwalk: dependency install failed" >&2; exit 1; }
+  python -c "import rclpy, numba, mcap, rosbags, hypothesis, distributed, SALib" || { echo "microwalk: dependency install failed" >&2; exit 1; }
   echo "$want" > "$STAMP"
   # compile the kernels now, at set-up, not inside the first run's clock
   "$VENV/bin/microwalk" compile >&2 || { echo "microwalk: compiling the kernels failed" >&2; exit 1; }

@@ -175,6 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--seed", type=_integer("--seed", 0), default=0)
     sw.add_argument("--workers", type=_integer("--workers", 1), default=None, help="processes (default: all cores)")
+    sw.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on the Dask distributed scheduler at ADDRESS (tcp://host:8786; default: $MICROWALK_SCHEDULER, "
+        "else local processes)",
+    )
     sw.add_argument("--out", type=Path, required=True, help="directory for sweep.csv and sweep.png")
 
     dg = sub.add_parser("diagnose", help="locate and attribute the sim-to-real gap of a measurement set")
@@ -345,6 +352,18 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _runner(args):
+    """The executor of a many-run command: local processes, or the Dask scheduler named."""
+    from ..studies.executor import ExecutorError, executor
+
+    try:
+        runner = executor(getattr(args, "workers", None), args.scheduler)
+    except ExecutorError as exc:
+        raise CliError(str(exc)) from None
+    print(f"microwalk: running on {runner.describe()}", file=sys.stderr)
+    return runner
+
+
 def cmd_sweep(args) -> int:
     from ..core.actuation import SquareWave, max_frequency_hz
     from ..studies.experiment import time_step
@@ -372,14 +391,17 @@ def cmd_sweep(args) -> int:
             file=sys.stderr,
         )
     _ensure_compiled(args)
+    runner = _runner(args)
     try:
         rows = run_sweep(
-            cfg, conds, num, args.mc, args.seed, args.workers, progress=True, effects=_effects(args.effect)
+            cfg, conds, num, args.mc, args.seed, progress=True, effects=_effects(args.effect), runner=runner
         )
     except SweepInterrupted as stop:  # keep what is done
         write_csv(stop.rows, args.out / "sweep.csv")
         print(f"microwalk: {stop}; their results -> {args.out / 'sweep.csv'}", file=sys.stderr)
         return 130
+    finally:
+        runner.close()
     write_csv(rows, args.out / "sweep.csv")
     ground = "surfaces varied" if any(n == "surface" for n, _ in ranges) else args.surface
     plot(

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-import multiprocessing as mp
-import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -13,6 +11,7 @@ import numpy as np
 
 from ..io.config import RobotConfig, surface
 from .conditions import simulate, variants
+from .executor import DaskExecutor, LocalExecutor
 from .experiment import Condition, Numerics, label, short_label
 
 CATEGORICAL = ("surface", "gait")  # swept by name: V1,V2,... (Fig. 10's wood against metal)
@@ -117,16 +116,19 @@ def run_sweep(
     workers: int | None = None,
     progress: bool = True,
     effects=(),
+    runner: LocalExecutor | DaskExecutor | None = None,
 ) -> list[SweepRow]:
     """Simulate every condition on every Monte Carlo variant; mean and std per condition.
 
     The same variants (same seed) are used for every condition, as one set of fabricated
-    robots would be measured under every condition. Ctrl-C raises :class:`SweepInterrupted`
-    with the conditions finished so far, so that a long sweep keeps what it has done.
+    robots would be measured under every condition. The runs go to ``runner`` (default:
+    ``workers`` local processes; see :mod:`.executor`). Ctrl-C raises
+    :class:`SweepInterrupted` with the conditions finished so far, so that a long sweep
+    keeps what it has done.
     """
     robots = variants(cfg, n_mc, seed)
     jobs = [(cfg, c, num, r, list(effects)) for c in conditions for r in robots]
-    workers = workers or os.cpu_count() or 1
+    runner = runner or LocalExecutor(workers)
     results: list[dict] = []
     bar = None
     if progress:
@@ -134,17 +136,10 @@ def run_sweep(
 
         bar = tqdm(total=len(jobs), desc="sweep", unit="run")
     try:
-        if workers > 1 and len(jobs) > 1:
-            with mp.get_context("fork").Pool(workers) as pool:
-                for r in pool.imap(_one, jobs, chunksize=1):  # in job order
-                    results.append(r)
-                    if bar:
-                        bar.update()
-        else:
-            for job in jobs:
-                results.append(_one(job))
-                if bar:
-                    bar.update()
+        for r in runner.imap(_one, jobs):  # in job order
+            results.append(r)
+            if bar:
+                bar.update()
     except KeyboardInterrupt:
         per = len(robots)
         raise SweepInterrupted(_rows(conditions[: len(results) // per], results, per), len(conditions)) from None
