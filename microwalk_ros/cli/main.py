@@ -184,6 +184,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--out", type=Path, required=True, help="directory for sweep.csv and sweep.png")
 
+    se = sub.add_parser("sensitivity", help="Sobol indices of the summaries over parameter ranges")
+    _add_run_options(se)
+    se.add_argument("--frequency", type=_positive("--frequency"), default=None)
+    se.add_argument("--amplitude", type=_nonnegative("--amplitude"), default=None)
+    se.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        help="NAME=LOW:HIGH (repeatable): stiffness, damping, gain, clearance (relative to the robot's), drag "
+        "(kg/m), cof, cor, frequency (Hz), amplitude (V), payload_ratio; default: stiffness=0.9:1.1, "
+        "damping=0.8:1.2, gain=0.8:1.2, cof=0.1:0.6, cor=0.3:0.9",
+    )
+    se.add_argument(
+        "--samples", type=_integer("--samples", 2), default=64, help="base samples N, a power of 2 (N (D + 2) runs)"
+    )
+    se.add_argument("--seed", type=_integer("--seed", 0), default=0)
+    se.add_argument("--workers", type=_integer("--workers", 1), default=None, help="processes (default: all cores)")
+    se.add_argument("--scheduler", default=None, metavar="ADDRESS", help="as for sweep: a Dask scheduler")
+    se.add_argument("--out", type=Path, required=True, help="directory for sensitivity.csv, samples.csv, the plot")
+
     dg = sub.add_parser("diagnose", help="locate and attribute the sim-to-real gap of a measurement set")
     dg.add_argument("set", type=Path, help="measurement set directory (manifest.yaml, conditions.csv)")
     dg.add_argument("--out", type=Path, required=True, help="directory for report.json, report.md, plots, model.yaml")
@@ -412,6 +432,53 @@ def cmd_sweep(args) -> int:
     )
     robots = f"{args.mc} Monte Carlo leg variants" if args.mc > 0 else "the nominal robot only (--mc 0)"
     print(f"{len(rows)} conditions x {robots} -> {args.out / 'sweep.csv'}, {args.out / 'sweep.png'}")
+    return 0
+
+
+def cmd_sensitivity(args) -> int:
+    from ..studies import sensitivity
+
+    cfg = _load(args)
+    try:
+        ranges = dict(sensitivity.parse_parameter(p) for p in args.param) or dict(sensitivity.DEFAULT_RANGES)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if args.param and len(ranges) != len(args.param):
+        raise CliError("--param names a parameter twice")
+    if args.samples & (args.samples - 1):
+        raise CliError(f"--samples must be a power of 2, got {args.samples}")
+    if "frequency" in ranges:
+        args.frequency = ranges["frequency"][1]  # checked, and stepped, at the fastest drive
+    base, num = _condition(args, cfg)
+    num = replace(num, time_step_s=args.dt or (num.time_step_s if "frequency" in ranges else None), fast=True)
+    _output_dir(args.out, "the sensitivity directory")
+    _ensure_compiled(args)
+    runner = _runner(args)
+    print(
+        f"microwalk: {args.samples * (len(ranges) + 2)} runs ({args.samples} x {len(ranges) + 2}) "
+        f"of {num.duration_s:g} s",
+        file=sys.stderr,
+    )
+    try:
+        study = sensitivity.run_sensitivity(
+            cfg, base, num, ranges, args.samples, args.seed, runner, _effects(args.effect), progress=True
+        )
+    finally:
+        runner.close()
+    sensitivity.write_csv(study, args.out)
+    title = f"{cfg.params.name}, {base.frequency_hz:g} Hz {base.amplitude_v:g} V on {base.surface}, N = {args.samples}"
+    sensitivity.plot(study, args.out / "sensitivity.png", title)
+    for ind in study.indices:
+        if ind.output == "forward_velocity_mm_s":
+            print("forward velocity: Sobol indices with 95 % confidence")
+            print(f"  {'parameter':12s} {'range':>17s} {'S1':>15s} {'ST':>15s}")
+            for k, name in enumerate(ind.parameters):
+                low, high = ranges[name]
+                print(
+                    f"  {name:12s} {low:8.3g}-{high:<8.3g} {ind.s1[k]:7.3f} +-{ind.s1_conf[k]:5.3f} "
+                    f"{ind.st[k]:7.3f} +-{ind.st_conf[k]:5.3f}"
+                )
+    print(f"-> {args.out / 'sensitivity.csv'}, {args.out / 'samples.csv'}, {args.out / 'sensitivity.png'}")
     return 0
 
 
@@ -647,6 +714,7 @@ def main(argv: list[str] | None = None) -> int:
             "predict": cmd_predict,
             "diagnose-benchmark": cmd_benchmark,
             "robot": cmd_robot,
+            "sensitivity": cmd_sensitivity,
             "compile": cmd_compile,
         }[args.command]
         return handler(args)
