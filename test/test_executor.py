@@ -3,7 +3,7 @@
 import pytest
 
 from microwalk_ros.io.config import load_robot
-from microwalk_ros.studies.executor import SCHEDULER_ENV, DaskExecutor, ExecutorError, LocalExecutor, executor
+from microwalk_ros.studies.executor import SCHEDULER_ENV, DaskExecutor, ExecutorError, LocalExecutor, choose_executor
 from microwalk_ros.studies.experiment import Condition, Numerics
 from microwalk_ros.studies.sweep import grid, run_sweep, write_csv
 
@@ -28,7 +28,7 @@ def test_a_sweep_on_a_two_worker_cluster_writes_the_local_sweep_s_csv(cluster, t
     conds = grid(Condition(120, 30), [("frequency", [120.0, 130.0])])
     num = Numerics(duration_s=0.6, transient_s=0.2, fast=True)
     local = run_sweep(cfg, conds, num, 2, seed=3, progress=False, runner=LocalExecutor(2))
-    runner = executor(scheduler=cluster.scheduler_address)
+    runner = choose_executor(scheduler=cluster.scheduler_address)
     try:
         assert isinstance(runner, DaskExecutor) and runner.n_workers() == 2
         remote = run_sweep(cfg, conds, num, 2, seed=3, progress=False, runner=runner)
@@ -52,11 +52,11 @@ def test_the_scheduler_comes_from_the_environment_and_an_unreachable_one_is_one_
     from microwalk_ros.studies import executor as module
 
     monkeypatch.delenv(SCHEDULER_ENV, raising=False)
-    assert isinstance(executor(2), LocalExecutor)
+    assert isinstance(choose_executor(2), LocalExecutor)
     monkeypatch.setenv(SCHEDULER_ENV, "tcp://127.0.0.1:9")
     monkeypatch.setattr(module, "DaskExecutor", lambda address: ("dask", address))
-    assert executor(2) == ("dask", "tcp://127.0.0.1:9")
-    assert executor(2, scheduler="tcp://other:8786") == ("dask", "tcp://other:8786")
+    assert choose_executor(2) == ("dask", "tcp://127.0.0.1:9")
+    assert choose_executor(2, scheduler="tcp://other:8786") == ("dask", "tcp://other:8786")
     monkeypatch.undo()
     with pytest.raises(ExecutorError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
         DaskExecutor("tcp://127.0.0.1:9", timeout_s=2).close()  # nothing listens on the discard port

@@ -374,10 +374,10 @@ def cmd_simulate(args) -> int:
 
 def _runner(args):
     """The executor of a many-run command: local processes, or the Dask scheduler named."""
-    from ..studies.executor import ExecutorError, executor
+    from ..studies.executor import ExecutorError, choose_executor
 
     try:
-        runner = executor(getattr(args, "workers", None), args.scheduler)
+        runner = choose_executor(getattr(args, "workers", None), args.scheduler)
     except ExecutorError as exc:
         raise CliError(str(exc)) from None
     print(f"microwalk: running on {runner.describe()}", file=sys.stderr)

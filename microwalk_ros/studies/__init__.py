@@ -3,7 +3,7 @@
 from .conditions import batch_speeds, compile_kernels, experiment, simulate, variants
 from .datasheet import Datasheet, datasheet
 from .effects import BUILTIN, Effect, parse_effect, resolve
-from .executor import DaskExecutor, LocalExecutor, executor
+from .executor import DaskExecutor, LocalExecutor, choose_executor
 from .experiment import Condition, Experiment, Numerics
 from .run_plot import plot_run
 from .sensitivity import run_sensitivity
@@ -20,7 +20,7 @@ __all__ = [
     "batch_speeds",
     "compile_kernels",
     "datasheet",
-    "executor",
+    "choose_executor",
     "experiment",
     "parse_effect",
     "plot_run",

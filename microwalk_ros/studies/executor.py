@@ -103,7 +103,7 @@ class DaskExecutor:
             self.client.close()
 
 
-def executor(workers: int | None = None, scheduler: str | None = None) -> LocalExecutor | DaskExecutor:
+def choose_executor(workers: int | None = None, scheduler: str | None = None) -> LocalExecutor | DaskExecutor:
     """Local processes, or the Dask scheduler at ``scheduler`` (default: ``$MICROWALK_SCHEDULER``)."""
     address = scheduler or os.environ.get(SCHEDULER_ENV) or None
     return DaskExecutor(address) if address else LocalExecutor(workers)
