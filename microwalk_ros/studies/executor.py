@@ -1,7 +1,7 @@
 """Where many independent simulations run: this machine's cores, or a Dask cluster.
 
 Every many-condition job (a sweep's runs, a sensitivity study's samples) is a list of
-picklable jobs and a module-level function of one job. :func:`executor` returns what runs
+picklable jobs and a module-level function of one job. :func:`choose_executor` returns what runs
 them: local processes (the default), or a Dask ``distributed`` scheduler when an address
 is given (``--scheduler`` or ``MICROWALK_SCHEDULER``). Either yields the results in job
 order as they become available, so a progress bar advances and an interrupted study keeps
