@@ -29,6 +29,7 @@ setup(
         "tqdm>=4.66",
         "mcap>=1.1",
         "rosbags>=0.10",
+        "diskcache>=5.6",
     ],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],

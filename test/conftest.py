@@ -18,9 +18,13 @@ if "ROS_LOG_DIR" not in os.environ:  # a log dir of this run's own, removed when
     os.environ["ROS_LOG_DIR"] = _log_dir
     atexit.register(shutil.rmtree, _log_dir, ignore_errors=True)
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+# a result cache of this run's own: no test reads what an earlier run (or the user) kept
+_cache_dir = tempfile.mkdtemp(prefix="microwalk-cache-")
+os.environ["MICROWALK_CACHE_DIR"] = _cache_dir
+atexit.register(shutil.rmtree, _cache_dir, ignore_errors=True)
 
 from microwalk_ros.io.config import load_robot  # noqa: E402
-from microwalk_ros.studies.conditions import simulate
+from microwalk_ros.studies.conditions import simulate  # noqa: E402
 from microwalk_ros.studies.experiment import Condition, Numerics  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

@@ -65,7 +65,7 @@ def test_the_scheduler_comes_from_the_environment_and_an_unreachable_one_is_one_
 def test_the_sweep_command_takes_a_scheduler(cluster, tmp_path, capsys):
     from microwalk_ros.cli.main import main
 
-    args = ["sweep", "--vary", "amplitude=20,30", "--mc", "1", "--duration", "0.6", "--transient", "0.2"]
+    args = ["sweep", "--vary", "amplitude=20,30", "--mc", "1", "--duration", "0.6", "--transient", "0.2", "--no-cache"]
     assert main([*args, "--out", str(tmp_path / "local"), "--workers", "2"]) == 0
     assert main([*args, "--out", str(tmp_path / "dask"), "--scheduler", cluster.scheduler_address]) == 0
     assert "running on the Dask cluster at" in capsys.readouterr().err

@@ -183,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
         "else local processes)",
     )
     sw.add_argument("--out", type=Path, required=True, help="directory for sweep.csv and sweep.png")
+    sw.add_argument(
+        "--no-cache", action="store_true", help="simulate every run, neither reading nor keeping the result cache"
+    )
 
     se = sub.add_parser("sensitivity", help="Sobol indices of the summaries over parameter ranges")
     _add_run_options(se)
@@ -203,10 +206,16 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--workers", type=_integer("--workers", 1), default=None, help="processes (default: all cores)")
     se.add_argument("--scheduler", default=None, metavar="ADDRESS", help="as for sweep: a Dask scheduler")
     se.add_argument("--out", type=Path, required=True, help="directory for sensitivity.csv, samples.csv, the plot")
+    se.add_argument(
+        "--no-cache", action="store_true", help="simulate every run, neither reading nor keeping the result cache"
+    )
 
     dg = sub.add_parser("diagnose", help="locate and attribute the sim-to-real gap of a measurement set")
     dg.add_argument("set", type=Path, help="measurement set directory (manifest.yaml, conditions.csv)")
     dg.add_argument("--out", type=Path, required=True, help="directory for report.json, report.md, plots, model.yaml")
+    dg.add_argument(
+        "--no-cache", action="store_true", help="simulate every run, neither reading nor keeping the result cache"
+    )
     dg.add_argument(
         "--effect",
         action="append",
@@ -414,7 +423,15 @@ def cmd_sweep(args) -> int:
     runner = _runner(args)
     try:
         rows = run_sweep(
-            cfg, conds, num, args.mc, args.seed, progress=True, effects=_effects(args.effect), runner=runner
+            cfg,
+            conds,
+            num,
+            args.mc,
+            args.seed,
+            progress=True,
+            effects=_effects(args.effect),
+            runner=runner,
+            cache=not args.no_cache,
         )
     except SweepInterrupted as stop:  # keep what is done
         write_csv(stop.rows, args.out / "sweep.csv")
@@ -461,7 +478,7 @@ def cmd_sensitivity(args) -> int:
     )
     try:
         study = sensitivity.run_sensitivity(
-            cfg, base, num, ranges, args.samples, args.seed, runner, _effects(args.effect), progress=True
+            cfg, base, num, ranges, args.samples, args.seed, runner, _effects(args.effect), True, not args.no_cache
         )
     finally:
         runner.close()
@@ -535,7 +552,7 @@ def cmd_diagnose(args) -> int:
     effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
     _output_dir(args.out, "the report directory")
     _ensure_compiled(argparse.Namespace(robot=mset.robot), batch=True)
-    settings = Settings(mc=args.mc, seed=args.seed)
+    settings = Settings(mc=args.mc, seed=args.seed, cache=not args.no_cache)
     if args.converged_fits:  # no correction between numerics: a check of the default's shortcut
         settings = replace(settings, fit_step_factor=1.0, fit_average_s=None)
     rep = diagnose(mset, effects, settings, progress=lambda m: print(f"diagnose: {m}", file=sys.stderr))

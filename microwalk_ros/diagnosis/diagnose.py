@@ -90,6 +90,7 @@ class Settings:
     calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
     gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
     null_margin: float = 0.1  # no verdict if the gain alone shrinks the held-out gap this much more than the best
+    cache: bool = False  # read and keep every simulated speed in the result cache (studies.cache)
 
     def __post_init__(self) -> None:
         if self.fit_average_s is not None and not self.fit_average_s > 0.0:
@@ -184,8 +185,9 @@ class _AmplitudeTable:
     ``AMPLITUDE_RATIO ** k``: one simulation of all conditions per level ``k``, made when a
     query first needs it and shared by every effect that only rescales the amplitude."""
 
-    def __init__(self, cfg, conds, num, numerics_correction: np.ndarray | float):
+    def __init__(self, cfg, conds, num, numerics_correction: np.ndarray | float, cache: bool = False):
         self.cfg, self.conds, self.num, self.numerics_correction = cfg, conds, num, numerics_correction
+        self.use_cache = cache
         self.levels: dict[int, np.ndarray] = {}
 
     def speeds(self, scale: np.ndarray) -> np.ndarray:
@@ -196,7 +198,8 @@ class _AmplitudeTable:
         missing = sorted((below | {k + 1 for k in below}) - set(self.levels))
         if missing:
             scaled = [replace(c, amplitude_v=c.amplitude_v * AMPLITUDE_RATIO**k) for k in missing for c in self.conds]
-            raw = batch_speeds(self.cfg, scaled, self.num, [self.cfg.params])[:, 0].reshape(len(missing), -1)
+            raw = batch_speeds(self.cfg, scaled, self.num, [self.cfg.params], cache=self.use_cache)[:, 0]
+            raw = raw.reshape(len(missing), -1)
             for k, row in zip(missing, raw, strict=True):
                 self.levels[k] = row + self.numerics_correction
         first = min(self.levels)
@@ -211,8 +214,18 @@ class _AmplitudeTable:
 class _Problem:
     """Simulated speeds of the nominal robot with an effect, memoised per parameter vector."""
 
-    def __init__(self, cfg, mset, num, effect: Effect, numerics_correction=0.0, table: _AmplitudeTable | None = None):
+    def __init__(
+        self,
+        cfg,
+        mset,
+        num,
+        effect: Effect,
+        numerics_correction=0.0,
+        table: _AmplitudeTable | None = None,
+        cache: bool = False,
+    ):
         self.cfg, self.mset, self.num, self.effect = cfg, mset, num, effect
+        self.use_cache = cache
         self.numerics_correction = numerics_correction
         self.names = list(effect.params)
         self.cache: dict[tuple, np.ndarray] = {}
@@ -236,7 +249,8 @@ class _Problem:
         if missing.size:
             values = dict(zip(self.names, key, strict=True))
             subset = [self.conds[i] for i in missing]
-            raw = batch_speeds(self.cfg, subset, self.num, [self.cfg.params], [(self.effect, values)])[:, 0]
+            effects = [(self.effect, values)]
+            raw = batch_speeds(self.cfg, subset, self.num, [self.cfg.params], effects, cache=self.use_cache)[:, 0]
             v[missing] = raw + np.broadcast_to(self.numerics_correction, v.shape)[missing]
         return v.copy() if mask is None else v[mask]
 
@@ -427,7 +441,9 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
     speeds of the fit on all conditions.
     """
     meas, cov, nominal, folds = data.meas, data.cov, data.nominal, data.folds
-    problem = _Problem(data.cfg, data.mset, data.num, effect, data.numerics_correction, data.table)
+    problem = _Problem(
+        data.cfg, data.mset, data.num, effect, data.numerics_correction, data.table, cache=data.settings.cache
+    )
     d = len(effect.params)
     if budget is None:  # a search from the amplitude table's best points needs fewer simulations
         if fold_starts is not None:
@@ -551,7 +567,7 @@ def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndar
     if fit == replace(num, time_step_s=base_dt):
         return num, np.zeros(len(conds)), info
     try:
-        correction = nominal - batch_speeds(cfg, conds, fit, [cfg.params])[:, 0]
+        correction = nominal - batch_speeds(cfg, conds, fit, [cfg.params], cache=settings.cache)[:, 0]
     except ValueError as exc:  # the coarse step cannot resolve a drive
         info["fallback"] = str(exc)
         return num, np.zeros(len(conds)), info
@@ -599,7 +615,7 @@ def diagnose(
         ]
     )
     robots = [cfg.params] + variants(cfg, settings.mc, settings.seed)
-    speeds = batch_speeds(cfg, conds, num, robots)
+    speeds = batch_speeds(cfg, conds, num, robots, cache=settings.cache)
     nominal, mc = speeds[:, 0], speeds[:, 1:]
     sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1) if mc.shape[1] > 1 else np.zeros(len(conds))
     deviation = mc - sim_mean[:, None]
@@ -612,7 +628,7 @@ def diagnose(
     p_value = float(chi2_dist.sf(chi2, len(conds)))
     folds = [_HeldOut.of(label, held, cov) for label, held in _folds(mset)]
     fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, conds, num, nominal, sigma, settings)
-    table = _AmplitudeTable(cfg, conds, fit_num, numerics_correction)
+    table = _AmplitudeTable(cfg, conds, fit_num, numerics_correction, cache=settings.cache)
     data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, numerics_correction, table)
     objects: dict[str, Effect] = {e.name: e for e in effects}
     results: list[EffectResult] = []

@@ -43,6 +43,29 @@ def simulate(
     return summarize(traj, c.frequency_hz, num.transient_s), traj
 
 
+def summary_of(
+    cfg: RobotConfig,
+    cond: Condition,
+    num: Numerics,
+    robot: RobotParams | None = None,
+    effects=(),
+    cache: bool = False,
+) -> dict:
+    """:func:`simulate`'s summary as a dict; with ``cache``, read from or kept in the result cache."""
+    if not cache:
+        return simulate(cfg, cond, num, robot, effects=effects)[0].as_dict()
+    from . import cache as results
+
+    exp = experiment(cfg, cond, num, robot, effects)
+    k = results.key("summary", exp, num.duration_s, num.transient_s)
+    hit = results.get(k)
+    if hit is not None:
+        return hit
+    out = simulate(cfg, cond, num, robot, effects=effects)[0].as_dict()
+    results.put(k, out)
+    return out
+
+
 def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
     """Monte Carlo leg variants of a config (``n = 0``: the nominal robot alone)."""
     if n <= 0:
@@ -52,21 +75,42 @@ def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
 
 
 def batch_speeds(
-    cfg: RobotConfig, conditions: list[Condition], num: Numerics, robots: list[RobotParams], effects=()
+    cfg: RobotConfig,
+    conditions: list[Condition],
+    num: Numerics,
+    robots: list[RobotParams],
+    effects=(),
+    cache: bool = False,
 ) -> np.ndarray:
     """Forward speed (mm/s) of every condition on every robot, in one parallel batch.
 
     Returns ``(conditions, robots)``; the mean of the numerical derivative of the position
-    after the transient, as :func:`simulate` measures it.
+    after the transient, as :func:`simulate` measures it. With ``cache`` only the runs the
+    result cache does not hold are simulated.
     """
     from ..core.batch import forward_speeds
 
     exps = [experiment(cfg, c, num, r, effects) for c in conditions for r in robots]
     dt = min(e.run.time_step_s for e in exps)  # one step for the batch: the finest any condition asks for
-    waves = [drive(e.condition, e.robot.n_legs) for e in exps]
-    v = forward_speeds(
-        [e.robot for e in exps], [replace(e.run, time_step_s=dt) for e in exps], waves, num.duration_s, num.transient_s
-    )
+    exps = [replace(e, run=replace(e.run, time_step_s=dt)) for e in exps]
+    v = np.full(len(exps), np.nan)
+    keys = []
+    if cache:
+        from . import cache as results
+
+        keys = [results.key("speed", e, num.duration_s, num.transient_s) for e in exps]
+        for i, k in enumerate(keys):
+            hit = results.get(k)
+            if hit is not None:
+                v[i] = hit
+    todo = [i for i in range(len(exps)) if np.isnan(v[i])]
+    if todo:
+        run = [exps[i] for i in todo]
+        waves = [drive(e.condition, e.robot.n_legs) for e in run]
+        v[todo] = forward_speeds([e.robot for e in run], [e.run for e in run], waves, num.duration_s, num.transient_s)
+        if cache:
+            for i in todo:
+                results.put(keys[i], float(v[i]))
     return 1e3 * v.reshape(len(conditions), len(robots))
 
 

@@ -38,6 +38,7 @@ class LocalExecutor:
 
     def imap(self, fn: Callable, jobs: Sequence) -> Iterator:
         if self.workers > 1 and len(jobs) > 1:
+            # forked: workers start at once, from any __main__ (a script on stdin, a notebook)
             with mp.get_context("fork").Pool(min(self.workers, len(jobs))) as pool:
                 yield from pool.imap(fn, jobs, chunksize=1)
         else:

@@ -129,6 +129,7 @@ def run_sensitivity(
     runner: LocalExecutor | DaskExecutor | None = None,
     effects=(),
     progress: bool = True,
+    cache: bool = False,
 ) -> Study:
     """Sobol indices of every scalar summary over ``ranges``, from ``n_base`` (a power of 2) base samples."""
     from SALib.analyze import sobol as sobol_analyze
@@ -144,11 +145,13 @@ def run_sensitivity(
     jobs = []
     for row in samples:
         robot, cond = apply(cfg.params, base, dict(zip(names, (float(v) for v in row), strict=True)))
-        jobs.append((cfg, cond, num, robot, list(effects)))
+        jobs.append((cfg, cond, num, robot, list(effects), cache))
     runner = runner or LocalExecutor()
     bar = None
     if progress:
         from tqdm import tqdm
+
+        tqdm.monitor_interval = 0  # no monitor thread: the local workers may be forked
 
         bar = tqdm(total=len(jobs), desc="sensitivity", unit="run")
     results = []

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.config import RobotConfig, surface
-from .conditions import simulate, variants
+from .conditions import summary_of, variants
 from .executor import DaskExecutor, LocalExecutor
 from .experiment import Condition, Numerics, label, short_label
 
@@ -94,9 +94,9 @@ def grid(base: Condition, ranges: list[tuple[str, np.ndarray]]) -> list[Conditio
 
 
 def _one(job):
-    cfg, cond, num, robot, effects = job
-    summary, _ = simulate(cfg, cond, num, robot, effects=effects)
-    return summary.as_dict()
+    """One run's summary dict: ``(cfg, condition, numerics, robot, effects[, cache])``."""
+    cfg, cond, num, robot, effects, *rest = job
+    return summary_of(cfg, cond, num, robot, effects, cache=bool(rest and rest[0]))
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -117,6 +117,7 @@ def run_sweep(
     progress: bool = True,
     effects=(),
     runner: LocalExecutor | DaskExecutor | None = None,
+    cache: bool = False,
 ) -> list[SweepRow]:
     """Simulate every condition on every Monte Carlo variant; mean and std per condition.
 
@@ -124,15 +125,17 @@ def run_sweep(
     robots would be measured under every condition. The runs go to ``runner`` (default:
     ``workers`` local processes; see :mod:`.executor`). Ctrl-C raises
     :class:`SweepInterrupted` with the conditions finished so far, so that a long sweep
-    keeps what it has done.
+    keeps what it has done. With ``cache`` a run the result cache holds is not simulated again.
     """
     robots = variants(cfg, n_mc, seed)
-    jobs = [(cfg, c, num, r, list(effects)) for c in conditions for r in robots]
+    jobs = [(cfg, c, num, r, list(effects), cache) for c in conditions for r in robots]
     runner = runner or LocalExecutor(workers)
     results: list[dict] = []
     bar = None
     if progress:
         from tqdm import tqdm
+
+        tqdm.monitor_interval = 0  # no monitor thread: the local workers may be forked
 
         bar = tqdm(total=len(jobs), desc="sweep", unit="run")
     try:
