@@ -9,4 +9,5 @@ fi
 . "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$ROOT"
 ruff check microwalk_ros test bench launch
-python -m pytest -q -ra --durations=15 "$@" test
+# a test stuck for 10 min prints every thread's stack (then CI's own limit ends it)
+python -m pytest -q -ra --durations=15 -o faulthandler_timeout=600 "$@" test
