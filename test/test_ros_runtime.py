@@ -107,6 +107,10 @@ def test_another_number_of_legs_rebuilds_the_per_leg_publishers(running):
     spin(1.0)
     assert "/microwalk/feet/leg7/twist" not in sim.pubs and sim.sim.model.n_legs == 6
     assert sim._thread.is_alive()
+    for robot in ("mm_scale", "proto_80mm", "mm_scale", "proto_80mm"):  # the executor spins on through each
+        assert _set(sim, "robot", robot).successful
+        spin(0.3)
+    assert sim._thread.is_alive() and sim.sim.model.n_legs == 6
 
 
 def test_a_failing_robot_file_or_effect_module_is_a_rejection_with_its_reason(running, tmp_path, monkeypatch):

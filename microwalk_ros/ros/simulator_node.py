@@ -444,14 +444,26 @@ class SimulatorNode(Node):
 
     # ---- publishing ---------------------------------------------------------------
     def _make_publishers(self) -> None:
-        """Publishers of every topic of the current model; per-leg ones follow its legs."""
+        """Publishers of every topic of the current model; per-leg ones follow its legs.
+
+        A publisher the model no longer needs is retired, not destroyed: this runs on the
+        tick thread, and destroying a publisher while the executor builds its wait set
+        from it breaks the executor (``InvalidHandle``). A retired one stays advertised,
+        silent, and is taken up again if its legs come back; all go with the node.
+        """
+        retired = getattr(self, "_retired", None)
+        if retired is None:
+            retired = self._retired = {}
         wanted = {t.name: t for t in messages.simulator_topics(self.sim.model.n_legs)}
         for name in [n for n in self.pubs if n not in wanted and n != "/diagnostics"]:
-            self.destroy_publisher(self.pubs.pop(name))
+            retired[name] = self.pubs.pop(name)
         for name, topic in wanted.items():
             if name not in self.pubs:
-                cls = messages.message_class(topic.type_name)
-                self.pubs[name] = self.create_publisher(cls, name, qos_profile(topic.qos))
+                if name in retired:
+                    self.pubs[name] = retired.pop(name)
+                else:
+                    cls = messages.message_class(topic.type_name)
+                    self.pubs[name] = self.create_publisher(cls, name, qos_profile(topic.qos))
                 self.counts.setdefault(name, 0)
         if "/diagnostics" not in self.pubs:
             self.pubs["/diagnostics"] = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
