@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import messages
+
 LITTLE = b"\x00\x01\x00\x00"  # CDR_LE encapsulation
 BIG = b"\x00\x00\x00\x00"  # CDR_BE
 
@@ -84,8 +86,7 @@ def encode(stamp_s: float, joint_names: list[str], offsets_s: np.ndarray, positi
     def align(k: int) -> None:
         head.extend(b"\x00" * (-len(head) % k))
 
-    sec, nanosec = divmod(int(round(stamp_s * 1e9)), 1_000_000_000)
-    head += struct.pack("<iI", sec, nanosec)
+    head += struct.pack("<iI", *messages.split_seconds(stamp_s))
     head += struct.pack("<I", 1) + b"\x00"  # frame_id ""
     align(4)
     head += struct.pack("<I", len(joint_names))
