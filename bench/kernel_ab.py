@@ -1,28 +1,33 @@
-"""Head-to-head speed of the kernel against the kernel of an earlier revision, in one process.
+"""Head-to-head speed and results of the kernel against the kernel of an earlier revision, in one process.
 
     python bench/kernel_ab.py --base REV [--case 130hz] [--turns 16]
+    python bench/kernel_ab.py --base REV --case all --turns 4
 
 This VM's speed drifts by up to 2x within minutes, so two kernels timed in separate runs,
 even alternating processes, can differ by more than any change to them. Here both
-kernels live in one process (the revision's ``core/kernel.py`` imported under another name)
-and are stepped in alternating turns on the same robot and drive; each side's best and
-median turn and the ratios are printed. The revision's kernel must take the same
-arguments as today's (``advance``, ``advance_batch``): the comparison is of the step, not
-of the code around it. Each side's robot starts from the same state after a warm-up run,
-which also compiles it (into ``NUMBA_CACHE_DIR``).
+kernels live in one process (the revision's kernel, a package ``core/kernel/`` or the
+single file ``core/kernel.py`` it once was, imported under another name) and are stepped
+in alternating turns on the same robot and drive; each side's best and median turn and the
+ratios are printed, and whether the two sides' states and records are identical to the
+bit. A single-file kernel took its arrays as 37 positional arguments: it is called
+through an adapter from today's named structures (``StepModel``, ``Drive``, ``StepData``,
+``Recording``). Both sides compile without numba's cache, in this process.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import importlib.util
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numba
+import numpy as np
 import speed  # bench/speed.py, beside this script: its cases' converged time steps
 
 import microwalk_ros.core.batch as batch_module
@@ -44,17 +49,42 @@ CASES = {
 }
 
 
+def _local(text: str) -> str:
+    """A kernel source as a module of its own: the model core by absolute import, compiled without cache."""
+    text = text.replace("from ..oscillator import", "from microwalk_ros.core.oscillator import")
+    text = text.replace("from .oscillator import", "from microwalk_ros.core.oscillator import")
+    return text.replace("cache=True", "cache=False")  # a temporary copy: nothing to cache against
+
+
+def _import_package(name: str, sources: dict[str, str], workdir: Path):
+    package = workdir / name
+    package.mkdir()
+    for file, text in sources.items():
+        (package / file).write_text(_local(text))
+    if str(workdir) not in sys.path:
+        sys.path.insert(0, str(workdir))
+    return importlib.import_module(name)
+
+
 def kernel_at(revision: str, workdir: Path):
-    """The kernel module of ``revision``, imported under a name of its own."""
-    source = subprocess.run(
-        ["git", "show", f"{revision}:microwalk_ros/core/kernel.py"], cwd=ROOT, capture_output=True, text=True
-    )
+    """The kernel of ``revision`` (``WORKTREE``: the files as they are), imported under a name of its own."""
+    if revision == "WORKTREE":
+        files = sorted((ROOT / "microwalk_ros/core/kernel").glob("*.py"))
+        return _import_package("kernel_current", {p.name: p.read_text() for p in files}, workdir)
+
+    def show(path: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["git", "show", f"{revision}:{path}"], cwd=ROOT, capture_output=True, text=True)
+
+    listing = show("microwalk_ros/core/kernel/")  # a package: "tree REV:path" and its entries
+    if listing.returncode == 0 and listing.stdout.startswith("tree"):
+        names = [n for n in listing.stdout.splitlines()[1:] if n.endswith(".py")]
+        sources = {n: show(f"microwalk_ros/core/kernel/{n}").stdout for n in names}
+        return _import_package("kernel_base", sources, workdir)
+    source = show("microwalk_ros/core/kernel.py")
     if source.returncode:
         raise SystemExit(f"kernel_ab: cannot read the kernel at {revision!r}: {source.stderr.strip()}")
-    text = source.stdout.replace("from .oscillator import", "from microwalk_ros.core.oscillator import")
-    text = text.replace("cache=True", "cache=False")  # a temporary file: nothing to cache against
     path = workdir / "kernel_base.py"
-    path.write_text(text)
+    path.write_text(_local(source.stdout))
     spec = importlib.util.spec_from_file_location("kernel_base", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -63,15 +93,45 @@ def kernel_at(revision: str, workdir: Path):
             f"kernel_ab: the kernel at {revision!r} predates the held contact response "
             "(contact_response and delassus gained a leading axis); choose a later revision"
         )
-    return module
+    return PositionalKernel(module)
 
 
-def turns(case: tuple, kernels: dict, n_turns: int) -> dict[str, list[float]]:
-    """Robot-seconds per second of each kernel, turn by turn."""
+class PositionalKernel:
+    """A single-file kernel (``advance`` of 37 positional arrays) behind today's interface."""
+
+    def __init__(self, module) -> None:
+        self.module = module
+
+    def __getattr__(self, name: str):
+        return getattr(current_kernel, name)  # the layout and constants are today's
+
+    def advance(self, n_steps, record_every, model, drive, data, rec):
+        return self.module.advance(
+            n_steps, record_every, data.time, data.x, data.v, data.path, model.mode_par, model.mode_leg,
+            np.ascontiguousarray(model.jac_t.T), model.a_eff_inv, model.body_mass, model.qb_grav, model.foot_jz,
+            model.foot_jy, model.clearance, model.contact_response, model.delassus, model.scalars, drive.kind,
+            drive.par, drive.table_t, drive.table_v, drive.table_n, data.wave_state, rec.t, rec.body_pose,
+            rec.body_twist, rec.path, rec.feet, rec.contact, rec.impulse, rec.voltage, rec.events, rec.event_count,
+            model.dof_map, data.contact_state, data.lam_warm,
+        )  # fmt: skip
+
+    def advance_batch(self, n_steps, model, drive, data, marks, mark):
+        return self.module.advance_batch(
+            n_steps, data.time, data.x, data.v, data.path, model.mode_par, model.mode_leg,
+            np.ascontiguousarray(model.jac_t.transpose(0, 2, 1)), model.a_eff_inv, model.body_mass, model.qb_grav,
+            model.foot_jz, model.foot_jy, model.clearance, model.contact_response, model.delassus, model.scalars,
+            drive.kind, drive.par, drive.table_t, drive.table_v, drive.table_n, data.wave_state, model.dof_map,
+            data.contact_state, data.lam_warm, marks, mark,
+        )  # fmt: skip
+
+
+def turns(case: tuple, kernels: dict, n_turns: int) -> tuple[dict[str, list[float]], dict[str, list[np.ndarray]]]:
+    """Robot-seconds per second of each kernel, turn by turn, and each side's results (to compare to the bit)."""
     name, (frequency_hz, amplitude_v), time_step_s, seconds, n_batch = case
     cfg = load_robot(name)
     run = RunParams(surface("wood"), time_step_s=time_step_s)
     rates: dict[str, list[float]] = {side: [] for side in kernels}
+    results: dict[str, list[np.ndarray]] = {side: [] for side in kernels}
     if n_batch:
         robots = variants(cfg, n_batch, seed=0)
         waves = [tripod(amplitude_v, frequency_hz)] * n_batch
@@ -82,9 +142,10 @@ def turns(case: tuple, kernels: dict, n_turns: int) -> dict[str, list[float]]:
             for side, module in kernels.items():
                 batch_module.kernel = module
                 t0 = time.perf_counter()
-                batch_module.forward_speeds(robots, run, waves, seconds, 0.0)
+                speeds = batch_module.forward_speeds(robots, run, waves, seconds, 0.0)
                 rates[side].append(n_batch * seconds / (time.perf_counter() - t0))
-        return rates
+                results[side].append(speeds)
+        return rates, results
     every = max(1, round(1e-3 / time_step_s))
     sims = {}
     for side, module in kernels.items():
@@ -97,33 +158,48 @@ def turns(case: tuple, kernels: dict, n_turns: int) -> dict[str, list[float]]:
         for side, module in kernels.items():
             simulation_module.kernel = module
             t0 = time.perf_counter()
-            sims[side].step(n_steps, every)
+            record = sims[side].step(n_steps, every)
             rates[side].append(seconds / (time.perf_counter() - t0))
-    return rates
+            results[side] += [record.body_pose, record.feet, record.impulse, record.events]
+    for side, sim in sims.items():
+        results[side] += [sim.x, sim.v, sim.path]
+    return rates, results
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--base", required=True, help="git revision whose kernel is the baseline")
-    ap.add_argument("--case", choices=sorted(CASES), default="130hz", help="robot and drive (default 130hz)")
+    ap.add_argument("--case", choices=[*sorted(CASES), "all"], default="130hz", help="robot and drive (default 130hz)")
     ap.add_argument("--turns", type=int, default=16, help="turns per kernel (default 16)")
     args = ap.parse_args()
     if args.turns < 1:
         raise SystemExit(f"kernel_ab: --turns must be >= 1, got {args.turns}")
-    case = CASES[args.case]
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if case[4] else 1)
+    names = sorted(CASES) if args.case == "all" else [args.case]
     with tempfile.TemporaryDirectory() as workdir:
-        kernels = {"base": kernel_at(args.base, Path(workdir)), "current": current_kernel}
+        kernels = {"base": kernel_at(args.base, Path(workdir)), "current": kernel_at("WORKTREE", Path(workdir))}
         try:
-            rates = turns(case, kernels, args.turns)
+            for name in names:
+                compare(name, kernels, args.turns)
         finally:
             simulation_module.kernel = batch_module.kernel = current_kernel
+
+
+def compare(name: str, kernels: dict, n_turns: int) -> None:
+    """Time both kernels on one case and print the ratios and whether their results are identical."""
+    case = CASES[name]
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS if case[4] else 1)
+    rates, results = turns(case, kernels, n_turns)
     unit = "robot-s/s" if case[4] else "x real time"
     for side, values in rates.items():
         print(f"{side:8s} best {max(values):6.1f}, median {statistics.median(values):6.1f} {unit}")
     best = max(rates["current"]) / max(rates["base"])
     median = statistics.median(rates["current"]) / statistics.median(rates["base"])
-    print(f"current / base ({args.case}, {args.turns} turns each): {best:.3f} (bests), {median:.3f} (medians)")
+    same = all(
+        a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+        for a, b in zip(results["base"], results["current"], strict=True)
+    )
+    print(f"current / base ({name}, {n_turns} turns each): {best:.3f} (bests), {median:.3f} (medians)")
+    print(f"results ({name}): {'identical to the bit' if same else 'DIFFER'}", flush=True)
 
 
 if __name__ == "__main__":

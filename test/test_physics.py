@@ -284,10 +284,10 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         target = np.zeros(n_legs)
         target[active] = np.where(vfeet[2 * active] < -5e-4, -0.5 * vfeet[2 * active], 0.0)
         workspace = kernel.exact_workspace(n_legs)
-        guess = workspace[kernel.EXACT_LAST_STATUS]
+        guess = workspace.last
         guess[active] = rng.integers(-1, 4, active.size)  # any guess: off, stuck, sliding, apart
         lam = np.zeros(n_rows)
-        if not kernel._exact_contacts(
+        if not kernel.exact_contacts(
             active.size, active_list, vfeet, target, delassus, friction, inv_diag, lam, workspace, kind
         ):
             continue
@@ -304,7 +304,7 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
             elif friction > 0 and l_n > 0:
                 assert v_t * l_t <= 1e-7 * abs(l_t) / inv_diag[2 * j + 1]  # sliding against its friction
         reference = np.zeros(n_rows)
-        kernel._gauss_seidel(
+        kernel.gauss_seidel(
             active.size,
             active_list,
             np.zeros(n_legs, np.int8),
@@ -319,7 +319,7 @@ def test_exact_contact_solve_meets_eq7_eq8_and_agrees_with_gauss_seidel(proto_80
         )
         assert np.max(np.abs(lam - reference) / inv_diag) < 1e-5  # m/s
         again = np.zeros(n_rows)
-        kernel._exact_contacts(
+        kernel.exact_contacts(
             active.size, active_list, vfeet, target, delassus, friction, inv_diag, again, workspace, kind
         )
         np.testing.assert_array_equal(again, lam)

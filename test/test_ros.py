@@ -563,7 +563,7 @@ def test_bringup_runs_the_system_and_reports_the_speed(tmp_path):
         (["--robot", "nope"], "unknown robot 'nope'; known: mm_scale, proto_30mm, proto_80mm"),
         (["--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
         (["--frequency", "-1"], "--frequency must be finite and > 0 Hz, got -1"),
-        (["--frequency", "20000"], "--frequency 20000 Hz cannot be resolved with proto_80mm's time step"),
+        (["--frequency", "20000"], "--frequency 20000 Hz cannot be resolved with time step 2e-05 s"),
         (["--amplitude", "500"], "--amplitude must be finite and in [0, 200] V, got 500"),
         (["--real-time-factor", "5000"], "--real-time-factor must be finite and in [0, 1000]"),
         (["--duration", "x"], "argument --duration: invalid float value: 'x'"),

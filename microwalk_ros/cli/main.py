@@ -282,7 +282,7 @@ def _load(args):
 
 
 def _condition(args, cfg):
-    from ..core.actuation import GAITS, SquareWave, max_frequency_hz
+    from ..core.actuation import GAITS, SquareWave, resolution_error
     from ..studies.experiment import Condition, Numerics
 
     if args.gait not in GAITS:
@@ -292,12 +292,9 @@ def _condition(args, cfg):
     freq = args.frequency if args.frequency is not None else cfg.nominal_frequency_hz
     amp = args.amplitude if args.amplitude is not None else cfg.nominal_amplitude_v
     dt = args.dt or cfg.fast_step_s(freq)
-    limit = max_frequency_hz(SquareWave, dt)
-    if freq > limit * (1 + 1e-9):
-        raise CliError(
-            f"--frequency {freq:g} Hz cannot be resolved with time step {dt:g} s: "
-            f"allowed up to {limit:g} Hz (4 steps per square-wave period); lower --dt"
-        )
+    problem = resolution_error(SquareWave, freq, dt)
+    if problem:
+        raise CliError(f"--frequency {problem}; lower --dt")
     try:  # the simulator node's own check of a drive, so both accept the same
         check_square(amp, args.offset, freq, args.duty, 0.0, Limits(DEFAULT_MAX_VOLTAGE_V, dt), "cli", DRIVE_OPTIONS)
     except CommandError as exc:
@@ -394,7 +391,7 @@ def _runner(args):
 
 
 def cmd_sweep(args) -> int:
-    from ..core.actuation import SquareWave, max_frequency_hz
+    from ..core.actuation import SquareWave, resolution_error
     from ..studies.experiment import time_step
     from ..studies.sweep import SweepInterrupted, grid, parse_range, plot, run_sweep, write_csv
 
@@ -407,11 +404,9 @@ def cmd_sweep(args) -> int:
     conds = grid(base, ranges)
     steps = [time_step(cfg, c, num) for c in conds]
     for c, dt in zip(conds, steps, strict=True):
-        if c.frequency_hz > max_frequency_hz(SquareWave, dt) * (1 + 1e-9):
-            raise CliError(
-                f"--vary frequency up to {c.frequency_hz:g} Hz cannot be resolved with time step "
-                f"{dt:g} s: allowed up to {max_frequency_hz(SquareWave, dt):g} Hz"
-            )
+        problem = resolution_error(SquareWave, c.frequency_hz, dt)
+        if problem:
+            raise CliError(f"--vary frequency up to {problem}")
     _output_dir(args.out, "the sweep directory")
     if not args.dt:
         print(

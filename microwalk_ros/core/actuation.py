@@ -122,23 +122,12 @@ def tripod(
     return square_gait("tripod", amplitude_v, frequency_hz, n_legs, offset_v, duty)
 
 
-@dataclass
-class WaveArrays:
-    """Waveforms packed for the kernel."""
-
-    kind: np.ndarray
-    par: np.ndarray
-    table_t: np.ndarray
-    table_v: np.ndarray
-    table_n: np.ndarray
-
-
-def pack(waves: list[Waveform], n_legs: int) -> WaveArrays:
-    """Pack one waveform per leg into kernel arrays."""
+def pack(waves: list[Waveform], n_legs: int) -> kernel.Drive:
+    """Pack one waveform per leg into the kernel's :class:`~microwalk_ros.core.kernel.Drive`."""
     if len(waves) != n_legs:
         raise ValueError(f"need one waveform per leg: {n_legs} legs, got {len(waves)} waveforms")
     n_table = max([len(w.times_s) for w in waves if isinstance(w, SampledWave)] + [1])
-    out = WaveArrays(
+    out = kernel.Drive(
         kind=np.zeros(n_legs, dtype=np.int64),
         par=np.zeros((n_legs, kernel.N_WAVE_PAR)),
         table_t=np.zeros((n_legs, n_table)),
@@ -176,6 +165,21 @@ def max_frequency_hz(wave: Waveform | type, time_step_s: float) -> float:
     """
     name = wave.__name__ if isinstance(wave, type) else type(wave).__name__
     return 1.0 / (STEPS_PER_PERIOD.get(name, 4) * time_step_s)
+
+
+def resolution_error(wave: Waveform | type, frequency_hz: float, time_step_s: float) -> str | None:
+    """Why ``time_step_s`` cannot resolve this kind of drive at ``frequency_hz``, or None if it can.
+
+    The one drive check: every caller puts its own field name before the message.
+    """
+    limit = max_frequency_hz(wave, time_step_s)
+    if not frequency_hz > limit * (1 + 1e-9):
+        return None
+    name = wave.__name__ if isinstance(wave, type) else type(wave).__name__
+    return (
+        f"{frequency_hz:g} Hz cannot be resolved with time step {time_step_s:g} s: allowed up to {limit:g} Hz "
+        f"({STEPS_PER_PERIOD.get(name, 4)} steps per {name} period)"
+    )
 
 
 def level(wave: Waveform, t: float) -> float:

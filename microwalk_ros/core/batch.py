@@ -57,34 +57,23 @@ def forward_speeds(
     mark = int(round(transient_s / dt))
     marks = np.zeros(n)
     path = np.zeros((n, 4))
-    kernel.advance_batch(
-        n_steps,
-        np.zeros((n, 1)),
-        np.zeros((n, n_gen)),
-        np.zeros((n, n_gen)),
-        path,
-        stack("mode_par", models),
-        stack("mode_leg", models),
-        stack("mode_jac", models),
-        stack("a_eff_inv", models),
-        stack("body_mass", models),
-        stack("qb_grav", models),
-        stack("foot_jz", models),
-        stack("foot_jy", models),
-        stack("clearance", models),
-        stack("contact_response", models),
-        stack("delassus", models),
-        stack("scalars", models),
-        stack("kind", packed),
-        stack("par", packed),
-        tables("table_t"),
-        tables("table_v"),
-        stack("table_n", packed),
-        np.full((n, n_legs, 3), -np.inf),
-        stack("dof_map", models),
-        np.zeros((n, n_legs), dtype=np.int8),
-        np.zeros((n, 2 * n_legs)),
-        marks,
-        mark,
+    step_models = [m.step_model for m in models]
+    model = kernel.StepModel(*(np.ascontiguousarray(np.stack(field)) for field in zip(*step_models, strict=True)))
+    drive = kernel.Drive(
+        kind=stack("kind", packed),
+        par=stack("par", packed),
+        table_t=tables("table_t"),
+        table_v=tables("table_v"),
+        table_n=stack("table_n", packed),
     )
+    data = kernel.StepData(
+        time=np.zeros((n, 1)),
+        x=np.zeros((n, n_gen)),
+        v=np.zeros((n, n_gen)),
+        path=path,
+        wave_state=np.full((n, n_legs, 3), -np.inf),
+        contact_state=np.zeros((n, n_legs), dtype=np.int8),
+        lam_warm=np.zeros((n, 2 * n_legs)),
+    )
+    kernel.advance_batch(n_steps, model, drive, data, marks, mark)
     return (path[:, kernel.P_ODOM] - marks) / ((n_steps - mark) * dt)

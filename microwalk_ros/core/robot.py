@@ -11,6 +11,7 @@ Body coordinates (small angles, Eqs. 13-16): forward ``y``, vertical ``z``, pitc
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -201,6 +202,25 @@ class Model:
     damping_per_mass: np.ndarray  # (legs, modes)
     modal_mass_kg: np.ndarray  # (modes,)
     participation_mass_kg: np.ndarray  # (modes,)
+
+    @functools.cached_property
+    def step_model(self) -> kernel.StepModel:
+        """The kernel's view of this model: its constant arrays by name (shared, not copied)."""
+        return kernel.StepModel(
+            mode_par=self.mode_par,
+            mode_leg=self.mode_leg,
+            jac_t=np.ascontiguousarray(self.mode_jac.T),  # body coordinate by column: contiguous over the columns
+            a_eff_inv=self.a_eff_inv,
+            body_mass=self.body_mass,
+            qb_grav=self.qb_grav,
+            foot_jz=self.foot_jz,
+            foot_jy=self.foot_jy,
+            clearance=self.clearance,
+            contact_response=self.contact_response,
+            delassus=self.delassus,
+            scalars=self.scalars,
+            dof_map=self.dof_map,
+        )
 
     @property
     def n_body(self) -> int:

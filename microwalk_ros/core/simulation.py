@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernel
-from .actuation import SquareWave, Waveform, highest_frequency_hz, max_frequency_hz, pack
+from .actuation import SquareWave, Waveform, highest_frequency_hz, pack, resolution_error
 from .robot import Model, RobotParams, RunParams, assemble
 
 EVENT_CAPACITY = 200_000
@@ -114,12 +114,9 @@ class Simulation:
     def set_waveforms(self, waves: list[Waveform]) -> None:
         """Replace the drive; raises ``ValueError`` if the time step cannot resolve it."""
         for w in waves:
-            limit = max_frequency_hz(w, self.dt)
-            if getattr(w, "frequency_hz", 0.0) > limit * (1 + 1e-9):
-                raise ValueError(
-                    f"frequency {w.frequency_hz:g} Hz is too high for time step {self.dt:g} s: "
-                    f"allowed up to {limit:g} Hz for a {type(w).__name__}"
-                )
+            problem = resolution_error(w, getattr(w, "frequency_hz", 0.0), self.dt)
+            if problem:
+                raise ValueError(f"frequency {problem}")
         self._waves = pack(list(waves), self.model.n_legs)
         self.waveforms = list(waves)
         self.wave_state = np.full((self.model.n_legs, 3), -np.inf)
@@ -160,31 +157,10 @@ class Simulation:
         capacity = min(EVENT_CAPACITY, m.n_legs * (n_steps + 1)) if record_every > 0 else 1
         events = np.zeros((capacity, 5))
         event_count = np.zeros(1, dtype=np.int64)
-        n = kernel.advance(
-            n_steps,
-            record_every,
-            self.time,
-            self.x,
-            self.v,
-            self.path,
-            m.mode_par,
-            m.mode_leg,
-            m.mode_jac,
-            m.a_eff_inv,
-            m.body_mass,
-            m.qb_grav,
-            m.foot_jz,
-            m.foot_jy,
-            m.clearance,
-            m.contact_response,
-            m.delassus,
-            m.scalars,
-            w.kind,
-            w.par,
-            w.table_t,
-            w.table_v,
-            w.table_n,
-            self.wave_state,
+        data = kernel.StepData(
+            self.time, self.x, self.v, self.path, self.wave_state, self.contact_state, self.contact_impulse
+        )
+        recording = kernel.Recording(
             rec.t,
             rec.body_pose,
             rec.body_twist,
@@ -195,10 +171,8 @@ class Simulation:
             rec.voltage,
             events,
             event_count,
-            m.dof_map,
-            self.contact_state,
-            self.contact_impulse,
         )
+        n = kernel.advance(n_steps, record_every, m.step_model, w, data, recording)
         return rec.trimmed(n, events[: event_count[0]].copy())
 
     def run(self, duration_s: float, sample_rate_hz: float | None = None) -> Trajectory:

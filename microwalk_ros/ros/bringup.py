@@ -144,7 +144,7 @@ def compile_first(robot: str) -> None:
 
 def check(args: argparse.Namespace, out: Path) -> str | None:
     """What is wrong with the options, found before any node starts (None: nothing)."""
-    from ..core.actuation import SquareWave, max_frequency_hz
+    from ..core.actuation import SquareWave, resolution_error
     from ..io.config import ConfigError, load_robot, surface
     from .commands import CommandError, Limits, check_square
     from .simulator_node import PARAMETERS
@@ -170,12 +170,9 @@ def check(args: argparse.Namespace, out: Path) -> str | None:
         surface(args.surface)
     except ConfigError as exc:
         return str(exc)
-    limit = max_frequency_hz(SquareWave, cfg.time_step_s)
-    if args.frequency > limit * (1 + 1e-9):
-        return (
-            f"--frequency {args.frequency:g} Hz cannot be resolved with {cfg.params.name}'s time step "
-            f"{cfg.time_step_s:g} s: allowed up to {limit:g} Hz"
-        )
+    problem = resolution_error(SquareWave, args.frequency, cfg.time_step_s)
+    if problem:
+        return f"--frequency {problem}, {cfg.params.name}'s time step"
     try:  # the drive the driver will publish passes the simulator's own check
         check_square(
             args.amplitude,

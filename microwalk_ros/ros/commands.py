@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.actuation import SampledWave, SquareWave, Waveform, level, max_frequency_hz
+from ..core.actuation import SampledWave, SquareWave, Waveform, level, resolution_error
 
 SQUARE_FIELDS = ("amplitude_v", "offset_v", "frequency_hz", "duty", "phase")
 DEFAULT_MAX_VOLTAGE_V = 200.0  # the simulator's max_voltage default; the driver and the CLI hold the same
@@ -107,13 +107,9 @@ def check_square(
     a, o, f, d, _ = names
     if not frequency > 0:
         raise CommandError(f"{where}: {f} must be > 0, got {frequency:g}")
-    if limits.time_step_s is not None:
-        limit = max_frequency_hz(SquareWave, limits.time_step_s)
-        if frequency > limit * (1 + 1e-9):
-            raise CommandError(
-                f"{where}: {f} {frequency:g} cannot be resolved at time step "
-                f"{limits.time_step_s:g} s; allowed up to {limit:g} Hz"
-            )
+    problem = None if limits.time_step_s is None else resolution_error(SquareWave, frequency, limits.time_step_s)
+    if problem:
+        raise CommandError(f"{where}: {f} {problem}")
     if not 0 < duty < 1:
         raise CommandError(f"{where}: {d} must be in (0, 1), got {duty:g}")
     if amplitude < 0:

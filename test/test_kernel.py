@@ -1,0 +1,47 @@
+"""The compiled kernel as a package: its cache follows all its sources, its structures name its arrays."""
+
+import shutil
+
+import numpy as np
+
+from microwalk_ros.core import kernel
+from microwalk_ros.core.kernel import sources
+
+
+def test_every_kernel_function_s_compile_cache_is_stamped_with_all_the_kernel_s_sources():
+    """numba stamps a cached function with its own file: the step loop would load stale code
+    inlined from contact.py after contact.py changed. Each kernel function's locator is the
+    package's, whose stamp is the digest of every file its machine code can contain."""
+    for function in (kernel.advance, kernel.advance_batch, kernel.voltage, kernel.exact_workspace):
+        locator = function._cache._impl.locator
+        assert isinstance(locator, sources._PackageStamp), type(locator)
+        assert locator.get_source_stamp() == sources.sources_digest()
+    names = {p.name for p in sources.SOURCE_FILES}
+    assert {"step.py", "contact.py", "free_motion.py", "drive.py", "oscillator.py"} <= names
+
+
+def test_the_kernel_s_digest_changes_with_any_of_its_files(tmp_path, monkeypatch):
+    copy = tmp_path / "kernel"
+    shutil.copytree(sources.KERNEL_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(sources.KERNEL_DIR.parent / "oscillator.py", tmp_path / "oscillator.py")
+    monkeypatch.setattr(sources, "KERNEL_DIR", copy)
+    monkeypatch.setattr(sources, "SOURCE_FILES", (*sorted(copy.glob("*.py")), tmp_path / "oscillator.py"))
+    before = sources.sources_digest()
+    for name in ("contact.py", "../oscillator.py"):
+        path = copy / name
+        path.write_text(path.read_text() + "\n# edited\n")
+        after = sources.sources_digest()
+        assert after != before, name
+        before = after
+
+
+def test_a_step_model_shares_the_assembled_arrays(proto_80mm):
+    """The kernel's view of a model is the model's arrays by name, not a copy that could go stale."""
+    from microwalk_ros.core.robot import RunParams, assemble
+    from microwalk_ros.io.config import surface
+
+    model = assemble(proto_80mm.params, RunParams(surface("wood"), time_step_s=20e-6))
+    view = model.step_model
+    assert view.mode_par is model.mode_par and view.delassus is model.delassus and view.scalars is model.scalars
+    np.testing.assert_array_equal(view.jac_t, model.mode_jac.T)
+    assert view.jac_t.flags.c_contiguous
