@@ -35,7 +35,7 @@ import numba as nb
 import numpy as np
 
 from .feet import foot_state
-from .layout import HELD, HELD_POSITION, IMPACT, MIXED, S_ADHESION, S_CF, S_CR, S_DT, S_SLOP, S_VREST
+from .layout import FASTMATH, HELD, HELD_POSITION, IMPACT, MIXED, S_ADHESION, S_CF, S_CR, S_DT, S_SLOP, S_VREST
 from .linalg import greater, lesser, lu_factor, lu_solve
 
 PGS_ITERATIONS = 30
@@ -160,7 +160,7 @@ def coulomb_bound(cf, normal):
     return cf * normal
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _status_key(status, kind):
     """A hash of the feet's statuses and the kind of solve (wraps for many legs; slots compare in full)."""
     key = 0
@@ -169,7 +169,7 @@ def _status_key(status, kind):
     return 2 * key + kind  # an impact's system and a held force's differ
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _kept_slot(ws, key):
     """The kept slot factored for the statuses in ``ws.status``, or -1."""
     n_legs = ws.status.shape[0]
@@ -184,7 +184,7 @@ def _kept_slot(ws, key):
     return -1
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _factor_status(ws, slot, keep, key, n_active, active_list, delassus, cf):
     """Assemble the linear system of the statuses in ``ws.status`` into ``slot`` and factor it; False if singular.
 
@@ -235,7 +235,7 @@ def _factor_status(ws, slot, keep, key, n_active, active_list, delassus, cf):
     return True
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _solve_status(ws, slot, keep, n_active, active_list, vfeet, target, cf, lam):
     """The impulses ``lam`` the statuses in ``ws.status`` give, from ``slot``'s inverse (or factors)."""
     m = ws.slot_m[slot]
@@ -270,7 +270,7 @@ def _solve_status(ws, slot, keep, n_active, active_list, vfeet, target, cf, lam)
             lam[2 * j + 1] = (1.0 if st == ST_SLIDE_POS else -1.0) * coulomb_bound(cf, lam[2 * j])
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _correct_statuses(status, n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, pressed):
     """Flip every foot whose impulses break its status; True if any did.
 
@@ -309,7 +309,7 @@ def _correct_statuses(status, n_active, active_list, vfeet, target, delassus, cf
     return broken
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag, lam, ws, kind):
     """The contact impulses (Eqs. 7-8) solved exactly by active sets; False to leave them to Gauss-Seidel.
 
@@ -359,7 +359,7 @@ def exact_contacts(n_active, active_list, vfeet, target, delassus, cf, inv_diag,
     return False
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def gauss_seidel(n_active, active_list, contact_state, lam_warm, lam, vfeet, target, delassus, inv_diag, cf, pull_off):
     """Projected Gauss-Seidel over the active feet's rows (Eqs. 7-8), warm-started.
 
@@ -405,7 +405,7 @@ def gauss_seidel(n_active, active_list, contact_state, lam_warm, lam, vfeet, tar
             break
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _contact_set(dt, late, touch_leg, model, contact_state, lam_warm, work, pull_off):
     """Which feet take impulses now, with their targets (Eq. 7); returns their number and the kind of solve.
 
@@ -460,7 +460,7 @@ def _contact_set(dt, late, touch_leg, model, contact_state, lam_warm, work, pull
     return n_active, kind
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _mixed_operator(n_active, active_list, delassus, work):
     """A ``MIXED`` solve's operator: each foot's impulse by its own response, row by row."""
     mixed_operator = work.mixed_operator
@@ -477,7 +477,7 @@ def _mixed_operator(n_active, active_list, delassus, work):
             work.mixed_inv_diag[k] = 1.0 / row[k]
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _remember_statuses(last, n_active, active_list, lam, cf):
     """Each foot's status in this solve, the next solve's guess."""
     for j in range(last.shape[0]):
@@ -494,7 +494,7 @@ def _remember_statuses(last, n_active, active_list, lam, cf):
             last[j] = ST_STICK
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _apply_impulses(n_active, active_list, dt, kind, x, v, model, contact_state, lam_warm, work):
     """Velocities and positions after the impulses ``work.lam``, each through its foot's response."""
     contact_response = model.contact_response
@@ -538,7 +538,7 @@ def _apply_impulses(n_active, active_list, dt, kind, x, v, model, contact_state,
                 x[g] += row_n[g] * x_n + at_t[g] * x_t
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _project_positions(n_active, active_list, pull_off, x, v, model, n_modes, contact_state, lam):
     """Position projection (moves no velocity): penetration past the slop, an attached foot's rise."""
     slop = model.scalars[S_SLOP]
@@ -560,7 +560,7 @@ def _project_positions(n_active, active_list, pull_off, x, v, model, n_modes, co
             break
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _record_contacts(t_now, n_active, active_list, pull_off, contact_state, work, events, event_count):
     """Mark the feet in contact, add their impulses to the sample's, and log each touchdown."""
     lam = work.lam
@@ -581,7 +581,7 @@ def _record_contacts(t_now, n_active, active_list, pull_off, contact_state, work
             contact_state[j] = 1
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def resolve_contacts(t_now, dt, late, touch_leg, x, v, model, n_modes, data, rec, work):
     """Contact impulses at ``t_now`` (Eqs. 7-8) on ``x``, ``v``; ``late``: penetrations happened inside the step.
 

@@ -12,6 +12,7 @@ import numba as nb
 import numpy as np
 
 from .layout import (
+    FASTMATH,
     W_AMP,
     W_DUTY,
     W_FREQ,
@@ -89,7 +90,7 @@ def leg_next_switch(drive, j, t):
     return next_switch(drive.kind[j], drive.par[j], drive.table_t[j], drive.table_v[j], drive.table_n[j], t)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def held_voltages(drive, wave_state, t, tau, u_old, n_edge, edges, edge_du):
     """Each leg's voltage held over ``[t, t + tau]`` and the switching edges inside it.
 

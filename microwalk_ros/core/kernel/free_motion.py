@@ -21,6 +21,7 @@ import numpy as np
 from ..oscillator import propagator
 from .drive import held_voltages
 from .layout import (
+    FASTMATH,
     MP_B,
     MP_G1,
     MP_G2,
@@ -80,7 +81,7 @@ def motion_work(n_legs: int, n_body: int, n_cols: int) -> MotionWork:
     )
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _modes_full_step(mode_par, u_col, x, v, xs, vs, n_body):
     """Every mode over one configured step for the held force (Eqs. 4-6), from the cached propagators.
 
@@ -96,7 +97,7 @@ def _modes_full_step(mode_par, u_col, x, v, xs, vs, n_body):
         vs[c] = mode_par[MP_PHI21, c] * q + mode_par[MP_PHI22, c] * qd + mode_par[MP_G2, c] * f
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _modes_part_step(tau, compose, mode_par, mode_leg, u_old, x, v, xs, vs, prop, n_body):
     """Every mode over part of a step for the held force (Eqs. 4-6).
 
@@ -134,7 +135,7 @@ def _modes_part_step(tau, compose, mode_par, mode_leg, u_old, x, v, xs, vs, prop
         vs[c + n_cols] = g2
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _edge_responses(mode_par, n_legs, t1, n_edge, edges, edge_du, xs, vs):
     """Add, per switching edge inside the interval, the modes' exact response to its force jump from its instant."""
     per_leg = mode_par.shape[1] // n_legs
@@ -147,7 +148,7 @@ def _edge_responses(mode_par, n_legs, t1, n_edge, edges, edge_du, xs, vs):
                 vs[c] += e2 * gain * edge_du[j, e]
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs):
     """Generalized impulse on the body over ``tau``: gravity, air drag and the modes' reaction.
 
@@ -169,7 +170,7 @@ def _body_force(tau, mode_par, jac_t, qb_grav, vert, drag, v, vs, col, rhs):
         rhs[vert] -= tau * drag * vz * abs(vz)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _body_motion(tau, mode_par, jac_t, g1, g2, acc, x, v, xs, vs, x_out, v_out, col):
     """The body under ``acc`` held over ``tau``, and the modes' response to it (unit force responses ``g1``, ``g2``)."""
     n_body = jac_t.shape[0]
@@ -189,7 +190,7 @@ def _body_motion(tau, mode_par, jac_t, g1, g2, acc, x, v, xs, vs, x_out, v_out, 
         v_out[n_body + c] = vs[c] - g2[c] * ja
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, col, rhs, acc):
     """The body over the configured step (Eqs. 9-12), from its cached matrix ``a_eff_inv``.
 
@@ -207,7 +208,7 @@ def _body_full_step(mode_par, jac_t, a_eff_inv, qb_grav, tau, vert, drag, x, v, 
     _body_motion(tau, mode_par, jac_t, mode_par[MP_G1], mode_par[MP_G2], acc, x, v, xs, vs, x_out, v_out, col)
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def _body_split_step(
     mode_par, jac_t, body_mass, qb_grav, tau, vert, drag, x, v, xs, vs, x_out, v_out, col, rhs, acc, a_eff
 ):
@@ -231,7 +232,7 @@ def _body_split_step(
     _body_motion(tau, mode_par, jac_t, xs[n_cols:], vs[n_cols:], acc, x, v, xs, vs, x_out, v_out, col)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def free_motion(tau, full_step, compose, t, x, v, x_out, v_out, model, drive, wave_state, work):
     """Motion without contact over ``tau`` seconds from ``t`` (Eqs. 4-6 and 9-12).
 

@@ -19,6 +19,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+# numba's fast-math flags for every kernel function: all but reassociation. With "reassoc"
+# the same inputs gave different numbers (by chaos, visibly so within a second at 80 us)
+# in a process that compiled the kernel and in one that loaded it from numba's cache: the
+# order a vectorised loop sums in is then not fixed by the code. Without it a run's
+# numbers follow from its inputs alone, whichever process computes them (a sweep on a
+# Dask cluster and on local processes agree to the bit).
+FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
+
 # Rows of StepModel.mode_par (one column per mode coordinate)
 MP_K, MP_B, MP_GAIN, MP_GRAV, MP_P_OVER_M, MP_P = 0, 1, 2, 3, 4, 5
 MP_PHI11, MP_PHI12, MP_PHI21, MP_PHI22, MP_G1, MP_G2 = 6, 7, 8, 9, 10, 11

@@ -10,6 +10,8 @@ import math
 
 import numba as nb
 
+from .layout import FASTMATH
+
 
 @nb.njit(cache=True, inline="always")
 def greater(a, b):
@@ -38,7 +40,7 @@ def copy_rows(src, dst):
             dst[i, k] = src[i, k]
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, fastmath=FASTMATH)
 def solve_small(a, b, out):
     """Solve ``a out = b`` in place for a small symmetric positive definite ``a`` (Cholesky)."""
     n = a.shape[0]
@@ -60,7 +62,7 @@ def solve_small(a, b, out):
         out[i] = s / a[i, i]
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def lu_factor(a, m, piv):
     """LU factorization with partial pivoting of ``a[:m, :m]`` in place; False if singular."""
     for col in range(m):
@@ -85,7 +87,7 @@ def lu_factor(a, m, piv):
     return True
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def lu_solve(a, m, piv, b):
     """Solve ``a x = b`` in place from :func:`lu_factor`'s factors."""
     for i in range(m):

@@ -24,6 +24,7 @@ from .layout import (
     F_VZ_REL,
     F_Y_REL,
     F_Z_REL,
+    FASTMATH,
     P_HEADING,
     P_ODOM,
     P_X,
@@ -43,7 +44,7 @@ from .linalg import copy_rows, copy_vector
 from .touchdown import earliest_touchdown, locate_touchdown
 
 
-@nb.njit(cache=True, fastmath=True, nogil=True)  # nogil: a node's other threads run while it steps
+@nb.njit(cache=True, fastmath=FASTMATH, nogil=True)  # nogil: a node's other threads run while it steps
 def advance(n_steps: int, record_every: int, model: StepModel, drive: Drive, data: StepData, rec: Recording) -> int:
     """Advance one robot ``n_steps`` steps; record every ``record_every`` steps (0: never).
 
@@ -60,7 +61,7 @@ def advance(n_steps: int, record_every: int, model: StepModel, drive: Drive, dat
     return _steps(n_steps, record_every, model, drive, data, rec, motion, contact)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _track_path(dt, v, fwd, yaw, path, heading_cos, heading_sin):
     """The world path (x, y, heading, odometry) over a step from the forward speed and yaw rate."""
     vf = v[fwd] if fwd >= 0 else 0.0
@@ -84,7 +85,7 @@ def _track_path(dt, v, fwd, yaw, path, heading_cos, heading_sin):
     return heading_cos, heading_sin
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _record_sample(r, t, x, v, model, n_modes, drive, data, rec, contact):
     """Sample ``r``: body pose and twist, path, feet, contacts, the impulses since the last sample, voltages."""
     n_body = model.a_eff_inv.shape[0]
@@ -116,7 +117,7 @@ def _record_sample(r, t, x, v, model, n_modes, drive, data, rec, contact):
         rec.voltage[r, j] = leg_voltage(drive, j, t)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def _one_step(t, dt, n_modes, ground, model, drive, data, rec, motion, contact, cur_x, cur_v, nxt_x, nxt_v, swapped):
     """One step from ``t``: free motion, split at each touchdown inside it, contacts at its end.
 
@@ -162,7 +163,7 @@ def _one_step(t, dt, n_modes, ground, model, drive, data, rec, motion, contact, 
     return nxt_x, nxt_v, cur_x, cur_v, not swapped  # the end of the step is the state now
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy", _nrt=False)
+@nb.njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def _steps(n_steps, record_every, model, drive, data, rec, motion, contact):
     """The step loop of :func:`advance`, which allocates its work arrays.
 

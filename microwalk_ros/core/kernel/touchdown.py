@@ -12,7 +12,7 @@ import numba as nb
 
 from .feet import foot_state
 from .free_motion import free_motion
-from .layout import S_VREST
+from .layout import FASTMATH, S_VREST
 from .linalg import copy_rows
 
 # Newton corrections of a touchdown's instant on the exact free motion, and the height from
@@ -21,7 +21,7 @@ TOUCHDOWN_ITERATIONS = 4
 TOUCHDOWN_TOLERANCE_M = 1e-9
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def bracketed_newton(s, g, slope, lo, hi):
     """One Newton step for the root of a height ``g`` falling through zero, kept in its bracket.
 
@@ -39,7 +39,7 @@ def bracketed_newton(s, g, slope, lo, hi):
     return better, lo, hi
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def hermite_root(g0, d0, g1, d1):
     """Where on [0, 1] the cubic through ``g0 > 0`` (slope ``d0``) and ``g1 <= 0`` (slope ``d1``) reaches 0.
 
@@ -64,7 +64,7 @@ def hermite_root(g0, d0, g1, d1):
     return s
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def earliest_touchdown(remaining, search, model, n_modes, contact_state, x0, v0, x1, v1, work):
     """The earliest instant (from the interval's start) a foot in the air crossed the ground, and its leg.
 
@@ -94,7 +94,7 @@ def earliest_touchdown(remaining, search, model, n_modes, contact_state, x0, v0,
     return first, touch
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=FASTMATH, inline="always")
 def locate_touchdown(first, touch, remaining, dt, t, x0, v0, x1, v1, model, n_modes, drive, wave_state, motion):
     """Refine the touchdown of foot ``touch`` near ``first`` by Newton on the exact free motion.
 

@@ -1,8 +1,12 @@
 """The compiled kernel as a package: its cache follows all its sources, its structures name its arrays."""
 
+import os
 import shutil
+import subprocess
+import sys
 
 import numpy as np
+import pytest
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.kernel import sources
@@ -45,3 +49,28 @@ def test_a_step_model_shares_the_assembled_arrays(proto_80mm):
     assert view.mode_par is model.mode_par and view.delassus is model.delassus and view.scalars is model.scalars
     np.testing.assert_array_equal(view.jac_t, model.mode_jac.T)
     assert view.jac_t.flags.c_contiguous
+
+
+_RUN = """
+import numpy as np
+from microwalk_ros.core.actuation import tripod
+from microwalk_ros.core.robot import RunParams
+from microwalk_ros.core.simulation import Simulation
+from microwalk_ros.io.config import load_robot, surface
+sim = Simulation(load_robot("proto_80mm").params, RunParams(surface("wood"), time_step_s=80e-6), tripod(45, 130))
+trajectory = sim.step(7500, 25)
+print(repr(float(sim.path[3])), repr(float(np.abs(trajectory.feet).sum())))
+"""
+
+
+@pytest.mark.slow
+def test_a_run_s_numbers_do_not_depend_on_whether_its_process_compiled_the_kernel(tmp_path):
+    """The same run in a process that compiles the kernel from nothing and in one that loads it
+    from the cache: identical to the bit (a sweep's workers and its parent must agree). The 130 Hz
+    drive at 80 us is chaotic enough that a difference in the last bit shows within 0.6 s."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty"))
+    fresh = subprocess.run([sys.executable, "-c", _RUN], env=env, capture_output=True, text=True, timeout=900)
+    assert fresh.returncode == 0, fresh.stderr[-3000:]
+    cached = subprocess.run([sys.executable, "-c", _RUN], env=env, capture_output=True, text=True, timeout=900)
+    assert cached.returncode == 0, cached.stderr[-3000:]
+    assert fresh.stdout == cached.stdout
