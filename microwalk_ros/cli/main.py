@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
 import sys
 import time
 from dataclasses import replace
@@ -131,7 +131,19 @@ def build_parser() -> argparse.ArgumentParser:
         prog="microwalk", description="Legged piezoelectric microrobot simulator (Qu, Teeple & Oldham model)."
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_simulate(sub)
+    _add_sweep(sub)
+    _add_sensitivity(sub)
+    _add_diagnose(sub)
+    _add_predict(sub)
+    _add_benchmark(sub)
+    _add_robot(sub)
+    _add_compile(sub)
+    _add_bag(sub)
+    return parser
 
+
+def _add_simulate(sub) -> None:
     sim = sub.add_parser("simulate", help="run one condition and print its summary")
     _add_run_options(sim)
     sim.add_argument(
@@ -159,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--sample-rate", type=_positive("--sample-rate"), default=1000.0, help="bag sample rate (Hz)")
     sim.add_argument("--json", action="store_true", help="print the summary as JSON")
 
+
+def _add_sweep(sub) -> None:
     sw = sub.add_parser("sweep", help="grid of conditions with Monte Carlo leg variation")
     _add_run_options(sw)
     sw.add_argument("--frequency", type=_positive("--frequency"), default=None)
@@ -187,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-cache", action="store_true", help="simulate every run, neither reading nor keeping the result cache"
     )
 
+
+def _add_sensitivity(sub) -> None:
     se = sub.add_parser("sensitivity", help="Sobol indices of the summaries over parameter ranges")
     _add_run_options(se)
     se.add_argument("--frequency", type=_positive("--frequency"), default=None)
@@ -210,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-cache", action="store_true", help="simulate every run, neither reading nor keeping the result cache"
     )
 
+
+def _add_diagnose(sub) -> None:
     dg = sub.add_parser("diagnose", help="locate and attribute the sim-to-real gap of a measurement set")
     dg.add_argument("set", type=Path, help="measurement set directory (manifest.yaml, conditions.csv)")
     dg.add_argument("--out", type=Path, required=True, help="directory for report.json, report.md, plots, model.yaml")
@@ -230,6 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="fit at the gap's time step and averaging window (about 2x slower; default: a coarser step and "
         "a shorter window, corrected by the nominal robot)",
     )
+
+
+def _add_predict(sub) -> None:
     pr = sub.add_parser("predict", help="predict speeds of a (corrected) model at new conditions")
     pr.add_argument("--model", required=True, help="model.yaml from diagnose, or a robot config name/path")
     pr.add_argument("--conditions", type=Path, required=True, help="CSV with frequency_hz, amplitude_v, ... columns")
@@ -239,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--surface", default=None, help="surface for rows naming none (default: the model's, from its set; else wood)"
     )
     pr.add_argument("--seed", type=_integer("--seed", 0), default=0)
+
+
+def _add_benchmark(sub) -> None:
     bm = sub.add_parser("diagnose-benchmark", help="blind benchmark of diagnose on sets with hidden effects")
     bm.add_argument(
         "--sets",
@@ -249,14 +273,30 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--seed", type=_integer("--seed", 0), default=0)
     bm.add_argument("--conditions", type=int, default=30, choices=(12, 30))
     bm.add_argument("--out", type=Path, required=True)
+    bm.add_argument(
+        "--workers",
+        type=_integer("--workers", 1),
+        default=None,
+        help="diagnose this many sets at once in local processes (default: one after another)",
+    )
+    bm.add_argument("--scheduler", default=None, metavar="ADDRESS", help="as for sweep: a Dask scheduler")
+
+
+def _add_robot(sub) -> None:
     rb = sub.add_parser("robot", help="the data sheet of a robot: what the model derives from its config")
     rb.add_argument("robot", help="a config name (proto_80mm, ...) or the path of a robot YAML")
     rb.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
     rb.add_argument("--surface", default="wood", help=SURFACE_HELP + "; the robot rests on it")
     rb.add_argument("--json", action="store_true", help="print the data sheet as JSON")
+
+
+def _add_compile(sub) -> None:
     cp = sub.add_parser("compile", help="compile the model's kernels now (minutes once after an install)")
     cp.add_argument("--robot", default="proto_80mm", help="robot config name or path to a robot YAML")
     cp.add_argument("--batch", action="store_true", help="also the parallel batch kernel of sweep and diagnose")
+
+
+def _add_bag(sub) -> None:
     bag = sub.add_parser("bag", help="inspect or repair rosbag2 MCAP bags")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, parser_class=_Parser)
     info = bag_sub.add_parser("info", help="topics and message counts")
@@ -264,7 +304,6 @@ def build_parser() -> argparse.ArgumentParser:
     rep = bag_sub.add_parser("repair", help="rewrite a bag whose recorder was killed into a readable bag")
     rep.add_argument("bag", type=Path)
     rep.add_argument("--out", type=Path, default=None, help="write here instead of replacing the bag")
-    return parser
 
 
 def _load(args):
@@ -311,13 +350,13 @@ def _effects(specs: list[str]) -> list:
 
 
 def cmd_simulate(args) -> int:
+    from ..io.bag import bag_sampling, step_dividing
     from ..studies.conditions import simulate, variants
 
     cfg = _load(args)
     cond, num = _condition(args, cfg)
     if not args.dt:  # the fast step, shortened to divide the bag's sample period exactly
-        period = 1.0 / args.sample_rate
-        num = replace(num, time_step_s=period / math.ceil(period / num.time_step_s * (1 - 1e-9)))
+        num = replace(num, time_step_s=step_dividing(num.time_step_s, args.sample_rate))
     robot = variants(cfg, 1, args.seed)[0] if args.seed is not None else None
     effects = _effects(args.effect)
     if args.out is not None:
@@ -326,12 +365,7 @@ def cmd_simulate(args) -> int:
         if args.plot.suffix.lower() not in (".png", ".pdf", ".svg"):
             raise CliError(f"--plot {args.plot}: give a .png, .pdf or .svg file")
         _output_file(args.plot, "--plot")
-    # Record every `every` steps; the bag takes every `decimate`-th sample, so that the bag
-    # rate sits exactly on the time-step grid and the summary sees >= 20 samples a period.
-    bag_every = max(1, round(1.0 / (args.sample_rate * num.time_step_s)))
-    need = math.ceil(20 * cond.frequency_hz * bag_every * num.time_step_s)
-    decimate = next((d for d in range(max(1, need), bag_every + 1) if bag_every % d == 0), bag_every)
-    every = bag_every // decimate
+    every, decimate = bag_sampling(args.sample_rate, num.time_step_s, cond.frequency_hz)
     _ensure_compiled(args)
     t0 = time.perf_counter()
     summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=1.0 / (every * num.time_step_s), effects=effects)
@@ -539,7 +573,7 @@ def format_info(bag) -> str:
 
 def cmd_diagnose(args) -> int:
     from ..diagnosis import report
-    from ..diagnosis.diagnose import Settings, diagnose
+    from ..diagnosis.diagnose import DiagnosisSettings, diagnose
     from ..diagnosis.measurements import load
     from ..studies.effects import BUILTIN, resolve
 
@@ -547,7 +581,7 @@ def cmd_diagnose(args) -> int:
     effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
     _output_dir(args.out, "the report directory")
     _ensure_compiled(argparse.Namespace(robot=mset.robot), batch=True)
-    settings = Settings(mc=args.mc, seed=args.seed, cache=not args.no_cache)
+    settings = DiagnosisSettings(mc=args.mc, seed=args.seed, cache=not args.no_cache)
     if args.converged_fits:  # no correction between numerics: a check of the default's shortcut
         settings = replace(settings, fit_step_factor=1.0, fit_average_s=None)
     rep = diagnose(mset, effects, settings, progress=lambda m: print(f"diagnose: {m}", file=sys.stderr))
@@ -567,47 +601,41 @@ def cmd_diagnose(args) -> int:
 
 
 def cmd_predict(args) -> int:
-    import csv
+    from ..diagnosis.predict import corrected_model, predict
 
-    from ..diagnosis.measurements import load_conditions
-    from ..diagnosis.report import Model, load_model
-    from ..io.config import load_robot, surface
-    from ..studies.conditions import batch_speeds, variants
-    from ..studies.experiment import Numerics
+    model = corrected_model(args.model)
 
-    model = Path(args.model)
-    if model.suffix in (".yaml", ".yml") and model.exists() and "microwalk-model/" in model.read_text():
-        model = load_model(model)
-    else:  # a robot config name or robot YAML, without effects
-        model = Model(args.model, [], "wood")
-    default_surface = args.surface or model.surface
-    surface(default_surface)  # unknown: ConfigError naming the known ones
-    cfg = load_robot(model.robot)
-    rows, conds = load_conditions(args.conditions, default_surface)
-    _output_file(args.out)
-    _ensure_compiled(argparse.Namespace(robot=model.robot), batch=True)
-    num = Numerics(duration_s=2.0, transient_s=0.5)
-    v = batch_speeds(cfg, conds, num, variants(cfg, args.mc, args.seed), model.effects)
-    columns = [c for c in rows[0] if c is not None]  # a None key holds a row's surplus fields
-    with open(args.out, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(columns + ["predicted_velocity_mm_s", "predicted_velocity_std_mm_s"])
-        for r, m, sd in zip(rows, v.mean(axis=1), v.std(axis=1, ddof=1), strict=True):
-            w.writerow([r.get(c) or "" for c in columns] + [f"{m:.4f}", f"{sd:.4f}"])
+    def before_simulating() -> None:
+        _output_file(args.out)
+        _ensure_compiled(argparse.Namespace(robot=model.robot), batch=True)
+
+    prediction = predict(model, args.conditions, args.surface, args.mc, args.seed, before_simulating=before_simulating)
+    prediction.write_csv(args.out)
     print(
-        f"{len(conds)} conditions predicted by {model.robot} with {len(model.effects)} effect(s) "
-        f"(surface {default_surface} where a row names none) -> {args.out}"
+        f"{len(prediction.rows)} conditions predicted by {model.robot} with {len(model.effects)} effect(s) "
+        f"(surface {prediction.surface} where a row names none) -> {args.out}"
     )
     return 0
 
 
 def cmd_benchmark(args) -> int:
     from ..diagnosis.benchmark import run
+    from ..studies.executor import SCHEDULER_ENV
 
     _output_dir(args.out, "the benchmark directory")
-    res = run(
-        args.out, args.sets, args.seed, args.conditions, progress=lambda m: print(f"benchmark: {m}", file=sys.stderr)
-    )
+    runner = _runner(args) if (args.workers or args.scheduler or os.environ.get(SCHEDULER_ENV)) else None
+    try:
+        res = run(
+            args.out,
+            args.sets,
+            args.seed,
+            args.conditions,
+            progress=lambda m: print(f"benchmark: {m}", file=sys.stderr),
+            runner=runner,
+        )
+    finally:
+        if runner is not None:
+            runner.close()
     print(
         f"sets {res['sets']}: named correctly {100 * res['named_correctly']:.0f} %, gap located "
         f"{100 * res['gap_located']:.0f} %, median held-out shrink {100 * res['median_heldout_shrink']:.0f} %, "

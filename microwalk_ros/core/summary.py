@@ -66,6 +66,17 @@ def spectrum_peaks(
     return first, dominant
 
 
+FOOTFALL_GAP_PERIODS = 0.25  # a bounce sequence ends after a quarter drive period without an impact
+
+
+def footfall_gap_s(drive_frequency_hz: float) -> float:
+    """The time without an impact after which a foot's next impact starts a new stance.
+
+    A quarter of the drive period (of 1 Hz for a drive slower than that, or none).
+    """
+    return FOOTFALL_GAP_PERIODS / max(drive_frequency_hz, 1.0)
+
+
 def footfalls(events: np.ndarray, min_gap_s: float) -> np.ndarray:
     """Mask of the impacts that start a stance: the first of each bounce sequence.
 
@@ -92,7 +103,7 @@ def summarize(traj: Trajectory, drive_frequency_hz: float, transient_s: float = 
     events = traj.events[traj.events[:, 0] >= t[0]] if len(traj.events) else traj.events
     cycles = max(duration * drive_frequency_hz, 1e-9)
     n_legs = traj.feet.shape[1]
-    starts = events[footfalls(events, 0.25 / drive_frequency_hz)] if len(events) else events
+    starts = events[footfalls(events, footfall_gap_s(drive_frequency_hz))] if len(events) else events
     impacts = [float(np.sum(starts[:, 1] == j)) / cycles if len(starts) else 0.0 for j in range(n_legs)]
     first, dominant = spectrum_peaks(t, traj.body_pose[keep, 1])
     return Summary(

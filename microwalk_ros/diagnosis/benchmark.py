@@ -16,9 +16,10 @@ import numpy as np
 from ..io.config import load_robot
 from ..studies.conditions import batch_speeds, variants
 from ..studies.effects import BUILTIN
+from ..studies.executor import DaskExecutor, LocalExecutor
 from ..studies.experiment import Condition, Numerics
 from . import measurements
-from .diagnose import Settings, diagnose
+from .diagnose import DiagnosisSettings, diagnose
 
 # Hidden strengths: strong enough to be seen, within each effect's bounds.
 STRENGTHS = {
@@ -120,23 +121,39 @@ def score(answers: list[dict], reports: dict[str, dict]) -> dict:
     }
 
 
+def _diagnose_set(job: tuple[str, DiagnosisSettings]) -> dict:
+    """One set's diagnosis, in whichever process the executor runs it."""
+    path, settings = job
+    return diagnose(measurements.load(Path(path)), settings=settings)
+
+
 def run(
     out: Path,
     n_sets: int,
     seed: int,
     n_conditions: int = 30,
-    settings: Settings | None = None,
+    settings: DiagnosisSettings | None = None,
     progress=None,
     labels: list[str] | None = None,
+    runner: LocalExecutor | DaskExecutor | None = None,
 ) -> dict:
+    """Generate the sets, diagnose each on ``runner`` (default: in this process), and score the verdicts.
+
+    The sets are independent: on local processes or a Dask cluster they are diagnosed side
+    by side (each diagnosis also runs its batches on its process's cores), and the reports
+    are the ones an in-process run writes, number for number.
+    """
     out.mkdir(parents=True, exist_ok=True)
     answers = generate(out, n_sets, seed, n_conditions, labels=labels)
+    settings = settings or DiagnosisSettings()
+    runner = runner or LocalExecutor(1)
+    jobs = [(str(out / a["set"]), settings) for a in answers]
     reports = {}
-    for a in answers:
+    for a, report in zip(answers, runner.imap(_diagnose_set, jobs), strict=True):
         if progress:
-            progress(a["set"])
-        reports[a["set"]] = diagnose(measurements.load(out / a["set"]), settings=settings or Settings())
-        (out / a["set"] / "report.json").write_text(json.dumps(reports[a["set"]], indent=2))
+            progress(f"{a['set']}: {report['verdict']['effect']} ({report['seconds']:.0f} s)")
+        reports[a["set"]] = report
+        (out / a["set"] / "report.json").write_text(json.dumps(report, indent=2))
     result = score(answers, reports)
     (out / "score.json").write_text(json.dumps(result, indent=2))
     return result

@@ -70,7 +70,7 @@ NUMERIC_VARIABLES = ("frequency_hz", "amplitude_v", "payload_ratio")
 
 
 @dataclass(frozen=True)
-class Settings:
+class DiagnosisSettings:
     mc: int = 4  # Monte Carlo leg variants for the gap
     seed: int = 0
     duration_s: float = 1.5
@@ -429,7 +429,7 @@ class _Data:
     cov: np.ndarray  # residual covariance (mm/s)^2
     nominal: np.ndarray  # the nominal robot's speeds
     folds: list[_HeldOut]
-    settings: Settings
+    settings: DiagnosisSettings
     numerics_correction: np.ndarray  # the gap's speed minus the fits' numerics' speed, nominal robot (mm/s)
     table: _AmplitudeTable  # speeds over drive amplitude, for amplitude-only effects
 
@@ -546,7 +546,7 @@ def _calibrated(single: EffectResult, effect: Effect, gain: RobotGain, fold_best
     return cal, speeds
 
 
-def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray, settings: Settings):
+def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndarray, settings: DiagnosisSettings):
     """The fits' numerics (coarser step, shorter window) and per-condition correction to the gap's.
 
     Falls back to the gap's numerics where the correction is not small against the spread.
@@ -596,16 +596,24 @@ def _fit_pair(ra: EffectResult, rb: EffectResult, objects: dict, fold_bests: dic
     return pair, result, speeds
 
 
-def diagnose(
-    mset: MeasurementSet, effects: list[Effect] | None = None, settings: Settings = Settings(), progress=None
-) -> dict:
-    """Diagnose a measurement set; returns the report (``microwalk-diagnosis/1``) as a dict."""
-    t0 = time.perf_counter()
-    settings = settings or Settings()
-    cfg = load_robot(mset.robot)
-    measured_traces = traces.load_all(mset.rows)  # a bad bag fails now, not after the fits
-    effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
-    num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s)
+@dataclass
+class _Gap:
+    """Step 1: the measured speeds against the nominal robot and its leg variants."""
+
+    conds: list
+    meas: np.ndarray
+    meas_std: np.ndarray
+    nominal: np.ndarray
+    sim_mean: np.ndarray
+    sim_std: np.ndarray
+    cov: np.ndarray  # measurement noise, the variants' covariance, and the uncertainty of their mean
+    sigma: np.ndarray
+    resid: np.ndarray
+    chi2: float
+    p_value: float
+
+
+def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) -> _Gap:
     conds = [r.condition for r in mset.rows]
     meas = np.array([r.velocity_mm_s for r in mset.rows])
     meas_std = np.array(
@@ -620,88 +628,112 @@ def diagnose(
     sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1) if mc.shape[1] > 1 else np.zeros(len(conds))
     deviation = mc - sim_mean[:, None]
     variant_cov = deviation @ deviation.T / max(mc.shape[1] - 1, 1)
-    # measurement noise, the variants' covariance, and the uncertainty of their mean
     cov = np.diag(meas_std**2 + settings.floor_mm_s**2) + variant_cov * (1 + 1 / mc.shape[1])
-    sigma = np.sqrt(np.diag(cov))
     resid = meas - sim_mean
     chi2 = _chi2(resid, cov)
     p_value = float(chi2_dist.sf(chi2, len(conds)))
-    folds = [_HeldOut.of(label, held, cov) for label, held in _folds(mset)]
-    fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, conds, num, nominal, sigma, settings)
-    table = _AmplitudeTable(cfg, conds, fit_num, numerics_correction, cache=settings.cache)
-    data = _Data(cfg, mset, fit_num, meas, cov, nominal, folds, settings, numerics_correction, table)
-    objects: dict[str, Effect] = {e.name: e for e in effects}
-    results: list[EffectResult] = []
-    fold_bests: dict[str, list] = {}
-    fitted: dict[str, np.ndarray] = {}
+    return _Gap(conds, meas, meas_std, nominal, sim_mean, sim_std, cov, np.sqrt(np.diag(cov)), resid, chi2, p_value)
+
+
+@dataclass
+class _Candidates:
+    """Steps 2-4: every effect fitted, ranked by score, and what each fit left."""
+
+    results: list[EffectResult]
+    objects: dict[str, Effect]
+    fold_bests: dict[str, list]
+    fitted: dict[str, np.ndarray]
+    tried: list[dict] = field(default_factory=list)  # pairs fitted, ranked or not
+
+    def rank(self) -> None:
+        self.results.sort(key=lambda r: -r.score)
+
+
+def _fit_effects(effects: list[Effect], data: _Data, progress) -> _Candidates:
+    """Step 2: each effect fitted on all conditions and on every held-out region's training half."""
+    found = _Candidates([], {e.name: e for e in effects}, {}, {})
     for k, effect in enumerate(effects):
         if progress:
             progress(f"effect {k + 1}/{len(effects)}: {effect.name}")
-        result, fold_bests[effect.name], fitted[effect.name] = _evaluate(effect, data)
-        results.append(result)
-    results.sort(key=lambda r: -r.score)
-    # the real robot is one leg draw: measure what its overall gain alone explains (the null
-    # of the directed test, and a verdict must beat it), and refit the best-fitting effect
-    # with the gain as a nuisance
-    gain_null = gain = None
+        result, found.fold_bests[effect.name], found.fitted[effect.name] = _evaluate(effect, data)
+        found.results.append(result)
+    found.rank()
+    return found
+
+
+def _robot_gain_null(cfg, data: _Data, settings: DiagnosisSettings, progress) -> tuple:
+    """Step 3a: what the robot's overall gain alone explains (the real robot is one leg draw).
+
+    The null of the directed test, which a verdict must beat; ``(None, None)`` where the
+    robot's leg variation gives the gain no room.
+    """
     bound = settings.gain_sigmas * cfg.variation.gain_rel_std / np.sqrt(cfg.params.n_legs)
-    if 0.0 < bound < 1.0 and settings.calibrate_top > 0:
-        gain = RobotGain(min(bound, 0.5))
+    if not (0.0 < bound < 1.0 and settings.calibrate_top > 0):
+        return None, None
+    gain = RobotGain(min(bound, 0.5))
+    if progress:
+        progress("robot gain alone (nuisance null)")
+    gain_null, _, _ = _evaluate(gain, data)
+    return gain, gain_null
+
+
+def _calibrate(found: _Candidates, gain: RobotGain, data: _Data, settings: DiagnosisSettings, progress) -> None:
+    """Step 3b: the best-fitting effects refitted with the robot's gain as a nuisance, kept where better."""
+    candidates = sorted((r for r in found.results if r.n_params), key=lambda r: r.fit_chi2)[: settings.calibrate_top]
+    for single in candidates:
         if progress:
-            progress("robot gain alone (nuisance null)")
-        gain_null, _, _ = _evaluate(gain, data)
-    null_chi2 = _chi2(meas - nominal, cov)
-    if gain_null is not None:
-        null_chi2 = min(null_chi2, gain_null.fit_chi2)
-    directed = _directed_test(results, null_chi2)
-    significant = p_value < settings.alpha or (directed is not None and directed["p_value"] < settings.alpha)
-    if significant and gain is not None:
-        candidates = sorted((r for r in results if r.n_params), key=lambda r: r.fit_chi2)[: settings.calibrate_top]
-        for single in candidates:
-            if progress:
-                progress(f"{single.name} with the robot gain")
-            cal, speeds = _calibrated(single, objects[single.name], gain, fold_bests[single.name], data)
-            if cal.heldout_shrink > single.heldout_shrink:
-                results[results.index(single)] = cal
-                fitted[single.name] = speeds
-        results.sort(key=lambda r: -r.score)
-    tried: list[dict] = []  # pairs fitted, ranked or not
-    # a pair only where the best effect alone leaves a significant gap on all conditions
-    if (
-        significant
-        and len(results) >= 2
-        and chi2_dist.sf(_chi2(meas - fitted[results[0].name], cov), len(conds)) < settings.alpha
-    ):
-        # the best effect with each of the next few: the runners-up may be all but tied
-        ra = results[0]
-        for rb in [r for r in results[1:] if "+" not in r.name][: settings.pair_partners]:
-            if progress:
-                progress(f"pair: {ra.name}+{rb.name}")
-            pair, result, fitted[f"{ra.name}+{rb.name}"] = _fit_pair(ra, rb, objects, fold_bests, data)
-            objects[pair.name] = pair
-            if progress:
-                progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
-            margin = max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
-            clearly_better = result.heldout_shrink >= margin
-            if clearly_better:
-                results = sorted(results + [result], key=lambda r: -r.score)
-            tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": clearly_better})
-    parts: list = []
+            progress(f"{single.name} with the robot gain")
+        cal, speeds = _calibrated(single, found.objects[single.name], gain, found.fold_bests[single.name], data)
+        if cal.heldout_shrink > single.heldout_shrink:
+            found.results[found.results.index(single)] = cal
+            found.fitted[single.name] = speeds
+    found.rank()
+
+
+def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSettings, progress) -> None:
+    """Step 4: the best effect with each of the next few, where it alone leaves a significant gap.
+
+    A pair is ranked only if it clearly beats both its parts on the held-out conditions
+    (the runners-up may be all but tied).
+    """
+    results = found.results
+    if len(results) < 2:
+        return
+    left = chi2_dist.sf(_chi2(gap.meas - found.fitted[results[0].name], gap.cov), len(gap.conds))
+    if not left < settings.alpha:
+        return
+    ra = results[0]
+    for rb in [r for r in results[1:] if "+" not in r.name][: settings.pair_partners]:
+        if progress:
+            progress(f"pair: {ra.name}+{rb.name}")
+        pair, result, found.fitted[f"{ra.name}+{rb.name}"] = _fit_pair(ra, rb, found.objects, found.fold_bests, data)
+        found.objects[pair.name] = pair
+        if progress:
+            progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
+        margin = max(ra.heldout_shrink, rb.heldout_shrink) + settings.pair_margin
+        clearly_better = result.heldout_shrink >= margin
+        if clearly_better:
+            found.results = sorted(found.results + [result], key=lambda r: -r.score)
+        found.tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": clearly_better})
+
+
+def _verdict(
+    significant: bool, gap: _Gap, directed, found: _Candidates, gain, gain_null, settings: DiagnosisSettings
+) -> tuple[dict, list]:
+    """Step 5: the verdict (``none``, an effect, or ``unexplained``) and the corrected model's parts."""
+    results = found.results
     if not significant:
-        verdict = {
-            "effect": "none",
-            "heldout_shrink": 0.0,
-            "reason": f"no significant gap (chi2 {chi2:.1f} on {len(conds)} conditions, p = {p_value:.3g}"
-            + ("" if directed is None else f"; best effect {directed['effect']}: p = {directed['p_value']:.3g}")
-            + ")",
-        }
-    elif (
+        reason = f"no significant gap (chi2 {gap.chi2:.1f} on {len(gap.conds)} conditions, p = {gap.p_value:.3g}"
+        if directed is not None:
+            reason += f"; best effect {directed['effect']}: p = {directed['p_value']:.3g}"
+        return {"effect": "none", "heldout_shrink": 0.0, "reason": reason + ")"}, []
+    if (
         results
         and results[0].heldout_shrink >= settings.min_shrink
         and (gain_null is None or gain_null.heldout_shrink < results[0].heldout_shrink + settings.null_margin)
     ):
         best = results[0]
-        chosen = objects[best.name]
+        chosen = found.objects[best.name]
         parts = chosen.parts(best.params) if isinstance(chosen, Combination) else [(chosen, best.params)]
         if best.nuisance:  # fitted beside the gain nuisance: the corrected model carries it too
             parts.append((gain, {"scale": best.nuisance["robot_gain_scale"]}))
@@ -713,21 +745,80 @@ def diagnose(
             "effects": [{"name": e.spec, "params": v} for e, v in parts],
             "reason": f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} %",
         }
-    else:
-        top = results[0].heldout_shrink if results else 0.0
-        reason = f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % (best {100 * top:.0f} %)"
-        if top >= settings.min_shrink and gain_null is not None:
-            reason = (
-                f"the robot's gain alone ({100 * gain_null.heldout_shrink:.0f} %) explains more than the best "
-                f"candidate ({100 * top:.0f} %) by {100 * settings.null_margin:.0f} points or more"
-            )
-        verdict = {"effect": "unexplained", "heldout_shrink": top, "reason": reason}
-    corrected = fitted[verdict["effect"]] if parts else None
+        return verdict, parts
+    top = results[0].heldout_shrink if results else 0.0
+    reason = f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % (best {100 * top:.0f} %)"
+    if top >= settings.min_shrink and gain_null is not None:
+        reason = (
+            f"the robot's gain alone ({100 * gain_null.heldout_shrink:.0f} %) explains more than the best "
+            f"candidate ({100 * top:.0f} %) by {100 * settings.null_margin:.0f} points or more"
+        )
+    return {"effect": "unexplained", "heldout_shrink": top, "reason": reason}, []
+
+
+def _per_condition(mset: MeasurementSet, gap: _Gap, corrected: np.ndarray | None) -> list[dict]:
+    rows = zip(mset.rows, gap.meas, gap.meas_std, gap.sim_mean, gap.sim_std, gap.sigma, strict=True)
+    return [
+        {
+            "condition": r.id,
+            "frequency_hz": r.condition.frequency_hz,
+            "amplitude_v": r.condition.amplitude_v,
+            "surface": r.condition.surface,
+            "payload_ratio": r.condition.payload_ratio,
+            "measured_mm_s": float(m),
+            "measured_std_mm_s": float(ms),
+            "simulated_mm_s": float(s),
+            "simulated_std_mm_s": float(ss),
+            "residual_mm_s": float(m - s),
+            "z": float((m - s) / sg),
+            "corrected_mm_s": None if corrected is None else float(corrected[i]),
+        }
+        for i, (r, m, ms, s, ss, sg) in enumerate(rows)
+    ]
+
+
+def diagnose(
+    mset: MeasurementSet,
+    effects: list[Effect] | None = None,
+    settings: DiagnosisSettings = DiagnosisSettings(),
+    progress=None,
+) -> dict:
+    """Diagnose a measurement set; returns the report (``microwalk-diagnosis/1``) as a dict.
+
+    The steps (docs/diagnosis.md): the gap and its significance (:func:`_gap`); every
+    effect fitted with held-out regions (:func:`_fit_effects`); the robot's own gain as the
+    null and a nuisance (:func:`_robot_gain_null`, :func:`_calibrate`); pairs
+    (:func:`_try_pairs`); the verdict (:func:`_verdict`); the traces and observables of the
+    corrected model.
+    """
+    t0 = time.perf_counter()
+    settings = settings or DiagnosisSettings()
+    cfg = load_robot(mset.robot)
+    measured_traces = traces.load_all(mset.rows)  # a bad bag fails now, not after the fits
+    effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
+    num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s)
+    gap = _gap(cfg, mset, num, settings)
+    folds = [_HeldOut.of(label, held, gap.cov) for label, held in _folds(mset)]
+    fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, gap.conds, num, gap.nominal, gap.sigma, settings)
+    table = _AmplitudeTable(cfg, gap.conds, fit_num, numerics_correction, cache=settings.cache)
+    data = _Data(cfg, mset, fit_num, gap.meas, gap.cov, gap.nominal, folds, settings, numerics_correction, table)
+    found = _fit_effects(effects, data, progress)
+    gain, gain_null = _robot_gain_null(cfg, data, settings, progress)
+    null_chi2 = _chi2(gap.meas - gap.nominal, gap.cov)
+    if gain_null is not None:
+        null_chi2 = min(null_chi2, gain_null.fit_chi2)
+    directed = _directed_test(found.results, null_chi2)
+    significant = gap.p_value < settings.alpha or (directed is not None and directed["p_value"] < settings.alpha)
+    if significant and gain is not None:
+        _calibrate(found, gain, data, settings, progress)
+    if significant:
+        _try_pairs(found, gap, data, settings, progress)
+    verdict, parts = _verdict(significant, gap, directed, found, gain, gain_null, settings)
+    corrected = found.fitted[verdict["effect"]] if parts else None
     if progress and (measured_traces or any(r.foot_z_amplitude_um or r.body_z_peak_hz for r in mset.rows)):
         progress("traces and observables")
     trace_report = traces.compare(cfg, mset.rows, parts, measured_traces)
     observed = traces.observables(cfg, mset.rows, parts, num)
-    by_quantity = _where_quantity(meas, sim_mean, observed)
     return {
         "format": REPORT_FORMAT,
         "set": str(mset.path),
@@ -737,36 +828,18 @@ def diagnose(
         "numerics": fit_numerics,
         "gap": {
             "significant": significant,
-            "chi2": chi2,
-            "p_value": p_value,
+            "chi2": gap.chi2,
+            "p_value": gap.p_value,
             "directed": directed,
-            "rmse_mm_s": float(np.sqrt(np.mean(resid**2))),
-            "per_condition": [
-                {
-                    "condition": r.id,
-                    "frequency_hz": r.condition.frequency_hz,
-                    "amplitude_v": r.condition.amplitude_v,
-                    "surface": r.condition.surface,
-                    "payload_ratio": r.condition.payload_ratio,
-                    "measured_mm_s": float(m),
-                    "measured_std_mm_s": float(ms),
-                    "simulated_mm_s": float(s),
-                    "simulated_std_mm_s": float(ss),
-                    "residual_mm_s": float(m - s),
-                    "z": float((m - s) / sg),
-                    "corrected_mm_s": None if corrected is None else float(corrected[i]),
-                }
-                for i, (r, m, ms, s, ss, sg) in enumerate(
-                    zip(mset.rows, meas, meas_std, sim_mean, sim_std, sigma, strict=True)
-                )
-            ],
+            "rmse_mm_s": float(np.sqrt(np.mean(gap.resid**2))),
+            "per_condition": _per_condition(mset, gap, corrected),
         },
-        "where": _where(mset, resid),
-        "where_quantity": by_quantity,
+        "where": _where(mset, gap.resid),
+        "where_quantity": _where_quantity(gap.meas, gap.sim_mean, observed),
         "heldout_regions": [f.label for f in folds],
-        "effects": [asdict(r) for r in results],
+        "effects": [asdict(r) for r in found.results],
         "robot_gain_null": None if gain_null is None else asdict(gain_null),
-        "pairs_tried": tried,
+        "pairs_tried": found.tried,
         "verdict": verdict,
         "traces": trace_report,
         "observables": observed,

@@ -12,7 +12,7 @@ import yaml
 MODEL_FORMAT = "microwalk-model/1"
 
 
-class Model(NamedTuple):
+class CorrectedModel(NamedTuple):
     """A corrected model (``model.yaml``): the robot, its effects with their values, and the
     surface of the set it was diagnosed on (older files without one: wood)."""
 
@@ -238,7 +238,7 @@ def plots(report: dict, out: Path) -> None:
     plt.close(fig)
 
 
-def load_model(path: Path) -> Model:
+def load_model(path: Path) -> CorrectedModel:
     """Read a model.yaml; ValueError names what is wrong."""
     from ..studies.effects import resolve
 
@@ -254,4 +254,4 @@ def load_model(path: Path) -> Model:
         except (KeyError, TypeError):
             raise ValueError(f"{path}: effects[{i}]: needs a name") from None
         effects.append((eff, eff.check(e.get("params") or {})))
-    return Model(data["robot"], effects, str(data.get("surface") or "wood"))
+    return CorrectedModel(data["robot"], effects, str(data.get("surface") or "wood"))

@@ -11,6 +11,7 @@ recorder never deserialises. A bag whose writer died keeps every complete chunk;
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import sys
@@ -701,3 +702,21 @@ def repair(bag: Path, out: Path | None = None) -> dict[str, int]:
         shutil.rmtree(bag)
         target.rename(bag)
     return writer.counts
+
+
+def step_dividing(time_step_s: float, sample_rate_hz: float) -> float:
+    """The longest step at most ``time_step_s`` that divides the bag's sample period exactly."""
+    period = 1.0 / sample_rate_hz
+    return period / math.ceil(period / time_step_s * (1 - 1e-9))
+
+
+def bag_sampling(sample_rate_hz: float, time_step_s: float, drive_frequency_hz: float) -> tuple[int, int]:
+    """How a run records for a bag: every ``every`` steps, the bag taking every ``decimate``-th sample.
+
+    The bag's rate sits exactly on the time-step grid, and the run's own samples (for its
+    summary) number at least 20 a drive period. Returns ``(every, decimate)``.
+    """
+    bag_every = max(1, round(1.0 / (sample_rate_hz * time_step_s)))
+    need = math.ceil(20 * drive_frequency_hz * bag_every * time_step_s)
+    decimate = next((d for d in range(max(1, need), bag_every + 1) if bag_every % d == 0), bag_every)
+    return bag_every // decimate, decimate

@@ -20,7 +20,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import kernel
 from ..core.simulation import Trajectory
-from ..core.summary import footfalls
+from ..core.summary import footfall_gap_s, footfalls
 from ..io.bag import Qos
 
 NAMESPACE = "/microwalk"
@@ -276,7 +276,9 @@ def write_trajectory_bag(
     ns = NAMESPACE
     next_marker = 0.0
     ev_i = 0
-    events = traj.events[footfalls(traj.events, 0.25 / drive_frequency_hz)] if len(traj.events) else traj.events
+    events = traj.events
+    if len(events):
+        events = events[footfalls(events, footfall_gap_s(drive_frequency_hz))]
     for i in range(len(traj.t)):
         t = float(traj.t[i])
         tn = start_ns + int(round(t * 1e9))

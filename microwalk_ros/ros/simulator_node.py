@@ -11,7 +11,6 @@ import math
 import os
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -24,11 +23,12 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.actuation import SquareWave
+from ..core.realtime import TickClock
 from ..core.simulation import COMPILE_NOTICE, Simulation
-from ..io.config import ConfigError, load_robot
-from ..studies.conditions import experiment, variants
-from ..studies.effects import parse_effect
-from ..studies.experiment import Condition, Numerics
+from ..core.summary import footfall_gap_s
+from ..io.config import ConfigError
+from ..studies import live
+from ..studies.live import SimulationSettings
 from . import messages, trajectory_cdr
 from .commands import (
     CommandError,
@@ -56,23 +56,6 @@ DRIVE_TOPICS = {
 MAX_LAG_S = 0.25
 CATCH_UP_TICKS = 10  # a late tick advances at most this many periods, so none holds the loop for long
 COMMAND_QOS = messages.Qos(reliability="reliable", durability="volatile", depth=10)  # accepts latched publishers too
-
-
-@dataclass(frozen=True)
-class Settings:
-    """The parameters that define the simulation (changing any rebuilds it)."""
-
-    effects: tuple
-    robot: str
-    surface: str
-    payload_ratio: float
-    dofs: str
-    n_modes: int
-    time_step: float
-    seed: int
-    initial_x: float
-    initial_y: float
-    initial_heading: float
 
 
 def _descriptor(text: str, lo=None, hi=None, integer=False, read_only=False) -> ParameterDescriptor:
@@ -121,19 +104,7 @@ PARAMETERS = {
 }
 READ_ONLY = ("thread_priority",)
 RATES = ("publish_rate", "clock_rate", "pose_rate", "foot_twist_rate", "marker_rate")  # publish_rate first
-STRUCTURAL = (
-    "effects",
-    "robot",
-    "surface",
-    "payload_ratio",
-    "dofs",
-    "n_modes",
-    "time_step",
-    "seed",
-    "initial_x",
-    "initial_y",
-    "initial_heading",
-)
+STRUCTURAL = SimulationSettings.names()  # changing any rebuilds the simulation
 
 
 class SimulatorNode(Node):
@@ -162,11 +133,12 @@ class SimulatorNode(Node):
         # an accepted change not yet applied: (settings, its time step, the model it was validated with)
         self._pending: tuple | None = None
         settings = self._settings()
-        problem = self._check_rates({}, settings)
-        if problem:
-            raise ValueError(problem)
         try:
-            self._build(settings)
+            prepared = live.check(settings)
+            problem = self._check_rates({}, prepared.exp.run.time_step_s)
+            if problem:
+                raise ValueError(problem)
+            self._build(settings, live.build(prepared))
         except (ValueError, ConfigError):
             raise
         except Exception as exc:  # noqa: BLE001 - a user's robot file or effect module: one line, exit 2
@@ -184,7 +156,8 @@ class SimulatorNode(Node):
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self.create_service(SetBool, "~/pause", self._srv_pause)
         self.create_service(Trigger, "~/step", self._srv_step)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_on_set_parameters_callback(self._on_parameters)  # validates
+        self.add_post_set_parameters_callback(self._after_parameters)  # applies
         self._thread = threading.Thread(target=self._loop, name="microwalk-sim", daemon=True)
 
     def _compile(self) -> None:
@@ -195,56 +168,26 @@ class SimulatorNode(Node):
         log.info(f"kernels ready in {seconds:.1f} s")
 
     # ---- configuration ---------------------------------------------------------------
-    def _settings(self, changes: dict | None = None) -> Settings:
+    def _settings(self, changes: dict | None = None) -> SimulationSettings:
         values = {n: self.get_parameter(n).value for n in STRUCTURAL}
         values.update(changes or {})
         values["effects"] = tuple(values["effects"])
-        return Settings(**values)
+        return SimulationSettings(**values)
 
-    def _make_simulation(self, s: Settings) -> tuple[Simulation, object, list]:
-        """Build (and so validate) a simulation; raises ValueError/ConfigError with the field.
-
-        Returns the simulation, the robot config and the parsed effects (parsed once here,
-        not per command).
-        """
-        if s.dofs not in ("5dof", "3dof"):
-            raise ValueError(f"dofs must be '5dof' or '3dof', got {s.dofs!r}")
-        cfg = load_robot(s.robot)
-        num = Numerics(dofs=s.dofs, n_modes=s.n_modes, time_step_s=s.time_step or None)
-        params = variants(cfg, 1, s.seed)[0] if s.seed >= 0 else cfg.params
-        effects = [parse_effect(e) for e in s.effects if e]
-        exp = experiment(
-            cfg, Condition(cfg.nominal_frequency_hz, 0.0, s.surface, s.payload_ratio), num, params, effects
-        )
-        params, run = exp.robot, exp.run
-        sim = Simulation(params, run, [SquareWave(0.0, cfg.nominal_frequency_hz)] * params.n_legs)
-        sim.path[:3] = (s.initial_x, s.initial_y, s.initial_heading)
-        return sim, cfg, effects
-
-    def _build(self, s: Settings, previous: Settings | None = None, built: tuple | None = None) -> None:
-        """Build the model of ``s``; with ``previous`` (a change at run time) time goes on.
+    def _build(self, settings: SimulationSettings, built: live.Built, previous: SimulationSettings | None = None):
+        """Take ``built`` as the simulation; with ``previous`` (a change at run time) its run goes on.
 
         A run-time rebuild keeps the simulated time, the planar pose and odometer (unless
         the change sets ``initial_*``, which places the robot there) and the drive (when the
-        new model has as many legs and its step resolves it); the robot restarts at rest on
-        its feet, since its coordinates are the new model's.
+        new model has as many legs and its step resolves it): :func:`live.carry_over`.
         """
-        sim, cfg, effects = built or self._make_simulation(s)
+        sim, cfg, effects = built
         with self._lock:
             if previous is not None:
-                old = self.sim
-                sim.time[0] = old.t
-                placed = any(
-                    getattr(s, k) != getattr(previous, k) for k in ("initial_x", "initial_y", "initial_heading")
-                )
-                if not placed:
-                    sim.path[:] = old.path
-                if sim.model.n_legs == old.model.n_legs:
-                    try:
-                        sim.set_waveforms(old.waveforms)
-                    except ValueError as exc:
-                        self.get_logger().warning(f"the drive in force cannot run on the new model ({exc}); legs idle")
-            self.sim, self.cfg, self.settings, self.effects = sim, cfg, s, effects
+                problem = live.carry_over(sim, self.sim, settings.places(previous))
+                if problem:
+                    self.get_logger().warning(f"the drive in force cannot run on the new model ({problem}); legs idle")
+            self.sim, self.cfg, self.settings, self.effects = sim, cfg, settings, effects
             self.legs = messages.leg_names(sim.model.n_legs)
             self.converter = messages.SampleConverter(
                 sim.model.n_legs, float(-cfg.params.foot_position_m[0, 2]), cfg.params.foot_position_m
@@ -259,11 +202,9 @@ class SimulatorNode(Node):
     def limits(self) -> Limits:
         return Limits(max_voltage_v=float(self.get_parameter("max_voltage").value), time_step_s=self.sim.dt)
 
-    def _check_rates(self, changes: dict, settings: Settings, time_step_s: float | None = None) -> str | None:
+    def _check_rates(self, changes: dict, time_step_s: float) -> str | None:
         """Why the publishing rates cannot hold with the model's step (None: they can)."""
         rate = {n: float(changes.get(n, self.get_parameter(n).value)) for n in RATES}
-        if time_step_s is None:
-            time_step_s = settings.time_step or load_robot(settings.robot).time_step_s
         step_rate = 1.0 / time_step_s
         for name in RATES:
             if rate[name] > step_rate * (1 + 1e-9):
@@ -275,10 +216,12 @@ class SimulatorNode(Node):
         return None
 
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Validate a change as a whole (applied by the tick thread, between ticks).
+        """Validate a change as a whole, cheaply: the model is built after it is accepted.
 
-        Structural changes rebuild the model with simulated time going on; every failure
-        of a user's robot file or effect module is a rejection with its reason.
+        A structural change is checked without assembling its model (:func:`live.check`:
+        the robot file, the effects parsed and applied, the DOFs), and the publishing
+        rates against its step; every failure of a user's robot file or effect module is
+        a rejection with its reason.
         """
         changes = {p.name: p.value for p in params}
         structural = {k: v for k, v in changes.items() if k in STRUCTURAL}
@@ -286,21 +229,30 @@ class SimulatorNode(Node):
             candidate = self._settings(structural)
             time_step = None
             if structural:
-                built = self._make_simulation(candidate)  # validated by being built; applied as built
-                time_step = built[0].dt
+                time_step = live.check(candidate).exp.run.time_step_s
             elif any(k in RATES for k in changes):
                 time_step = self._pending[1] if self._rebuild_requested else self.sim.dt
             if time_step is not None:
-                problem = self._check_rates(changes, candidate, time_step)
+                problem = self._check_rates(changes, time_step)
                 if problem:
                     return SetParametersResult(successful=False, reason=problem)
         except Exception as exc:  # noqa: BLE001 - a user's robot file or effect module may raise anything
             reason = str(exc) if isinstance(exc, (ValueError, ConfigError)) else f"{type(exc).__name__}: {exc}"
             return SetParametersResult(successful=False, reason=reason)
-        if structural:
-            self._pending = (candidate, time_step, built)  # one object: the tick thread reads it whole
-            self._rebuild_requested = True
         return SetParametersResult(successful=True)
+
+    def _after_parameters(self, params: list[Parameter]) -> None:
+        """Apply an accepted structural change: build its model for the tick thread to take between ticks."""
+        if not any(p.name in STRUCTURAL for p in params):
+            return
+        settings = self._settings()
+        try:
+            built = live.build(settings)
+        except Exception as exc:  # noqa: BLE001 - checked already: keep running on the old model regardless
+            self.get_logger().error(f"the accepted change cannot be built, keeping the old model: {exc}")
+            return
+        self._pending = (settings, built.sim.dt, built)  # one object: the tick thread reads it whole
+        self._rebuild_requested = True
 
     # ---- commands -----------------------------------------------------------------
     def _counting(self, kind: str, handler):
@@ -343,17 +295,7 @@ class SimulatorNode(Node):
             self._reject(exc)
 
     def _through_effects(self, wave: SquareWave, sim: Simulation) -> SquareWave:
-        """Drive-side effects (actuator gain, chassis resonance) act on commanded square waves."""
-        from dataclasses import replace
-
-        from ..studies.experiment import Experiment, apply_all
-
-        effects = self.effects
-        if not effects or wave.amplitude_v == 0:
-            return wave
-        cond = Condition(wave.frequency_hz, wave.amplitude_v, self.settings.surface, self.settings.payload_ratio)
-        out = apply_all(Experiment(sim.model.robot, sim.model.run, cond), effects).condition
-        return replace(wave, amplitude_v=out.amplitude_v)
+        return live.through_effects(wave, sim, self.settings, self.effects)
 
     def _ensure_tables(self) -> list[LegTable]:
         if self.tables is None:
@@ -488,9 +430,10 @@ class SimulatorNode(Node):
             return
         ns = messages.NAMESPACE
         t = float(tr.t[-1])
-        for ev in tr.events:  # footfalls: first impact after a quarter period without one
+        gap = footfall_gap_s(self._drive_frequency)
+        for ev in tr.events:  # footfalls: the first impact of each bounce sequence
             j = int(ev[1])
-            if ev[0] - self._last_footfall[j] > 0.25 / max(self._drive_frequency, 1.0):
+            if ev[0] - self._last_footfall[j] > gap:
                 self._send(f"{ns}/contacts", self.converter.contact_event(ev))
             self._last_footfall[j] = ev[0]
         if self._due("clock_rate", t):
@@ -522,6 +465,7 @@ class SimulatorNode(Node):
             st.message = "paused"
         values = {
             **stats,
+            "dropped_commands": self.dropped_commands,
             "paused": self._paused,
             "tick_thread_priority": self.tick_thread_priority,
             "rejected_commands": self.rejected_commands,
@@ -595,26 +539,26 @@ class SimulatorNode(Node):
 
             rclpy.try_shutdown(context=self.context)
 
+    def _take_pending(self) -> None:
+        """Between ticks: switch to the model an accepted change built (simulated time goes on)."""
+        pending = self._pending
+        try:
+            self._build(pending[0], pending[2], previous=self.settings)
+        except Exception as exc:  # noqa: BLE001 - validated already; keep running regardless
+            self.get_logger().error(f"rebuild failed, keeping the old model: {exc}")
+        if self._pending is pending:  # (a change accepted meanwhile is taken next)
+            self._rebuild_requested = False
+        self._restart_clock = True
+
     def _run_loop(self) -> None:
         self._prioritise()
+        clock = TickClock(CATCH_UP_TICKS, MAX_LAG_S)
         self._restart_clock = True
-        ticks = overruns = dropped = 0
-        period_ticks = period_overruns = 0
-        worst_lag = worst_lead = 0.0  # over the diagnostics period, at every tick's end (s)
         next_diag = time.monotonic()
-        diag_sim0 = self.sim.t
-        diag_wall0 = time.monotonic()
         clock_key = None  # (publish_rate, real_time_factor) the deadlines were laid out with
         while self._running and self.context.ok():
             if self._rebuild_requested:
-                pending = self._pending
-                try:
-                    self._build(pending[0], previous=self.settings, built=pending[2])
-                except Exception as exc:  # noqa: BLE001 - validated already; keep running regardless
-                    self.get_logger().error(f"rebuild failed, keeping the old model: {exc}")
-                if self._pending is pending:  # (a change accepted meanwhile is built next)
-                    self._rebuild_requested = False
-                self._restart_clock = True
+                self._take_pending()
             rate = float(self.get_parameter("publish_rate").value)
             rtf = float(self.get_parameter("real_time_factor").value)
             period = 1.0 / rate
@@ -624,23 +568,15 @@ class SimulatorNode(Node):
             now = time.monotonic()
             if self._restart_clock:
                 self._restart_clock = False
-                wall0, sim0, tick = now, self.sim.t, 0
-                diag_sim0, diag_wall0, period_ticks, period_overruns = self.sim.t, now, 0, 0
-                worst_lag = worst_lead = 0.0
+                clock.restart(now, self.sim.t)
             if self._paused:
                 if now >= next_diag and self.context.ok():  # still reporting, and saying paused
-                    self._diagnostics(self._stats(0.0, rtf, 0.0, ticks, overruns, dropped, 0, 0.0, 0.0, 0.0))
+                    self._diagnostics(clock.paused_figures(self.sim.t, rtf))
                     next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
                 self._restart_clock = True
                 time.sleep(0.01)
                 continue
-            tick += 1
-            if rtf > 0:
-                target = sim0 + tick * period
-                steps = int(round((target - self.sim.t) / self.sim.dt))
-                steps = min(steps, CATCH_UP_TICKS * max(1, int(round(period / self.sim.dt))))
-            else:
-                steps = max(1, int(round(period / self.sim.dt)))
+            steps = clock.steps(self.sim.t, self.sim.dt, period, rtf)
             try:
                 with self._lock:
                     tr = self.sim.step(max(steps, 0), max(steps, 1)) if steps > 0 else None
@@ -650,61 +586,13 @@ class SimulatorNode(Node):
                 if self.context.ok():
                     raise
                 break
-            ticks += 1
-            period_ticks += 1
             now = time.monotonic()
-            if rtf > 0:
-                deadline = wall0 + tick * period / rtf
-                lead = rtf * (deadline - now)  # simulated minus wall-clock time now
-                worst_lag = max(worst_lag, -lead)
-                worst_lead = max(worst_lead, lead)
-                if now > deadline + period / rtf:  # a whole tick late: an overrun
-                    overruns += 1
-                    period_overruns += 1
-                    if now - deadline > MAX_LAG_S:  # too far behind to catch up: give the lag up, say so
-                        wall0, sim0, tick = now, self.sim.t, 0
-                        dropped += 1
-                    # otherwise the next tick runs at once and the loop catches up
-                elif deadline > now:
-                    time.sleep(deadline - now)
+            pause = clock.ticked(now, self.sim.t, period, rtf)
+            if pause > 0:
+                time.sleep(pause)
             if now >= next_diag and self.context.ok():
-                wall = now - diag_wall0
-                drift = (self.sim.t - sim0) - rtf * (now - wall0) if rtf > 0 else 0.0
-                self._diagnostics(
-                    self._stats(
-                        (self.sim.t - diag_sim0) / wall if wall > 0 else 0.0,
-                        rtf,
-                        period_ticks / wall if wall > 0 else 0.0,
-                        ticks,
-                        overruns,
-                        dropped,
-                        period_overruns,
-                        drift,
-                        worst_lag,
-                        worst_lead,
-                    )
-                )
+                self._diagnostics(clock.figures(now, self.sim.t, rtf))
                 next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
-                diag_sim0, diag_wall0, period_ticks, period_overruns = self.sim.t, now, 0, 0
-                worst_lag = worst_lead = 0.0
-
-    def _stats(
-        self, achieved, target, tick_rate, ticks, overruns, dropped, period_overruns, drift, worst_lag, worst_lead
-    ) -> dict:
-        return {
-            "achieved_rtf": achieved,
-            "target_rtf": target,
-            "tick_rate_hz": tick_rate,
-            "ticks": ticks,
-            "overruns": overruns,
-            "dropped_tick_runs": dropped,
-            "overruns_last_period": period_overruns,
-            "sim_time_s": self.sim.t,
-            "drift_ms": 1e3 * drift,
-            "worst_lag_ms": 1e3 * worst_lag,
-            "worst_lead_ms": 1e3 * worst_lead,
-            "dropped_commands": self.dropped_commands,
-        }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -103,7 +103,7 @@ def test_warnings_are_one_line_each(tmp_path):
 
 
 def test_malformed_config_names_the_field(tmp_path, capsys):
-    src = Path(__file__).resolve().parents[1] / "config" / "robots" / "proto_80mm.yaml"
+    src = Path(__file__).resolve().parents[2] / "config" / "robots" / "proto_80mm.yaml"
     bad = tmp_path / "bad.yaml"
     bad.write_text(
         src.read_text().replace("value: [752.0, 752.0, 678.0, 740.0, 1195.0, 645.0]", "value: [752.0, 752.0]")

@@ -13,7 +13,7 @@ import yaml
 from conftest import REPO
 
 from microwalk_ros.cli.main import main
-from microwalk_ros.diagnosis import benchmark, measurements
+from microwalk_ros.diagnosis import DiagnosisSettings, benchmark, diagnose, measurements
 from microwalk_ros.diagnosis.measurements import MeasurementError
 from microwalk_ros.io.config import load_robot
 from microwalk_ros.studies.conditions import experiment, simulate
@@ -22,7 +22,7 @@ from microwalk_ros.studies.experiment import Condition, Numerics
 
 pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
 
-PLUGINS = str(Path(__file__).resolve().parent / "plugins")
+PLUGINS = str(Path(__file__).resolve().parents[1] / "plugins")
 
 
 def _set(tmp_path, text: str, manifest: dict | None = None) -> Path:
@@ -245,7 +245,7 @@ def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
     """The coarse step and short window are used only where their correction is small against the spread."""
     import numpy as np
 
-    from microwalk_ros.diagnosis.diagnose import Settings, _fit_numerics
+    from microwalk_ros.diagnosis.diagnose import DiagnosisSettings, _fit_numerics
     from microwalk_ros.studies.conditions import batch_speeds
 
     cfg = load_robot("proto_80mm")
@@ -253,27 +253,43 @@ def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
     num = Numerics(duration_s=1.5, transient_s=0.4)
     nominal = batch_speeds(cfg, conds, num, [cfg.params])[:, 0]
     wide, narrow = np.full(2, 1.0), np.full(2, 1e-6)
-    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, Settings())
+    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, DiagnosisSettings())
     assert fit_num.time_step_s == pytest.approx(2 * cfg.time_step_s) and "fallback" not in info
     assert fit_num.transient_s == num.transient_s and fit_num.duration_s == pytest.approx(0.4 + 0.6)
     assert info["fit_duration_s"] == pytest.approx(1.0) and info["gap_duration_s"] == 1.5
     coarse = batch_speeds(cfg, conds, fit_num, [cfg.params])[:, 0]
     assert np.allclose(coarse + correction, nominal, atol=1e-6)  # the correction restores the converged speeds
-    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, narrow, Settings())
+    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, narrow, DiagnosisSettings())
     assert (fit_num.time_step_s or cfg.time_step_s) == cfg.time_step_s and fit_num.duration_s == num.duration_s
     assert "numerics correction" in info["fallback"] and not correction.any()
-    as_gap = Settings(fit_step_factor=1.0, fit_average_s=None)
+    as_gap = DiagnosisSettings(fit_step_factor=1.0, fit_average_s=None)
     same, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, as_gap)
     assert same == num and not correction.any() and "fallback" not in info  # nothing to correct
     with pytest.raises(ValueError, match="fit_average_s must be > 0"):
-        _fit_numerics(cfg, conds, num, nominal, wide, Settings(fit_average_s=0.0))
+        _fit_numerics(cfg, conds, num, nominal, wide, DiagnosisSettings(fit_average_s=0.0))
 
 
 @pytest.fixture(scope="module")
 def mini_benchmark(tmp_path_factory):
-    """One set per hidden effect and one without (12 conditions each), diagnosed without the label."""
+    """One set per hidden effect and one without (12 conditions each), diagnosed without the label,
+    two sets at a time in worker processes."""
+    from microwalk_ros.studies.executor import LocalExecutor
+
     out = tmp_path_factory.mktemp("bench")
-    return out, benchmark.run(out, 7, seed=5, n_conditions=12)
+    return out, benchmark.run(out, 7, seed=5, n_conditions=12, runner=LocalExecutor(2))
+
+
+def test_a_set_diagnosed_in_a_worker_gets_the_report_of_one_diagnosed_here(mini_benchmark):
+    """The benchmark's sets run on an executor; a report must not depend on the process (nor the cache)."""
+    out, res = mini_benchmark
+    name = next(p["set"] for p in res["per_set"] if p["truth"] != "none")
+    worker = json.loads((out / name / "report.json").read_text())
+    here = diagnose(measurements.load(out / name), settings=DiagnosisSettings(cache=False))
+    here = json.loads(json.dumps(here))
+    for report in (worker, here):
+        report.pop("seconds")
+        report["settings"].pop("cache")
+    assert json.dumps(here, sort_keys=True) == json.dumps(worker, sort_keys=True)  # (NaN-safe)
 
 
 def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_benchmark, figure):

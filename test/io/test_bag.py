@@ -255,3 +255,14 @@ def test_bag_info_shows_what_ros2_bag_info_shows(bag, capsys):
         assert field in out
     assert "Topic: /microwalk/odom | Type: nav_msgs/msg/Odometry | Count:" in out
     assert "Serialization Format: cdr | QoS: reliable, volatile, depth 1000" in out
+
+
+@pytest.mark.parametrize("rate, dt, f", [(1000.0, 20e-6, 120.0), (250.0, 80e-6, 130.0), (1000.0, 7e-6, 1000.0)])
+def test_a_bag_s_samples_sit_on_the_step_grid_and_the_run_sees_20_a_period(rate, dt, f):
+    from microwalk_ros.io.bag import bag_sampling, step_dividing
+
+    step = step_dividing(dt, rate)
+    assert step <= dt and (1.0 / rate) / step == pytest.approx(round((1.0 / rate) / step), abs=1e-9)
+    every, decimate = bag_sampling(rate, step, f)
+    assert every * decimate * step == pytest.approx(1.0 / rate, rel=1e-9)
+    assert 1.0 / (every * step) >= 20 * f or every == 1

@@ -1,0 +1,112 @@
+"""A live simulation's settings and how a simulation is built from them (the simulator node's model).
+
+The node holds a :class:`SimulationSettings`; changing any of its fields at run time
+rebuilds the simulation, and :func:`carry_over` keeps simulated time, the planar path and
+the drive going across the rebuild. :func:`check` validates settings cheaply (the robot
+file, the effects parsed and applied, the body DOFs) without assembling the model, which
+:func:`build` does; effects are parsed once per change, never per command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import NamedTuple
+
+from ..core.actuation import SquareWave
+from ..core.simulation import Simulation
+from ..io.config import RobotConfig, load_robot
+from .conditions import experiment, variants
+from .effects import parse_effect
+from .experiment import Condition, Experiment, Numerics, apply_all
+
+LIVE_DOFS = ("5dof", "3dof")  # a held body (no DOFs) has nothing to publish
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """What defines a live simulation; changing any field rebuilds it."""
+
+    effects: tuple  # effect specs, NAME:param=value,... or module:Class:param=value,...
+    robot: str  # robot config name or YAML path
+    surface: str  # a surface name, or FILE.yaml:NAME
+    payload_ratio: float  # total mass over robot mass
+    dofs: str  # body DOFs: 5dof or 3dof
+    n_modes: int  # vibration modes per leg
+    time_step: float  # s; 0: the robot config's step
+    seed: int  # leg variant seed; -1: the nominal legs
+    initial_x: float  # m, world
+    initial_y: float  # m, world
+    initial_heading: float  # rad
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def places(self, other: SimulationSettings) -> bool:
+        """Whether these settings put the robot somewhere other than ``other`` does."""
+        return any(getattr(self, k) != getattr(other, k) for k in ("initial_x", "initial_y", "initial_heading"))
+
+
+class Prepared(NamedTuple):
+    """Settings checked: the robot config, the parsed effects and the experiment they make."""
+
+    settings: SimulationSettings
+    cfg: RobotConfig
+    effects: list
+    exp: Experiment
+
+
+class Built(NamedTuple):
+    """A simulation built from settings, at rest at the settings' initial pose."""
+
+    sim: Simulation
+    cfg: RobotConfig
+    effects: list
+
+
+def check(s: SimulationSettings) -> Prepared:
+    """Validate settings without assembling the model; raises ValueError or ConfigError naming the field."""
+    if s.dofs not in LIVE_DOFS:
+        raise ValueError(f"dofs must be one of {', '.join(repr(d) for d in LIVE_DOFS)}, got {s.dofs!r}")
+    cfg = load_robot(s.robot)
+    num = Numerics(dofs=s.dofs, n_modes=s.n_modes, time_step_s=s.time_step or None)
+    params = variants(cfg, 1, s.seed)[0] if s.seed >= 0 else cfg.params
+    effects = [parse_effect(e) for e in s.effects if e]
+    exp = experiment(cfg, Condition(cfg.nominal_frequency_hz, 0.0, s.surface, s.payload_ratio), num, params, effects)
+    return Prepared(s, cfg, effects, exp)
+
+
+def build(s: SimulationSettings | Prepared) -> Built:
+    """The simulation of ``s`` (checked first unless it is :class:`Prepared`), idle at its initial pose."""
+    prepared = s if isinstance(s, Prepared) else check(s)
+    settings, exp = prepared.settings, prepared.exp
+    sim = Simulation(exp.robot, exp.run, [SquareWave(0.0, prepared.cfg.nominal_frequency_hz)] * exp.robot.n_legs)
+    sim.path[:3] = (settings.initial_x, settings.initial_y, settings.initial_heading)
+    return Built(sim, prepared.cfg, prepared.effects)
+
+
+def carry_over(new: Simulation, old: Simulation, placed: bool) -> str | None:
+    """Continue ``old``'s run in the rebuilt ``new``: its time, its path (unless ``placed``) and its drive.
+
+    The robot restarts at rest on its feet, since its coordinates are the new model's.
+    Returns why the drive in force cannot run on the new model (then its legs idle), or None.
+    """
+    new.time[0] = old.t
+    if not placed:
+        new.path[:] = old.path
+    if new.model.n_legs != old.model.n_legs:
+        return f"the new model has {new.model.n_legs} legs, the drive {old.model.n_legs}"
+    try:
+        new.set_waveforms(old.waveforms)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def through_effects(wave: SquareWave, sim: Simulation, settings: SimulationSettings, effects: list) -> SquareWave:
+    """A commanded square wave as the drive-side effects (actuator gain, chassis resonance) make it."""
+    if not effects or wave.amplitude_v == 0:
+        return wave
+    cond = Condition(wave.frequency_hz, wave.amplitude_v, settings.surface, settings.payload_ratio)
+    out = apply_all(Experiment(sim.model.robot, sim.model.run, cond), effects).condition
+    return replace(wave, amplitude_v=out.amplitude_v)
