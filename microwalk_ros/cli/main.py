@@ -274,12 +274,12 @@ def _add_benchmark(sub) -> None:
     bm.add_argument("--conditions", type=int, default=30, choices=(12, 30))
     bm.add_argument("--out", type=Path, required=True)
     bm.add_argument(
-        "--workers",
-        type=_integer("--workers", 1),
+        "--scheduler",
         default=None,
-        help="diagnose this many sets at once in local processes (default: one after another)",
+        metavar="ADDRESS",
+        help="diagnose the sets side by side on the Dask scheduler at ADDRESS (default: $MICROWALK_SCHEDULER, "
+        "else one after another here)",
     )
-    bm.add_argument("--scheduler", default=None, metavar="ADDRESS", help="as for sweep: a Dask scheduler")
 
 
 def _add_robot(sub) -> None:
@@ -623,7 +623,7 @@ def cmd_benchmark(args) -> int:
     from ..studies.executor import SCHEDULER_ENV
 
     _output_dir(args.out, "the benchmark directory")
-    runner = _runner(args) if (args.workers or args.scheduler or os.environ.get(SCHEDULER_ENV)) else None
+    runner = _runner(args) if (args.scheduler or os.environ.get(SCHEDULER_ENV)) else None
     try:
         res = run(
             args.out,

@@ -139,9 +139,10 @@ def run(
 ) -> dict:
     """Generate the sets, diagnose each on ``runner`` (default: in this process), and score the verdicts.
 
-    The sets are independent: on local processes or a Dask cluster they are diagnosed side
-    by side (each diagnosis also runs its batches on its process's cores), and the reports
-    are the ones an in-process run writes, number for number.
+    The sets are independent: on a Dask cluster they are diagnosed side by side (each
+    diagnosis runs its batches on its worker's cores), and the reports are the ones an
+    in-process run writes, number for number. Not on forked local processes: generating the
+    sets starts numba's thread pool, which a forked child cannot use.
     """
     out.mkdir(parents=True, exist_ok=True)
     answers = generate(out, n_sets, seed, n_conditions, labels=labels)

@@ -271,16 +271,13 @@ def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
 
 @pytest.fixture(scope="module")
 def mini_benchmark(tmp_path_factory):
-    """One set per hidden effect and one without (12 conditions each), diagnosed without the label,
-    two sets at a time in worker processes."""
-    from microwalk_ros.studies.executor import LocalExecutor
-
+    """One set per hidden effect and one without (12 conditions each), diagnosed without the label."""
     out = tmp_path_factory.mktemp("bench")
-    return out, benchmark.run(out, 7, seed=5, n_conditions=12, runner=LocalExecutor(2))
+    return out, benchmark.run(out, 7, seed=5, n_conditions=12)
 
 
-def test_a_set_diagnosed_in_a_worker_gets_the_report_of_one_diagnosed_here(mini_benchmark):
-    """The benchmark's sets run on an executor; a report must not depend on the process (nor the cache)."""
+def test_a_set_diagnosed_again_without_the_result_cache_gets_the_same_report(mini_benchmark):
+    """A report read partly from the result cache is the one simulated afresh, number for number."""
     out, res = mini_benchmark
     name = next(p["set"] for p in res["per_set"] if p["truth"] != "none")
     worker = json.loads((out / name / "report.json").read_text())
