@@ -271,7 +271,14 @@ def _add_benchmark(sub) -> None:
         help="measurement sets (cycling through the effects, then none)",
     )
     bm.add_argument("--seed", type=_integer("--seed", 0), default=0)
-    bm.add_argument("--conditions", type=int, default=30, choices=(12, 30))
+    bm.add_argument(
+        "--kind",
+        choices=("same", "other"),
+        default="same",
+        help="same: hidden effects of the library's own forms (default); other: mechanisms in forms of their own "
+        "and effects outside the library, on paper-sized sets with withheld conditions (docs/diagnosis.md)",
+    )
+    bm.add_argument("--conditions", type=int, default=30, choices=(12, 30), help="conditions per set (--kind same)")
     bm.add_argument("--out", type=Path, required=True)
     bm.add_argument(
         "--scheduler",
@@ -632,10 +639,23 @@ def cmd_benchmark(args) -> int:
             args.conditions,
             progress=lambda m: print(f"benchmark: {m}", file=sys.stderr),
             runner=runner,
+            kind=args.kind,
         )
     finally:
         if runner is not None:
             runner.close()
+    if args.kind == "other":
+        print(
+            f"sets {res['sets']}: right {100 * res['right']:.0f} %, median withheld-condition shrink "
+            f"{100 * res['median_withheld_shrink']:.0f} %, false alarms {res['false_alarms']} of "
+            f"{res['sets_without_effect']}, slowest set {res['max_seconds_per_set']:.0f} s"
+        )
+        for p in res["per_set"]:
+            print(
+                f"  {p['set']}: truth {p['truth']:24s} expected {p['expected']:18s} verdict {p['verdict']:18s} "
+                f"withheld shrink {100 * p['withheld_shrink']:4.0f} % {p['seconds']:.0f} s"
+            )
+        return 0
     print(
         f"sets {res['sets']}: named correctly {100 * res['named_correctly']:.0f} %, gap located "
         f"{100 * res['gap_located']:.0f} %, median held-out shrink {100 * res['median_heldout_shrink']:.0f} %, "

@@ -67,11 +67,14 @@ DENSE_POINTS = {1: 41, 2: 21, 3: 12}  # points per axis of the interpolated grid
 SURROGATE_STARTS = 2  # distinct grid points (chi-square within LIKELIHOOD_RATIO_95 of the best) simulated
 LIKELIHOOD_RATIO_95 = 3.84  # chi-square rise that rejects one parameter's value at 95 %
 NUMERIC_VARIABLES = ("frequency_hz", "amplitude_v", "payload_ratio")
+MC_STEPS = (12, 24, 48)  # leg variant counts tried in turn until the gap's chi-square settles
+MC_SETTLED = 0.1  # relative change of the chi-square (plus one) below which more variants are not drawn
+CARRYING_SIGMAS = 2.0  # a condition carries speed when its measured speed is this many spreads from zero
 
 
 @dataclass(frozen=True)
 class DiagnosisSettings:
-    mc: int = 4  # Monte Carlo leg variants for the gap
+    mc: int | None = None  # Monte Carlo leg variants for the gap (None: chosen from the data, see MC_STEPS)
     seed: int = 0
     duration_s: float = 1.5
     transient_s: float = 0.4
@@ -80,6 +83,9 @@ class DiagnosisSettings:
     param_penalty: float = 0.05  # score = shrink - penalty x parameters
     default_rel_std: float = 0.10  # measurement spread when the set gives none
     floor_mm_s: float = 0.05  # spread floor (video tracking resolution)
+    rel_floor: float = 0.03  # no condition's spread below this share of its speed (a few trials can agree by chance)
+    spread_prior_trials: float = 4.0  # weight, in trials, of the set's typical relative spread against a row's own
+    default_trials: int = 3  # trials behind a row's spread when the set does not say
     # a pair is named only if it shrinks this much more than either alone: between what a pair
     # fitted to one hidden effect gains and what a hidden pair gains
     pair_margin: float = 0.1
@@ -89,12 +95,15 @@ class DiagnosisSettings:
     max_step_correction: float = 0.5  # RMS numerics correction / spread above which fits use the gap's numerics
     calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
     gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
-    null_margin: float = 0.1  # no verdict if the gain alone shrinks the held-out gap this much more than the best
+    null_margin: float = 0.05  # no verdict if the gain alone shrinks the held-out gap this much more than the best
+    yardstick_margin: float = 0.0  # a named effect must shrink the held-out gap more than the yardstick by this much
     cache: bool = False  # read and keep every simulated speed in the result cache (studies.cache)
 
     def __post_init__(self) -> None:
         if self.fit_average_s is not None and not self.fit_average_s > 0.0:
             raise ValueError(f"fit_average_s must be > 0 s or None, got {self.fit_average_s}")
+        if self.mc is not None and self.mc < 2:
+            raise ValueError(f"mc must be >= 2 leg variants or None (chosen from the data), got {self.mc}")
 
 
 @dataclass
@@ -114,8 +123,14 @@ class EffectResult:
     nuisance: dict = field(default_factory=dict)  # {"robot_gain_scale": s} when fitted beside it
 
 
-def _folds(mset: MeasurementSet) -> list[tuple[str, np.ndarray]]:
-    """Held-out regions: the upper and the lower third of each variable with >= 3 levels."""
+def _folds(mset: MeasurementSet, carrying: np.ndarray | None = None) -> list[tuple[str, np.ndarray]]:
+    """Held-out regions: the upper and the lower third of each variable with >= 3 levels.
+
+    With ``carrying`` (the conditions whose measured speed stands out of its spread) a
+    region is kept only if it holds one of them and its training half three: a region
+    whose training conditions all stand still says nothing about an effect. If no region
+    qualifies, all are kept.
+    """
     out = []
     n = len(mset.rows)
     for var in NUMERIC_VARIABLES:
@@ -128,6 +143,9 @@ def _folds(mset: MeasurementSet) -> list[tuple[str, np.ndarray]]:
             mask = np.isin(vals, region)
             if 1 <= mask.sum() <= n - 3:
                 out.append((label, mask))
+    if carrying is not None:
+        informative = [(label, m) for label, m in out if (carrying & m).any() and (carrying & ~m).sum() >= 3]
+        out = informative or out
     return out
 
 
@@ -345,8 +363,15 @@ def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray
         units = [np.array([x]) for x in np.linspace(0.0, 1.0, 5)]
     elif d == 2:
         units = [np.array(p) for p in itertools.product(np.linspace(0.0, 1.0, 3), repeat=2)]
-    else:
-        units = list((rng.permutation(7)[:, None] + rng.random((7, d))) / 7)
+    else:  # the effect's defaults, each parameter alone away from them, and a Latin sample
+        home = effect.to_unit(list(effect.defaults().values()))
+        units = [home]
+        for i in range(d):  # a step of 0.15 of the bounds: the first-order sub-models
+            for end in sorted({min(1.0, home[i] + 0.15), max(0.0, home[i] - 0.15)} - {home[i]}):
+                u = home.copy()
+                u[i] = end
+                units.append(u)
+        units += list((rng.permutation(5)[:, None] + rng.random((5, d))) / 5)
     evaluated = []
     costs: dict[tuple, float] = {}
 
@@ -449,7 +474,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
         if fold_starts is not None:
             budget = 4 + 2 * d
         else:
-            budget = (SURROGATE_STARTS + 2 * d) if problem.table is not None else (8 + 4 * d)
+            budget = (SURROGATE_STARTS + 2 * d) if problem.table is not None else (8 + 4 * d + (2 * d if d > 2 else 0))
     before_sq, after_sq, fold_shrinks, bests = 0.0, 0.0, [], []
     for i, fold in enumerate(folds):
         best, _, _ = _fit(problem, meas, cov, ~fold.held, budget, None if fold_starts is None else fold_starts[i])
@@ -611,28 +636,69 @@ class _Gap:
     resid: np.ndarray
     chi2: float
     p_value: float
+    n_variants: int
+
+
+def _spreads(mset: MeasurementSet, settings: DiagnosisSettings) -> np.ndarray:
+    """Each condition's measurement spread (mm/s): its own, shrunk towards the set's typical one.
+
+    A spread from three trials is itself uncertain: by chance the trials can agree to a
+    fraction of their real scatter, and a chi-square at face value is then ruled by that one
+    condition. Each row's variance is pooled with the set's median relative spread (over the
+    rows that carry speed) at ``spread_prior_trials`` trials' weight, as a conjugate prior
+    would, and never falls below ``rel_floor`` of the speed. Rows without a spread take the
+    set's typical one (``default_rel_std`` when no row has one).
+    """
+    speed = np.abs(np.array([r.velocity_mm_s for r in mset.rows]))
+    given = np.array([np.nan if r.velocity_std_mm_s is None else r.velocity_std_mm_s for r in mset.rows])
+    trials = np.array([r.n_trials or settings.default_trials for r in mset.rows], float)
+    moving = ~np.isnan(given) & (speed > 10 * settings.floor_mm_s)
+    typical_rel = float(np.median(given[moving] / speed[moving])) if moving.any() else settings.default_rel_std
+    prior = typical_rel * speed  # (the floor is added to the noise once, in the gap's covariance)
+    dof = np.maximum(trials - 1.0, 1.0)
+    own = np.where(np.isnan(given), prior, given)
+    pooled = np.sqrt((dof * own**2 + settings.spread_prior_trials * prior**2) / (dof + settings.spread_prior_trials))
+    return np.maximum(pooled, settings.rel_floor * speed)
+
+
+def _variant_speeds(cfg, conds, num: Numerics, settings: DiagnosisSettings, noise: np.ndarray, meas: np.ndarray):
+    """The nominal robot's and leg variants' speeds: ``settings.mc`` variants, or as many as
+    :data:`MC_STEPS` need until the gap's chi-square settles (a few variants estimate the
+    covariance across conditions poorly and underpower the test)."""
+    steps = (settings.mc,) if settings.mc is not None else MC_STEPS
+    last = None
+    for n in steps:
+        robots = [cfg.params] + variants(cfg, n, settings.seed)
+        speeds = batch_speeds(cfg, conds, num, robots, cache=settings.cache)
+        cov = _covariance(speeds[:, 1:], noise)
+        chi2 = _chi2(meas - speeds[:, 1:].mean(axis=1), cov)
+        if last is not None and abs(chi2 - last) < MC_SETTLED * (last + 1.0):
+            break
+        last = chi2
+    return speeds, cov
+
+
+def _covariance(mc: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Measurement variance, the variants' covariance, and the uncertainty of their mean."""
+    deviation = mc - mc.mean(axis=1, keepdims=True)
+    variant_cov = deviation @ deviation.T / max(mc.shape[1] - 1, 1)
+    return np.diag(noise**2) + variant_cov * (1 + 1 / mc.shape[1])
 
 
 def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) -> _Gap:
     conds = [r.condition for r in mset.rows]
     meas = np.array([r.velocity_mm_s for r in mset.rows])
-    meas_std = np.array(
-        [
-            r.velocity_std_mm_s if r.velocity_std_mm_s is not None else settings.default_rel_std * abs(r.velocity_mm_s)
-            for r in mset.rows
-        ]
-    )
-    robots = [cfg.params] + variants(cfg, settings.mc, settings.seed)
-    speeds = batch_speeds(cfg, conds, num, robots, cache=settings.cache)
+    meas_std = _spreads(mset, settings)
+    noise = np.sqrt(meas_std**2 + settings.floor_mm_s**2)
+    speeds, cov = _variant_speeds(cfg, conds, num, settings, noise, meas)
     nominal, mc = speeds[:, 0], speeds[:, 1:]
-    sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1) if mc.shape[1] > 1 else np.zeros(len(conds))
-    deviation = mc - sim_mean[:, None]
-    variant_cov = deviation @ deviation.T / max(mc.shape[1] - 1, 1)
-    cov = np.diag(meas_std**2 + settings.floor_mm_s**2) + variant_cov * (1 + 1 / mc.shape[1])
+    sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1)
     resid = meas - sim_mean
     chi2 = _chi2(resid, cov)
     p_value = float(chi2_dist.sf(chi2, len(conds)))
-    return _Gap(conds, meas, meas_std, nominal, sim_mean, sim_std, cov, np.sqrt(np.diag(cov)), resid, chi2, p_value)
+    return _Gap(
+        conds, meas, meas_std, nominal, sim_mean, sim_std, cov, np.sqrt(np.diag(cov)), resid, chi2, p_value, mc.shape[1]
+    )
 
 
 @dataclass
@@ -717,22 +783,112 @@ def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSe
         found.tried.append({"effect": pair.name, "heldout_shrink": result.heldout_shrink, "ranked": clearly_better})
 
 
+def _features(mset: MeasurementSet) -> np.ndarray:
+    """The conditions as points in a unit cube: each varied number scaled to [0, 1], each surface a 0/1 axis."""
+    cols = []
+    for var in NUMERIC_VARIABLES:
+        vals = np.array([getattr(r.condition, var) for r in mset.rows], float)
+        if np.ptp(vals) > 0:
+            cols.append((vals - vals.min()) / np.ptp(vals))
+    surfaces = sorted({r.condition.surface for r in mset.rows})
+    if len(surfaces) > 1:
+        cols += [np.array([r.condition.surface == sf for r in mset.rows], float) for sf in surfaces]
+    return np.array(cols).T if cols else np.zeros((len(mset.rows), 1))
+
+
+YARDSTICK_LENGTHS = (0.3, 0.6, 1.2)  # length scales of the discrepancy, in units of each variable's range
+YARDSTICK_AMPLITUDES = (0.5, 1.0, 2.0)  # its amplitudes, relative to the training residual's RMS
+
+
+def _yardstick(mset: MeasurementSet, gap: _Gap, folds: list[_HeldOut]) -> dict:
+    """A flexible effect-free correction judged as the effects are: a Gaussian-process discrepancy.
+
+    Kennedy and O'Hagan's calibration adds to the model a smooth unknown function of the
+    conditions; here a squared-exponential process with a constant term, on top of the
+    residual covariance (measurement, leg variants), its amplitude and length scale chosen
+    by marginal likelihood on each held-out region's training conditions alone. It predicts
+    the held-out residual from the training one; its held-out shrink is what "something
+    smooth" explains, and a named effect must explain more.
+    """
+    x = _features(mset)
+    resid = gap.meas - gap.nominal
+    before_sq, after_sq, shrinks, chosen = 0.0, 0.0, [], []
+    for fold in folds:
+        t, h = ~fold.held, fold.held
+        base = float(np.sqrt(np.mean(resid[t] ** 2))) or 1e-9
+        best = None
+        for ell in YARDSTICK_LENGTHS:
+            d2 = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=2) / ell**2
+            for a in YARDSTICK_AMPLITUDES:
+                k = (a * base) ** 2 * (np.exp(-0.5 * d2) + 1.0)
+                c_tt = gap.cov[np.ix_(t, t)] + k[np.ix_(t, t)]
+                factor = cho_factor(c_tt, lower=True)
+                alpha = cho_solve(factor, resid[t])
+                evidence = -0.5 * resid[t] @ alpha - np.sum(np.log(np.diag(factor[0])))
+                if best is None or evidence > best[0]:
+                    best = (evidence, ell, a, k, alpha)
+        _, ell, a, k, alpha = best
+        predicted = (gap.cov[np.ix_(h, t)] + k[np.ix_(h, t)]) @ alpha
+        b = float(np.sum(fold.left(gap.meas, gap.nominal) ** 2))
+        left = float(np.sum((resid[h] - predicted) ** 2))
+        before_sq, after_sq = before_sq + b, after_sq + left
+        shrinks.append(1 - np.sqrt(left / b) if b > 0 else 0.0)
+        chosen.append({"region": fold.label, "length_scale": ell, "amplitude_mm_s": a * base})
+    shrink = float(1 - np.sqrt(after_sq / before_sq)) if before_sq > 0 else 0.0
+    return {"heldout_shrink": shrink, "fold_shrinks": [float(v) for v in shrinks], "hyperparameters": chosen}
+
+
+def _refusal(best: EffectResult, null_chi2: float, gain_null, yardstick: dict | None, settings) -> str | None:
+    """Why ``best`` may not be named, or ``None``: the verdict rules beyond the held-out shrink."""
+    if best.heldout_shrink < settings.min_shrink:
+        return f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} % < {100 * settings.min_shrink:.0f} %"
+    if not best.fit_chi2 < null_chi2:
+        return f"fits all conditions no better than the robot alone (chi2 {best.fit_chi2:.1f} >= {null_chi2:.1f})"
+    if gain_null is not None and gain_null.heldout_shrink >= best.heldout_shrink + settings.null_margin:
+        return (
+            f"the robot's gain alone explains the held-out gap as well ({100 * gain_null.heldout_shrink:.0f} % "
+            f"against {100 * best.heldout_shrink:.0f} %)"
+        )
+    if yardstick is not None and best.fold_shrinks:
+        # region by region (the median): pooled, the region with the largest gap alone would decide
+        own, smooth = float(np.median(best.fold_shrinks)), float(np.median(yardstick["fold_shrinks"]))
+        if own <= smooth + settings.yardstick_margin:
+            return (
+                f"an effect-free smooth correction explains as much (median held-out region shrink "
+                f"{100 * smooth:.0f} % against {100 * own:.0f} %)"
+            )
+    return None
+
+
 def _verdict(
-    significant: bool, gap: _Gap, directed, found: _Candidates, gain, gain_null, settings: DiagnosisSettings
+    significant: bool,
+    gap: _Gap,
+    directed,
+    found: _Candidates,
+    gain,
+    gain_null,
+    settings: DiagnosisSettings,
+    null_chi2: float = np.inf,
+    yardstick: dict | None = None,
+    where: list[dict] | None = None,
 ) -> tuple[dict, list]:
-    """Step 5: the verdict (``none``, an effect, or ``unexplained``) and the corrected model's parts."""
+    """Step 5: the verdict (``none``, an effect, or ``unexplained``) and the corrected model's parts.
+
+    The best-ranked effect that passes every rule of :func:`_refusal` is named; with a
+    significant gap and none passing, ``unexplained``, with the regions the gap is in.
+    """
     results = found.results
     if not significant:
         reason = f"no significant gap (chi2 {gap.chi2:.1f} on {len(gap.conds)} conditions, p = {gap.p_value:.3g}"
         if directed is not None:
             reason += f"; best effect {directed['effect']}: p = {directed['p_value']:.3g}"
         return {"effect": "none", "heldout_shrink": 0.0, "reason": reason + ")"}, []
-    if (
-        results
-        and results[0].heldout_shrink >= settings.min_shrink
-        and (gain_null is None or gain_null.heldout_shrink < results[0].heldout_shrink + settings.null_margin)
-    ):
-        best = results[0]
+    refused = []
+    for best in results:
+        why = _refusal(best, null_chi2, gain_null, yardstick, settings)
+        if why is not None:
+            refused.append({"effect": best.name, "reason": why})
+            continue
         chosen = found.objects[best.name]
         parts = chosen.parts(best.params) if isinstance(chosen, Combination) else [(chosen, best.params)]
         if best.nuisance:  # fitted beside the gain nuisance: the corrected model carries it too
@@ -744,16 +900,15 @@ def _verdict(
             "params": best.params,
             "effects": [{"name": e.spec, "params": v} for e, v in parts],
             "reason": f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} %",
+            "refused": refused,
         }
         return verdict, parts
     top = results[0].heldout_shrink if results else 0.0
-    reason = f"no candidate shrinks the held-out gap by {100 * settings.min_shrink:.0f} % (best {100 * top:.0f} %)"
-    if top >= settings.min_shrink and gain_null is not None:
-        reason = (
-            f"the robot's gain alone ({100 * gain_null.heldout_shrink:.0f} %) explains more than the best "
-            f"candidate ({100 * top:.0f} %) by {100 * settings.null_margin:.0f} points or more"
-        )
-    return {"effect": "unexplained", "heldout_shrink": top, "reason": reason}, []
+    reason = f"{results[0].name}: {refused[0]['reason']}" if results else "no candidate effects"
+    regions = [w["region"] for w in (where or [])[:2]]
+    if regions:
+        reason += f"; the gap lies at {' and '.join(regions)}"
+    return {"effect": "unexplained", "heldout_shrink": top, "reason": reason, "refused": refused, "where": regions}, []
 
 
 def _per_condition(mset: MeasurementSet, gap: _Gap, corrected: np.ndarray | None) -> list[dict]:
@@ -798,7 +953,8 @@ def diagnose(
     effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
     num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s)
     gap = _gap(cfg, mset, num, settings)
-    folds = [_HeldOut.of(label, held, gap.cov) for label, held in _folds(mset)]
+    carrying = np.abs(gap.meas) > CARRYING_SIGMAS * gap.sigma
+    folds = [_HeldOut.of(label, held, gap.cov) for label, held in _folds(mset, carrying)]
     fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, gap.conds, num, gap.nominal, gap.sigma, settings)
     table = _AmplitudeTable(cfg, gap.conds, fit_num, numerics_correction, cache=settings.cache)
     data = _Data(cfg, mset, fit_num, gap.meas, gap.cov, gap.nominal, folds, settings, numerics_correction, table)
@@ -813,7 +969,9 @@ def diagnose(
         _calibrate(found, gain, data, settings, progress)
     if significant:
         _try_pairs(found, gap, data, settings, progress)
-    verdict, parts = _verdict(significant, gap, directed, found, gain, gain_null, settings)
+    yardstick = _yardstick(mset, gap, folds) if folds else None
+    where = _where(mset, gap.resid)
+    verdict, parts = _verdict(significant, gap, directed, found, gain, gain_null, settings, null_chi2, yardstick, where)
     corrected = found.fitted[verdict["effect"]] if parts else None
     if progress and (measured_traces or any(r.foot_z_amplitude_um or r.body_z_peak_hz for r in mset.rows)):
         progress("traces and observables")
@@ -832,13 +990,15 @@ def diagnose(
             "p_value": gap.p_value,
             "directed": directed,
             "rmse_mm_s": float(np.sqrt(np.mean(gap.resid**2))),
+            "leg_variants": gap.n_variants,
             "per_condition": _per_condition(mset, gap, corrected),
         },
-        "where": _where(mset, gap.resid),
+        "where": where,
         "where_quantity": _where_quantity(gap.meas, gap.sim_mean, observed),
         "heldout_regions": [f.label for f in folds],
         "effects": [asdict(r) for r in found.results],
         "robot_gain_null": None if gain_null is None else asdict(gain_null),
+        "yardstick": yardstick,
         "pairs_tried": found.tried,
         "verdict": verdict,
         "traces": trace_report,

@@ -19,6 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..core.robot import GRAVITY_M_S2
 from .experiment import Condition, Experiment, apply_all
 
 
@@ -106,12 +107,19 @@ class Effect:
 
 
 class ChassisMode(Effect):
-    """A compliant chassis mode (the paper's ~180 Hz peak): a resonance adding leg amplitude."""
+    """A compliant chassis mode (the paper's ~180 Hz peak) moving the legs' bases.
+
+    Near its frequency the mode's response ``h = 2 z / |1 - r^2 + 2 i z r|`` (1 at
+    resonance, ``r`` the drive over the mode's frequency) changes the legs' drive by
+    ``1 + g h``: a chassis moving with the legs adds to their amplitude (``g > 0``), one
+    moving against them takes from it (``g < 0``). Uniform over the legs: it only rescales
+    the drive.
+    """
 
     name = "chassis_mode"
     params = {
         "frequency_hz": (100.0, 400.0, 180.0, "Hz", "chassis mode frequency"),
-        "gain": (0.0, 3.0, 0.0, "1", "added amplitude at the mode's peak, relative to the drive"),
+        "gain": (-0.9, 3.0, 0.0, "1", "amplitude added at the mode's peak, relative to the drive (< 0: removed)"),
         "damping_ratio": (0.03, 0.3, 0.1, "1", "chassis mode damping ratio"),
     }
     log_scale = frozenset({"damping_ratio"})  # a decade: the peak's width and height go as 1 / ratio
@@ -120,7 +128,7 @@ class ChassisMode(Effect):
         r = condition.frequency_hz / values["frequency_hz"]
         z = values["damping_ratio"]
         h = 2 * z / math.sqrt((1 - r * r) ** 2 + (2 * z * r) ** 2)  # 1 at resonance
-        return 1.0 + values["gain"] * h
+        return max(0.02, 1.0 + values["gain"] * h)
 
 
 class PiezoNonlinearity(Effect):
@@ -145,55 +153,130 @@ class FootAdhesion(Effect):
     and friction grows with it (``c_f (N + F_a)``). Its signature is voltage-dependent:
     at low drive the legs cannot unstick their feet and the speed collapses, while at
     high drive the force matters little. A capillary bridge on a ~1 mm foot holds about
-    4 pi gamma R ~ 0.5 mN, hence the bounds.
+    4 pi gamma R ~ 0.5 mN, hence the bounds. What makes a surface sticky also absorbs its
+    impacts: ``restitution_kept`` scales the surface's coefficient of restitution.
     """
 
     name = "foot_adhesion"
-    params = {"pulloff_force_mn": (0.0, 10.0, 0.0, "mN", "pull-off force per foot")}
+    params = {
+        "pulloff_force_mn": (0.0, 10.0, 0.0, "mN", "pull-off force per foot"),
+        "restitution_kept": (0.2, 1.0, 1.0, "1", "the surface's coefficient of restitution kept"),
+    }
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        s = exp.run.surface
         surf = replace(
-            exp.run.surface, adhesion_force_n=exp.run.surface.adhesion_force_n + 1e-3 * values["pulloff_force_mn"]
+            s,
+            adhesion_force_n=s.adhesion_force_n + 1e-3 * values["pulloff_force_mn"],
+            coefficient_of_restitution=s.coefficient_of_restitution * values["restitution_kept"],
         )
         return replace(exp, run=replace(exp.run, surface=surf))
 
 
 class GroundCompliance(Effect):
-    """A ground of finite stiffness in series with each leg: lower effective leg stiffness."""
+    """A soft ground under each foot: a spring with a dashpot beside it, in series with the leg.
+
+    The ground's stiffness ``k_g = r k`` with a viscous loss ``eta(f) = eta_130 f / 130 Hz``
+    (a dashpot's loss grows with frequency) makes the leg's stiffness the series
+    ``k k_g (1 + i eta) / (k + k_g (1 + i eta))``: its real part softens the leg, its
+    imaginary part over the drive's angular frequency adds damping. Without loss the legs
+    soften as ``r / (1 + r)``. (A leg stiffness drift downwards is the lossless case: the
+    model cannot tell them apart.)
+    """
 
     name = "ground_compliance"
-    params = {"stiffness_ratio": (0.3, 50.0, 50.0, "1", "ground stiffness over leg stiffness")}
+    params = {
+        "stiffness_ratio": (0.3, 50.0, 50.0, "1", "ground stiffness over leg stiffness"),
+        "loss_at_130hz": (0.0, 1.0, 0.0, "1", "the ground's loss factor at 130 Hz (viscous: in proportion to f)"),
+    }
     log_scale = frozenset({"stiffness_ratio"})  # the legs soften as r / (1 + r): 0.3 to 3 matters most
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        r = values["stiffness_ratio"]
-        return replace(exp, robot=exp.robot.with_legs(stiffness_scale=np.full(exp.robot.n_legs, r / (1 + r))))
+        robot, f = exp.robot, exp.condition.frequency_hz
+        k = robot.first_mode_stiffness_per_mass
+        ground = values["stiffness_ratio"] * k * complex(1.0, values["loss_at_130hz"] * f / 130.0)
+        series = k * ground / (k + ground)
+        added = np.imag(series) / (2.0 * np.pi * f)
+        return replace(
+            exp,
+            robot=robot.with_legs(
+                stiffness_scale=np.real(series) / k, damping_scale=1.0 + added / robot.first_mode_damping_per_mass
+            ),
+        )
 
 
 class UnevenLoading(Effect):
-    """Feet at different heights: the middle feet raised (fewer feet carry) or lowered (more do)."""
+    """Feet at different heights, in the three ways a rigid body's feet can differ.
+
+    A rigid body rests the same on feet raised together, or along its length or width (it
+    tilts); what changes which feet carry is the rest. For six legs that is three patterns:
+    the middle feet against the ends (``middle``), one diagonal pair against the other
+    (``twist``: front left and rear right up for a positive value) and one tripod against
+    the other (``tripod``: legs 1, 3, 5 up). Heights are added to the config's foot
+    clearances and measured from the lowest foot.
+    """
 
     name = "uneven_loading"
-    params = {"middle_height_change_um": (-400.0, 400.0, 0.0, "um", "change of the middle feet's height")}
+    params = {
+        "middle_height_change_um": (-400.0, 400.0, 0.0, "um", "change of the middle feet's height"),
+        "twist_um": (-300.0, 300.0, 0.0, "um", "front left and rear right feet up, the other diagonal down"),
+        "tripod_um": (-300.0, 300.0, 0.0, "um", "legs 1, 3, 5 up, legs 2, 4, 6 down"),
+    }
+
+    @staticmethod
+    def patterns(n_legs: int) -> np.ndarray:
+        """(3, legs): the middle, twist and tripod height patterns."""
+        half = n_legs // 2
+        pos = np.r_[np.arange(half), np.arange(half)[::-1]]  # 0 front .. half - 1 rear, both sides
+        side = np.r_[np.ones(half), -np.ones(n_legs - half)]
+        u = pos - 0.5 * (half - 1)
+        middle = (np.abs(u) < 0.5 * (half - 1)).astype(float) if half > 2 else np.zeros(n_legs)
+        twist = np.where(u < 0, side, -side) * (np.abs(u) > 0)  # front of one side with the rear of the other
+        tripod = np.where(np.arange(n_legs) % 2 == 0, 0.5, -0.5)
+        return np.array([middle, 0.5 * twist, tripod])
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        n = exp.robot.n_legs
-        mid = (n // 2) // 2
-        clearance = exp.robot.foot_clearance_m.copy()
-        for j in (mid, n - 1 - mid):  # the middle leg on each side
-            clearance[j] = max(0.0, clearance[j] + 1e-6 * values["middle_height_change_um"])
-        return replace(exp, robot=replace(exp.robot, foot_clearance_m=clearance))
+        p = self.patterns(exp.robot.n_legs)
+        change = np.array([values[k] for k in self.params]) @ p
+        height = exp.robot.foot_clearance_m + 1e-6 * change
+        return replace(exp, robot=replace(exp.robot, foot_clearance_m=height - height.min()))
 
 
 class TetherDrag(Effect):
-    """A power cord pulling the body backwards with a constant force."""
+    """A power cord pulling the body backwards, relative to the robot's weight.
+
+    A cord's pull scales with what it is made of, not the robot; in units of the robot's
+    weight (with its payload) the same bounds suit a 30 mm robot and an 80 mm one. (The
+    cord's hanging weight on the body is not fitted: a second parameter costs the directed
+    test the power to see a tether the leg spread hides.)
+    """
 
     name = "tether_drag"
-    params = {"force_mn": (0.0, 2.0, 0.0, "mN", "rearward pull on the body")}
+    params = {"pull_per_weight": (0.0, 0.06, 0.0, "1", "rearward pull on the body over the robot's weight")}
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        weight = (exp.robot.total_mass_kg + exp.run.payload_mass_kg) * GRAVITY_M_S2
         fwd, vert = exp.run.body_force_n
-        return replace(exp, run=replace(exp.run, body_force_n=(fwd - 1e-3 * values["force_mn"], vert)))
+        return replace(exp, run=replace(exp.run, body_force_n=(fwd - values["pull_per_weight"] * weight, vert)))
+
+
+class LegDamping(Effect):
+    """Air or squeeze-film damping of the legs beyond the config's: ``b s (f / 130 Hz)^n``.
+
+    Squeeze films and acoustic radiation damp a vibrating leg more the faster it moves; the
+    exponent lets the data say how fast that grows (0: a constant factor).
+    """
+
+    name = "leg_damping"
+    params = {
+        "scale_at_130hz": (0.5, 5.0, 1.0, "1", "leg damping over the config's at 130 Hz"),
+        "exponent": (-1.0, 3.0, 0.0, "1", "growth of that factor with the drive frequency"),
+    }
+    log_scale = frozenset({"scale_at_130hz"})
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        scale = values["scale_at_130hz"] * (exp.condition.frequency_hz / 130.0) ** values["exponent"]
+        return replace(exp, robot=exp.robot.with_legs(damping_scale=np.full(exp.robot.n_legs, scale)))
 
 
 class Combination(Effect):
@@ -254,7 +337,16 @@ class RobotGain(Effect):
 
 
 BUILTIN: dict[str, type[Effect]] = {
-    cls.name: cls for cls in (ChassisMode, PiezoNonlinearity, FootAdhesion, GroundCompliance, UnevenLoading, TetherDrag)
+    cls.name: cls
+    for cls in (
+        ChassisMode,
+        PiezoNonlinearity,
+        FootAdhesion,
+        GroundCompliance,
+        UnevenLoading,
+        TetherDrag,
+        LegDamping,
+    )
 }
 
 

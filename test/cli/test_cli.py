@@ -46,7 +46,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
             ["simulate", "--effect", "collections:OrderedDict"],
             "OrderedDict is not a microwalk_ros.studies.effects.Effect",
         ),
-        (["simulate", "--effect", "tether_drag:bogus=1"], "unknown parameter 'bogus'; allowed: force_mn"),
+        (["simulate", "--effect", "tether_drag:bogus=1"], "unknown parameter 'bogus'; allowed: pull_per_weight"),
         (["bag", "info", "/nonexistent/bag"], "/nonexistent/bag: no such bag"),
         (["bag", "info", "/"], "/: no .mcap file in the bag directory"),
     ],

@@ -74,14 +74,15 @@ def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
         "foot_adhesion": "pulloff_force_mn=5",
         "ground_compliance": "stiffness_ratio=1",
         "uneven_loading": "middle_height_change_um=-150",
-        "tether_drag": "force_mn=1.5",
+        "tether_drag": "pull_per_weight=0.035",
+        "leg_damping": "scale_at_130hz=3",
     }
     for name in BUILTIN:
         effect = parse_effect(f"{name}:{strong[name]}")
         v = simulate(cfg, Condition(120, 35), num, effects=[effect])[0].forward_velocity_mm_s
         assert abs(v - base) > 0.05 * abs(base), name
-    with pytest.raises(ValueError, match=r"tether_drag: force_mn = 50.0 outside \[0, 2\]"):
-        parse_effect("tether_drag:force_mn=50")
+    with pytest.raises(ValueError, match=r"tether_drag: pull_per_weight = 0.5 outside \[0, 0.06\]"):
+        parse_effect("tether_drag:pull_per_weight=0.5")
     with pytest.raises(ValueError, match="unknown effect 'gravity_waves'"):
         parse_effect("gravity_waves")
 
@@ -161,7 +162,7 @@ def test_predict_with_a_corrected_model(tmp_path):
                 "format": "microwalk-model/1",
                 "robot": "proto_80mm",
                 "surface": "metal",
-                "effects": [{"name": "tether_drag", "params": {"force_mn": 1.0}}],
+                "effects": [{"name": "tether_drag", "params": {"pull_per_weight": 0.023}}],
             }
         )
     )
@@ -377,11 +378,11 @@ def test_combination_splits_its_parameters_and_applies_both():
     from microwalk_ros.studies.effects import Combination, resolve
 
     pair = Combination([resolve("piezo_nonlinearity"), resolve("tether_drag")])
-    assert list(pair.params) == ["piezo_nonlinearity.alpha_per_v", "tether_drag.force_mn"]
-    values = {"piezo_nonlinearity.alpha_per_v": -0.02, "tether_drag.force_mn": 1.0}
+    assert list(pair.params) == ["piezo_nonlinearity.alpha_per_v", "tether_drag.pull_per_weight"]
+    values = {"piezo_nonlinearity.alpha_per_v": -0.02, "tether_drag.pull_per_weight": 0.023}
     assert [(e.name, v) for e, v in pair.parts(values)] == [
         ("piezo_nonlinearity", {"alpha_per_v": -0.02}),
-        ("tether_drag", {"force_mn": 1.0}),
+        ("tether_drag", {"pull_per_weight": 0.023}),
     ]
     cfg, num, cond = load_robot("proto_80mm"), Numerics(duration_s=1.5, transient_s=0.4), Condition(110, 40)
     both = simulate(cfg, cond, num, effects=[(pair, values)])[0].forward_velocity_mm_s
@@ -483,13 +484,13 @@ def test_intervals_reach_to_the_nearest_rejected_values():
     from microwalk_ros.diagnosis.diagnose import _intervals
     from microwalk_ros.studies.effects import resolve
 
-    tether = resolve("tether_drag")  # 0 to 2 mN, linear
-    lone_optimum = [((1.0,), 0.0), ((0.5,), 50.0), ((1.5,), 60.0)]
-    intervals, ident = _intervals(tether, (1.0,), lone_optimum, 3.84)
-    assert intervals["force_mn"] == pytest.approx([0.5, 1.5]) and ident["force_mn"]
-    flat = [((1.0,), 0.0), ((0.5,), 1.0), ((1.5,), 2.0)]
-    intervals, ident = _intervals(tether, (1.0,), flat, 3.84)
-    assert intervals["force_mn"] == pytest.approx([0.0, 2.0]) and not ident["force_mn"]
+    piezo = resolve("piezo_nonlinearity")  # -0.025 to 0.025 1/V, linear
+    lone_optimum = [((0.0,), 0.0), ((-0.0125,), 50.0), ((0.0125,), 60.0)]
+    intervals, ident = _intervals(piezo, (0.0,), lone_optimum, 3.84)
+    assert intervals["alpha_per_v"] == pytest.approx([-0.0125, 0.0125]) and ident["alpha_per_v"]
+    flat = [((0.0,), 0.0), ((-0.0125,), 1.0), ((0.0125,), 2.0)]
+    intervals, ident = _intervals(piezo, (0.0,), flat, 3.84)
+    assert intervals["alpha_per_v"] == pytest.approx([-0.025, 0.025]) and not ident["alpha_per_v"]
     chassis = resolve("chassis_mode")  # a point rejected for another parameter brackets nothing
     b = chassis.bounds()
     mid = tuple(0.5 * (lo + hi) for lo, hi in b)

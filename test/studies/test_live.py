@@ -46,7 +46,7 @@ def test_checking_settings_does_not_assemble_the_model(monkeypatch):
         raise AssertionError("assembled")
 
     monkeypatch.setattr(simulation, "assemble", no)
-    prepared = live.check(replace(BASE, effects=("tether_drag:force_mn=0.5",), n_modes=3))
+    prepared = live.check(replace(BASE, effects=("tether_drag:pull_per_weight=0.01",), n_modes=3))
     assert [e.name for e, _ in prepared.effects] == ["tether_drag"] and prepared.exp.run.n_modes == 3
     with pytest.raises(AssertionError, match="assembled"):
         live.build(prepared)
