@@ -240,7 +240,12 @@ def _add_diagnose(sub) -> None:
         default=[],
         help="candidate effects (default: all built-in); module:Class adds a user-defined one",
     )
-    dg.add_argument("--mc", type=_integer("--mc", 2), default=4, help="Monte Carlo leg variants for the gap (>= 2)")
+    dg.add_argument(
+        "--mc",
+        type=_integer("--mc", 2),
+        default=None,
+        help="Monte Carlo leg variants for the gap (>= 2; default: 12, 24, then 48 until its chi-square settles)",
+    )
     dg.add_argument("--seed", type=_integer("--seed", 0), default=0)
     dg.add_argument(
         "--converged-fits",

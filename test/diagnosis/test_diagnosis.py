@@ -403,11 +403,16 @@ def test_fits_search_a_stiffness_ratio_on_a_log_scale_and_find_it():
     from microwalk_ros.diagnosis.diagnose import _fit
     from microwalk_ros.studies.effects import Combination, Effect, GroundCompliance, resolve
 
-    effect = GroundCompliance()
-    assert effect.from_unit([0.5])[0] == pytest.approx(math.sqrt(0.3 * 50.0))
-    assert effect.to_unit(effect.from_unit([0.3]))[0] == pytest.approx(0.3)
-    pair = Combination([effect, resolve("tether_drag")])
-    assert pair.from_unit([0.5, 0.5]) == pytest.approx((math.sqrt(15.0), 1.0))
+    ground = GroundCompliance()  # its stiffness ratio on a log scale, its loss factor linear
+    assert ground.from_unit([0.5, 0.5]) == pytest.approx((math.sqrt(0.3 * 50.0), 0.5))
+    assert ground.to_unit(ground.from_unit([0.3, 0.2])) == pytest.approx([0.3, 0.2])
+    pair = Combination([ground, resolve("tether_drag")])
+    assert pair.from_unit([0.5, 0.0, 0.5]) == pytest.approx((math.sqrt(15.0), 0.0, 0.03))
+
+    class Stiffness(GroundCompliance):  # the ratio alone
+        params = {"stiffness_ratio": GroundCompliance.params["stiffness_ratio"]}
+
+    effect = Stiffness()
 
     class Softened:  # the speeds a ground stiffness ratio gives: the legs' stiffness scale r / (1 + r)
         def __init__(self):
@@ -564,3 +569,37 @@ def test_traces_give_spectra_and_the_corrected_model_matches_them_better(tmp_pat
     assert all(r["corrected_mm_s"] is not None for r in rep["gap"]["per_condition"])
     (set_dir / "trace130" / "trace130_0.mcap").write_bytes(b"not an mcap file")
     assert main(["diagnose", str(set_dir), "--out", str(tmp_path / "bad")]) == 2
+
+
+@pytest.fixture(scope="module")
+def other_form_benchmark(tmp_path_factory):
+    """Four paper-sized sets whose hidden effects are mechanisms in forms of their own
+    (a chassis mode moving front and rear legs against the middle ones, a saturating piezo,
+    a wetted surface) and one without; spreads estimated from 3-5 noisy trials."""
+    out = tmp_path_factory.mktemp("other")
+    return out, benchmark.run(out, 4, seed=3, kind="other")
+
+
+def test_other_form_benchmark_names_mechanisms_and_its_corrected_model_predicts_withheld_conditions(
+    other_form_benchmark, figure
+):
+    """Truth the library did not generate: the verdicts name the mechanism, the set without an
+    effect raises no alarm, the withheld conditions never reach diagnose, and the corrected
+    model predicts them better than the nominal one."""
+    out, res = other_form_benchmark
+    figure(
+        "other-form mini benchmark: truth -> verdict",
+        ", ".join(f"{p['truth']} -> {p['verdict']}" for p in res["per_set"]),
+    )
+    figure("other-form mini benchmark: right, median withheld shrink", [res["right"], res["median_withheld_shrink"]])
+    answers = json.loads((out / "answers.json").read_text())
+    for a in answers:
+        shown = (out / a["set"] / "conditions.csv").read_text()
+        assert a["effect"] not in shown and a["expected"] not in (out / a["set"] / "manifest.yaml").read_text()
+        rows = list(csv.DictReader(open(out / a["set"] / "conditions.csv")))
+        visible = {(float(r["frequency_hz"]), float(r["amplitude_v"])) for r in rows}
+        assert not visible & {(w["frequency_hz"], w["amplitude_v"]) for w in a["withheld"]}
+        assert len(rows) == benchmark.OTHER_VISIBLE and 3 <= int(rows[0]["n_trials"]) <= 5
+    assert res["false_alarms"] == 0
+    assert res["right"] >= 0.75, res["per_set"]
+    assert res["median_withheld_shrink"] > 0.0, res["per_set"]
