@@ -313,17 +313,31 @@ class _HeldOut:
     label: str
     held: np.ndarray  # mask of the held-out conditions
     krige: np.ndarray  # C_ht C_tt^-1: the held-out residual expected from the training one
+    whiten: np.ndarray  # C_tt^-1/2 (as the inverse of its Cholesky factor): the training chi-square
 
     @classmethod
     def of(cls, label: str, held: np.ndarray, cov: np.ndarray) -> _HeldOut:
         train = ~held
-        krige = cho_solve(cho_factor(cov[np.ix_(train, train)], lower=True), cov[np.ix_(train, held)]).T
-        return cls(label, held, krige)
+        factor = cho_factor(cov[np.ix_(train, train)], lower=True)
+        krige = cho_solve(factor, cov[np.ix_(train, held)]).T
+        whiten = solve_triangular(np.tril(factor[0]), np.eye(int(train.sum())), lower=True)
+        return cls(label, held, krige, whiten)
 
     def left(self, meas: np.ndarray, speeds: np.ndarray) -> np.ndarray:
-        """The held-out residual the training residual does not predict (mm/s)."""
+        """The held-out residual the training residual does not predict (mm/s).
+
+        Only as much of the training residual as the robot's legs and the noise can make
+        is carried over: scaled down where its chi-square exceeds what they make at two
+        standard deviations (a gap of many spreads is not a leg draw, and carrying it
+        over linearly would credit the nominal robot with predicting it).
+        """
         resid = meas - speeds
-        return resid[self.held] - self.krige @ resid[~self.held]
+        train = resid[~self.held]
+        n = train.size
+        chi2 = float(np.sum((self.whiten @ train) ** 2))
+        plausible = n + 2.0 * np.sqrt(2.0 * n)
+        weight = 1.0 if chi2 <= plausible else np.sqrt(plausible / chi2)
+        return resid[self.held] - weight * (self.krige @ train)
 
 
 def _chi2(resid: np.ndarray, cov: np.ndarray) -> float:

@@ -124,6 +124,7 @@ class SimulatorNode(Node):
         self._running = False
         self._paused = bool(self.get_parameter("start_paused").value)
         self._rebuild_requested = False
+        self._checked = None  # (settings, live.Prepared) of the last structural change accepted
         self.rejected_commands = 0
         self.last_rejection = ""
         self.tick_thread_priority = 0  # SCHED_FIFO priority in effect (0: normal scheduling)
@@ -229,7 +230,9 @@ class SimulatorNode(Node):
             candidate = self._settings(structural)
             time_step = None
             if structural:
-                time_step = live.check(candidate).exp.run.time_step_s
+                prepared = live.check(candidate)
+                self._checked = (candidate, prepared)  # the post-set callback builds from it, unchecked again
+                time_step = prepared.exp.run.time_step_s
             elif any(k in RATES for k in changes):
                 time_step = self._pending[1] if self._rebuild_requested else self.sim.dt
             if time_step is not None:
@@ -246,8 +249,10 @@ class SimulatorNode(Node):
         if not any(p.name in STRUCTURAL for p in params):
             return
         settings = self._settings()
+        checked = self._checked
+        self._checked = None
         try:
-            built = live.build(settings)
+            built = live.build(checked[1] if checked is not None and checked[0] == settings else settings)
         except Exception as exc:  # noqa: BLE001 - checked already: keep running on the old model regardless
             self.get_logger().error(f"the accepted change cannot be built, keeping the old model: {exc}")
             return

@@ -126,7 +126,11 @@ def drive(cond: Condition, n_legs: int) -> list[Waveform]:
 
 
 def apply_all(exp: Experiment, effects: Sequence[tuple[Any, dict[str, float]]]) -> Experiment:
-    """``exp`` as each ``(effect, values)`` changes it, in order (an effect: :class:`.effects.Effect`)."""
+    """``exp`` as each ``(effect, values)`` changes it, in order (an effect: :class:`.effects.Effect`).
+
+    Parameters ``values`` leaves out take the effect's defaults.
+    """
     for effect, values in effects:
-        exp = effect.apply(exp, values)
+        defaults = effect.defaults() if hasattr(effect, "defaults") else {}
+        exp = effect.apply(exp, {**defaults, **values})
     return exp
