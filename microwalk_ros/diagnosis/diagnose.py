@@ -393,8 +393,12 @@ def _fit(problem: _Problem, meas: np.ndarray, cov: np.ndarray, train: np.ndarray
         key = tuple(np.round(u, 12))
         if key not in costs:
             theta = effect.from_unit(u)
-            r = solve_triangular(chol, meas[train] - problem.speeds(theta, train), lower=True)
-            costs[key] = float(r @ r)
+            resid = meas[train] - problem.speeds(theta, train)
+            if np.all(np.isfinite(resid)):
+                r = solve_triangular(chol, resid, lower=True)
+                costs[key] = float(r @ r)
+            else:  # a simulation that diverged at these values (a stiff extreme of the bounds)
+                costs[key] = np.inf
             evaluated.append((theta, costs[key]))
         return costs[key]
 
@@ -495,6 +499,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
         bests.append(best)
         b = float(np.sum(fold.left(meas, nominal) ** 2))
         a = float(np.sum(fold.left(meas, problem.speeds(best)) ** 2))
+        a = a if np.isfinite(a) else np.inf
         before_sq, after_sq = before_sq + b, after_sq + a
         fold_shrinks.append(1 - np.sqrt(a / b) if b > 0 else 0.0)
     n_held = sum(int(f.held.sum()) for f in folds) or 1
@@ -919,6 +924,8 @@ def _verdict(
         return verdict, parts
     top = results[0].heldout_shrink if results else 0.0
     reason = f"{results[0].name}: {refused[0]['reason']}" if results else "no candidate effects"
+    if results and not any(r.fold_shrinks for r in results):
+        reason = "no held-out region to judge an effect on (a swept variable needs three levels or more)"
     regions = [w["region"] for w in (where or [])[:2]]
     if regions:
         reason += f"; the gap lies at {' and '.join(regions)}"

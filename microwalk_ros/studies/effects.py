@@ -23,6 +23,15 @@ from ..core.robot import GRAVITY_M_S2
 from .experiment import Condition, Experiment, apply_all
 
 
+def leg_resonance_hz(robot) -> float:
+    """The legs' mean first-mode frequency (Hz): where frequency-dependent effects are referred to.
+
+    Referring them to the robot's own resonance keeps one set of bounds for robots whose
+    drives differ tenfold (the 80 mm robot near 150 Hz, the 30 mm one near 1.4 kHz).
+    """
+    return float(np.mean(np.sqrt(robot.first_mode_stiffness_per_mass)) / (2.0 * np.pi))
+
+
 class Effect:
     """Base class: subclasses set ``name``, ``params`` and implement ``apply``."""
 
@@ -176,7 +185,8 @@ class FootAdhesion(Effect):
 class GroundCompliance(Effect):
     """A soft ground under each foot: a spring with a dashpot beside it, in series with the leg.
 
-    The ground's stiffness ``k_g = r k`` with a viscous loss ``eta(f) = eta_130 f / 130 Hz``
+    The ground's stiffness ``k_g = r k`` with a viscous loss ``eta(f) = eta_0 f / f_0``
+    (``f_0`` the legs' first resonance, :func:`leg_resonance_hz`)
     (a dashpot's loss grows with frequency) makes the leg's stiffness the series
     ``k k_g (1 + i eta) / (k + k_g (1 + i eta))``: its real part softens the leg, its
     imaginary part over the drive's angular frequency adds damping. Without loss the legs
@@ -187,14 +197,15 @@ class GroundCompliance(Effect):
     name = "ground_compliance"
     params = {
         "stiffness_ratio": (0.3, 50.0, 50.0, "1", "ground stiffness over leg stiffness"),
-        "loss_at_130hz": (0.0, 1.0, 0.0, "1", "the ground's loss factor at 130 Hz (viscous: in proportion to f)"),
+        "loss_at_resonance": (0.0, 1.0, 0.0, "1", "the ground's loss factor at the legs' resonance (viscous: ~ f)"),
     }
     log_scale = frozenset({"stiffness_ratio"})  # the legs soften as r / (1 + r): 0.3 to 3 matters most
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
         robot, f = exp.robot, exp.condition.frequency_hz
         k = robot.first_mode_stiffness_per_mass
-        ground = values["stiffness_ratio"] * k * complex(1.0, values["loss_at_130hz"] * f / 130.0)
+        loss = values["loss_at_resonance"] * f / leg_resonance_hz(robot)
+        ground = values["stiffness_ratio"] * k * complex(1.0, loss)
         series = k * ground / (k + ground)
         added = np.imag(series) / (2.0 * np.pi * f)
         return replace(
@@ -261,7 +272,7 @@ class TetherDrag(Effect):
 
 
 class LegDamping(Effect):
-    """Air or squeeze-film damping of the legs beyond the config's: ``b s (f / 130 Hz)^n``.
+    """Air or squeeze-film damping of the legs beyond the config's: ``b s (f / f_0)^n``.
 
     Squeeze films and acoustic radiation damp a vibrating leg more the faster it moves; the
     exponent lets the data say how fast that grows (0: a constant factor).
@@ -269,13 +280,14 @@ class LegDamping(Effect):
 
     name = "leg_damping"
     params = {
-        "scale_at_130hz": (0.5, 5.0, 1.0, "1", "leg damping over the config's at 130 Hz"),
+        "scale_at_resonance": (0.5, 5.0, 1.0, "1", "leg damping over the config's at the legs' resonance"),
         "exponent": (-1.0, 3.0, 0.0, "1", "growth of that factor with the drive frequency"),
     }
-    log_scale = frozenset({"scale_at_130hz"})
+    log_scale = frozenset({"scale_at_resonance"})
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        scale = values["scale_at_130hz"] * (exp.condition.frequency_hz / 130.0) ** values["exponent"]
+        ratio = exp.condition.frequency_hz / leg_resonance_hz(exp.robot)
+        scale = values["scale_at_resonance"] * ratio ** values["exponent"]
         return replace(exp, robot=exp.robot.with_legs(damping_scale=np.full(exp.robot.n_legs, scale)))
 
 

@@ -75,7 +75,7 @@ def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
         "ground_compliance": "stiffness_ratio=1",
         "uneven_loading": "middle_height_change_um=-150",
         "tether_drag": "pull_per_weight=0.035",
-        "leg_damping": "scale_at_130hz=3",
+        "leg_damping": "scale_at_resonance=3",
     }
     for name in BUILTIN:
         effect = parse_effect(f"{name}:{strong[name]}")
@@ -221,8 +221,8 @@ def test_paper_measurements_are_diagnosed(tmp_path, figure):
         "its held-out shrink",
         rep["effects"][0]["heldout_shrink"],
     )
-    # the model misses the measured ~3 mm/s above 125 Hz: a gap at the 5 % level, though with four
-    # conditions and the leg variants' covariance not at the 1 % the verdict requires
+    # the model misses the measured ~3 mm/s above 125 Hz: a gap on four conditions (p = 0.002 with the
+    # leg variants' covariance from 48 variants; 0.02 from the four of a fixed count)
     assert rep["gap"]["p_value"] < 0.05
     assert rep["where"][0]["region"].startswith("frequency_hz >")
     assert rep["effects"][0]["name"] == "chassis_mode"  # the paper's own suspicion ranks first
@@ -234,9 +234,15 @@ def test_paper_measurements_are_diagnosed(tmp_path, figure):
     numerics = converged["numerics"]
     assert numerics["fit_time_step_s"] == numerics["gap_time_step_s"]
     assert numerics["fit_duration_s"] == numerics["gap_duration_s"] and "fallback" not in numerics
-    # the gap is measured alike; the directed test rests on the fits, so on their numerics
-    omnibus = {k: v for k, v in rep["gap"].items() if k != "directed"}
-    assert {k: v for k, v in converged["gap"].items() if k != "directed"} == omnibus
+
+    # the gap is measured alike; the directed test and the corrected speeds rest on the fits,
+    # so on their numerics
+    def omnibus(report):
+        gap = {k: v for k, v in report["gap"].items() if k != "directed"}
+        gap["per_condition"] = [{k: v for k, v in c.items() if k != "corrected_mm_s"} for c in gap["per_condition"]]
+        return gap
+
+    assert omnibus(converged) == omnibus(rep)
     assert converged["gap"]["directed"]["effect"] == rep["gap"]["directed"]["effect"]
     assert converged["effects"][0]["name"] == "chassis_mode", [e["name"] for e in converged["effects"]]
     assert converged["verdict"]["effect"] == rep["verdict"]["effect"]

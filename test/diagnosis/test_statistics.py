@@ -21,7 +21,7 @@ from microwalk_ros.diagnosis.diagnose import (
 )
 from microwalk_ros.io.config import load_robot
 from microwalk_ros.studies.conditions import experiment
-from microwalk_ros.studies.effects import BUILTIN, UnevenLoading, resolve
+from microwalk_ros.studies.effects import BUILTIN, UnevenLoading, leg_resonance_hz, resolve
 from microwalk_ros.studies.experiment import Condition, Numerics
 
 
@@ -168,20 +168,25 @@ def test_a_tether_scales_with_the_robot_s_weight_and_a_lossy_ground_damps():
         resolve("tether_drag").apply(e, {"pull_per_weight": 0.02}).run.body_force_n for e in (exp, heavy)
     )
     assert heavy_f[0] == pytest.approx(2 * light_f[0]) and light_f[0] < 0 and light_f[1] == 0
+    f0 = leg_resonance_hz(cfg.params)
+    assert 120.0 < f0 < 180.0  # the 80 mm legs' first mode (Table 3)
+    at_f0 = replace(exp, condition=Condition(f0, 30))
     ground = resolve("ground_compliance")
-    lossless = ground.apply(exp, {"stiffness_ratio": 1.0, "loss_at_130hz": 0.0}).robot
-    lossy = ground.apply(exp, {"stiffness_ratio": 1.0, "loss_at_130hz": 0.5}).robot
+    lossless = ground.apply(at_f0, {"stiffness_ratio": 1.0, "loss_at_resonance": 0.0}).robot
+    lossy = ground.apply(at_f0, {"stiffness_ratio": 1.0, "loss_at_resonance": 0.5}).robot
     k0, b0 = cfg.params.first_mode_stiffness_per_mass, cfg.params.first_mode_damping_per_mass
     assert np.allclose(lossless.first_mode_stiffness_per_mass, 0.5 * k0)
     assert np.allclose(lossless.first_mode_damping_per_mass, b0)
     series = k0 * (1 + 0.5j) / (2 + 0.5j)  # k k_g / (k + k_g), k_g = k (1 + 0.5 i)
     assert np.allclose(lossy.first_mode_stiffness_per_mass, series.real)
-    assert np.allclose(lossy.first_mode_damping_per_mass, b0 + series.imag / (2 * np.pi * 130.0))
+    assert np.allclose(lossy.first_mode_damping_per_mass, b0 + series.imag / (2 * np.pi * f0))
     damping = resolve("leg_damping")
     at = {
-        f: damping.apply(replace(exp, condition=Condition(f, 30)), {"scale_at_130hz": 2, "exponent": 1}).robot
-        for f in (65.0, 130.0)
+        r: damping.apply(replace(exp, condition=Condition(r * f0, 30)), {"scale_at_resonance": 2, "exponent": 1}).robot
+        for r in (0.5, 1.0)
     }
-    assert np.allclose(at[130.0].first_mode_damping_per_mass, 2 * b0)
-    assert np.allclose(at[65.0].first_mode_damping_per_mass, b0)
+    assert np.allclose(at[1.0].first_mode_damping_per_mass, 2 * b0)
+    assert np.allclose(at[0.5].first_mode_damping_per_mass, b0)
+    small = load_robot("proto_30mm")  # referred to its own resonance: the same bounds stay finite at 1.4 kHz
+    assert 5 * leg_resonance_hz(small.params) > 1400.0
     assert set(BUILTIN) >= {"leg_damping", "tether_drag", "ground_compliance", "uneven_loading"}
