@@ -29,8 +29,15 @@
    all conditions), the best is fitted together with each of the next two (warm-started
    from their single fits); a pair enters the ranking only if it shrinks the held-out gap
    clearly more (``pair_margin``) than either alone.
-5. **Verdict.** ``none`` without a significant gap; the best effect (or pair) if it shrinks
-   the held-out gap by at least ``min_shrink``; ``unexplained`` otherwise: nothing is invented.
+5. **Verdict.** ``none`` without a significant gap; else the best-ranked effect (or pair)
+   that passes every rule of :func:`_refusal` (held-out shrink >= ``min_shrink``, a fit on
+   all conditions better than the robot alone, the robot's gain not ``null_margin``
+   better, and the yardstick beaten: :func:`_yardstick`, a Gaussian-process discrepancy
+   judged on the same regions); ``unexplained`` otherwise, with where the gap lies:
+   nothing is invented.
+
+The measured spreads are pooled with the set's typical one (:func:`_spreads`), and the leg
+variants are as many as the gap's chi-square needs to settle (:data:`MC_STEPS`).
 
 Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
 parameter whose interval spans most of its bounds is reported as not identifiable.
