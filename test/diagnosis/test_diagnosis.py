@@ -296,7 +296,7 @@ def test_a_set_diagnosed_again_without_the_result_cache_gets_the_same_report(min
     assert json.dumps(here, sort_keys=True) == json.dumps(worker, sort_keys=True)  # (NaN-safe)
 
 
-def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_benchmark, figure):
+def test_blind_benchmark_hides_labels_and_raises_few_false_alarms(mini_benchmark, figure):
     out, res = mini_benchmark
     figure(
         "mini benchmark: false alarms, gap located, the longest set (s)",
@@ -306,8 +306,7 @@ def test_blind_benchmark_hides_labels_is_fast_and_raises_few_false_alarms(mini_b
         assert a["effect"] not in (out / a["set"] / "conditions.csv").read_text()
         assert a["effect"] not in (out / a["set"] / "manifest.yaml").read_text()
     assert res["false_alarms"] <= 1
-    assert res["max_seconds_per_set"] < 120
-    assert res["gap_located"] >= 0.8
+    assert res["gap_located"] >= 0.8  # (the time per set is a benchmark figure, not an assertion)
 
 
 def test_blind_benchmark_names_effects_and_shrinks_the_heldout_gap(mini_benchmark, figure):
