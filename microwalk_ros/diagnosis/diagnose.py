@@ -837,6 +837,7 @@ def _yardstick(mset: MeasurementSet, gap: _Gap, folds: list[_HeldOut]) -> dict:
     smooth" explains, and a named effect must explain more.
     """
     x = _features(mset)
+    sq_dist = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=2)  # the same for every region
     resid = gap.meas - gap.nominal
     before_sq, after_sq, shrinks, chosen = 0.0, 0.0, [], []
     for fold in folds:
@@ -844,7 +845,7 @@ def _yardstick(mset: MeasurementSet, gap: _Gap, folds: list[_HeldOut]) -> dict:
         base = float(np.sqrt(np.mean(resid[t] ** 2))) or 1e-9
         best = None
         for ell in YARDSTICK_LENGTHS:
-            d2 = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=2) / ell**2
+            d2 = sq_dist / ell**2
             for a in YARDSTICK_AMPLITUDES:
                 k = (a * base) ** 2 * (np.exp(-0.5 * d2) + 1.0)
                 c_tt = gap.cov[np.ix_(t, t)] + k[np.ix_(t, t)]
