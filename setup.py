@@ -16,6 +16,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/robots", glob("config/robots/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/data", ["data/paper_facts.yaml"]),
     ],
     # Every runtime dependency; rclpy and the message packages come with a ROS 2 install, or
     # from PyPI with the `ros` extra (`pip install .[ros]`). Why each: README, "Dependencies".

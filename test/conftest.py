@@ -30,6 +30,23 @@ from microwalk_ros.studies.experiment import Condition, Numerics  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 
 
+def one_axis(robot_yaml: str) -> str:
+    """A robot YAML's text without ``legs.forward_frequency_ratio``: legs as stiff forward as vertically.
+
+    Its free foot then moves on a line, and the free z/y ratio is the actuation ratio.
+    """
+    lines, out, skipping = robot_yaml.splitlines(keepends=True), [], False
+    for line in lines:
+        if line.startswith("  forward_frequency_ratio:"):
+            skipping = not line.rstrip().endswith("}")  # a block entry runs on over its indented lines
+            continue
+        if skipping and line.startswith("    "):
+            continue
+        skipping = False
+        out.append(line)
+    return "".join(out)
+
+
 @pytest.fixture(scope="session")
 def proto_80mm():
     return load_robot("proto_80mm")

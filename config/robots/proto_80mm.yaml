@@ -5,12 +5,16 @@ name: proto_80mm
 description: 80 mm centimeter-scale prototype (Qu, Teeple & Oldham), 4.4 g, six legs, tripod gait
 mass:
   total:        {value: 4.4, unit: g, source: "Table 2: mass 4.4 g"}
-  leg_beam:     {value: 0.30, unit: g, source: "assumed: PLA leg 27.9x3.5x2.0 mm (Table 2) at ~50 % print infill (0.12 g) plus the share of the 31.8x3.2x0.48 mm PZT strip over the leg; chosen so the parts add up to the 4.4 g total"}
   foot:         {value: 0.08, unit: g, source: "assumed: 4.7x4.7 mm foot (Table 2) printed as a thin-walled post; a solid 10.7 mm post (0.29 g each) would leave too little for the chassis"}
 chassis:
   size:         {value: [16.0, 36.4, 2.0], unit: mm, source: "Table 2 body length 36.4 mm and thickness 2.0 mm; width 16 mm assumed from the 7 cm overall span minus two 27.9 mm legs"}
 legs:
   pairs: 3
+  beam:  # the leg's mass, rho A L over its layers: the PLA frame and the bimorph strip bonded on it
+    length:     {value: 27.9, unit: mm, source: "Table 2: leg length"}
+    width:      {value: [3.5, 3.2], unit: mm, source: "Table 2: leg width 3.5 mm; piezoelectric strip 31.8x3.2x0.48 mm"}
+    thickness:  {value: [2.0, 0.48], unit: mm, source: "Table 2: leg thickness 2.0 mm; strip 0.48 mm"}
+    density:    {value: [0.62, 7.8], unit: g/cm^3, source: "assumed: PLA (1.24 g/cm^3) printed at 50 % infill; PZT ceramic 7.8 g/cm^3 (typical of PZT-5A/5H datasheets). The strip's 3.9 mm beyond the leg sits on the body, counted in the chassis"}
   lateral:      {value: 35.9, unit: mm, source: "derived: half the assumed 16 mm body width plus the 27.9 mm leg length (Table 2)"}
   forward:      {value: [15.5, 0.0, -15.5], unit: mm, source: "assumed: front and rear legs 2.7 mm inside the 36.4 mm body ends, middle pair at the centre (Fig. 3)"}
   depth:        {value: 9.7, unit: mm, source: "derived: 10.7 mm foot (Table 2) below the 2 mm body's mid-plane, minus 1 mm"}
@@ -25,15 +29,22 @@ legs:
     unit: Ns/m/kg
     source: "Table 3"
   higher_modes: {value: beam_theory, source: "assumed: the paper uses two modes but does not state the second; its frequency follows Euler-Bernoulli ratios of the leg with its foot, its damping ratio equals the first mode's"}
+  forward_frequency_ratio:  # the legs' forward (width) bending frequencies over their vertical (thickness) ones
+    value: 1.39
+    unit: "1"
+    bounds:
+      value: [1.0, 1.75]
+      source: "the PLA frame alone bends at width / thickness = 3.5 / 2.0 = 1.75 times its thickness frequency; the bonded PZT strip (E ~60 GPa against ~3.5 GPa for PLA) stiffens the direction it lies across more (1.64 for a strip flat on the frame's face, by transformed sections); where the misaligned strip sits (Fig. 3) is not stated, down to 1.0 (as stiff forward as vertically)"
+    source: "identified: microwalk identify proto_80mm --param legs.forward_frequency_ratio=1.0:1.75 --train speed_80mm_wood_near_resonance (Fig. 9's ~3 mm/s at 110-140 Hz, data/paper_facts.yaml): 1.391; the training check holds over [1.0, 1.42] of the values tried. Every other paper check is a prediction (microwalk facts)"
   foot_clearance:
     value: [0, 150, 0, 0, 150, 0]
     unit: um
-    source: "derived: the paper measured that only four feet carry the unloaded robot and more join under payload (Fig. 11 text). The middle feet (legs 2, 5) sit 150 um above the others: midway between the four-feet static sag of the unloaded robot (100 um, with the middle leg's own hang) and at mass ratio 2 (205 um), from this model's statics (test_uneven_loading_only_four_feet_carry_unloaded)"
+    source: "derived: the paper measured that only four feet carry the unloaded robot and more join under payload (Fig. 11 text). The middle feet (legs 2, 5) sit 150 um above the others: between the four-feet static sag of the unloaded robot (97 um, with the middle leg's own hang) and at mass ratio 2 (177 um), from this model's statics (the check unloaded_feet_in_contact: microwalk facts --check unloaded_feet_in_contact)"
 actuator:
   calibration:
     free_vertical_amplitude: {value: 166, unit: um, source: "'the 80 mm prototype with 60 V input has a vertical deflection of about 166 um near resonance' (60 V peak-to-peak = 30 V amplitude square wave; read as the zero-to-peak amplitude of a held leg)"}
     amplitude:    {value: 30, unit: V, source: "Detailed Prototype Design: 60 V peak-to-peak square wave"}
-  vertical_over_forward: {value: 10, unit: "1", source: "Fig. 12: 'average ratio is 10 from measurement'"}
+  vertical_over_forward: {value: 10, unit: "1", source: "Fig. 12: 'average ratio is 10 from measurement': the free foot's vertical over forward amplitude, each leg at its resonance; each leg's forward actuation is identified from it (microwalk robot prints it)"}
   forward_sign:  {value: 1, unit: "1", source: "assumed: forward and vertical actuation of the same sign, so the foot moves rearward as it moves down and the robot walks forward (+y) as observed"}
 air_drag:        {value: 0.0, unit: kg/m, source: "Robot Body Motion: 'air damping is negligible' for the 80 mm prototype"}
 variation:

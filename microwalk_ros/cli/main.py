@@ -138,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_predict(sub)
     _add_benchmark(sub)
     _add_robot(sub)
+    _add_facts(sub)
+    _add_identify(sub)
     _add_compile(sub)
     _add_bag(sub)
     return parser
@@ -300,6 +302,35 @@ def _add_robot(sub) -> None:
     rb.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
     rb.add_argument("--surface", default="wood", help=SURFACE_HELP + "; the robot rests on it")
     rb.add_argument("--json", action="store_true", help="print the data sheet as JSON")
+
+
+def _add_facts(sub) -> None:
+    fa = sub.add_parser("facts", help="the paper's stated results checked on the model: trained or predicted, holds")
+    fa.add_argument("--robot", action="append", default=None, help="only the checks stated for this robot (repeatable)")
+    fa.add_argument("--check", action="append", default=None, help="only this check (repeatable; see the full table)")
+    fa.add_argument("--json", action="store_true", help="print the table as JSON")
+
+
+def _add_identify(sub) -> None:
+    idf = sub.add_parser(
+        "identify", help="fit unstated robot parameters on named paper checks; every other check is a prediction"
+    )
+    idf.add_argument("robot", help="a config name (proto_80mm, ...) or the path of a robot YAML")
+    idf.add_argument(
+        "--param",
+        action="append",
+        required=True,
+        help="PATH=LOW:HIGH: a {value, unit} entry of the robot YAML and its physical bounds, in the entry's unit "
+        "(e.g. legs.forward_frequency_ratio=1.0:1.75), or PATH alone to search the entry's own bounds "
+        "(repeatable, up to 3)",
+    )
+    idf.add_argument("--train", action="append", required=True, help="a check with a target range to fit (repeatable)")
+    idf.add_argument(
+        "--predict", action="append", default=None, help="only these held-out checks (default: all of the robot's)"
+    )
+    idf.add_argument("--grid", type=_integer("--grid", 2), default=None, help="grid points per parameter")
+    idf.add_argument("--out", type=Path, default=None, help="write the identified robot YAML here")
+    idf.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
 def _add_compile(sub) -> None:
@@ -749,14 +780,88 @@ def cmd_robot(args) -> int:
         print("forward (y) bending modes, Hz (the vertical ones above times legs.forward_frequency_ratio):")
         for j in range(d.n_legs):
             print(f"{j + 1:3d}" + "".join(f"{d.forward_mode_frequency_hz[j, i]:7.0f}" for i in modes))
+    if not np.allclose(d.actuation_vertical_over_forward, d.vertical_over_forward, rtol=1e-6):
+        print(
+            "actuation z/y giving the free z/y above (identified from actuator.vertical_over_forward): "
+            + ", ".join(f"{v:.3g}" for v in d.actuation_vertical_over_forward)
+        )
     if not np.all(d.mode_axes == 1.0):
         forward, vertical = (", ".join(f"{v:g}" for v in row) for row in d.mode_axes)
         print(f"mode drive relative to the leg's (legs.mode_axes): forward {forward}; vertical {vertical}")
     print(
+        f"z/y: a held leg's free foot, vertical over forward amplitude at its resonance; "
         f"free: a held leg's foot (half peak to peak) at the nominal drive; peak: at the nominal voltage at its own "
         f"resonance; load: the foot pushed up by the ground with the robot at rest on {args.surface}, "
         f"{d.feet_carrying} of {d.n_legs} feet carrying it"
     )
+    return 0
+
+
+def _print_outcomes(outcomes) -> None:
+    import numpy as np
+
+    for o in outcomes:
+        value = np.asarray(o.value, dtype=float)
+        shown = f"{float(value):.4g}" if value.ndim == 0 else np.array2string(value, precision=3, separator=", ")
+        print(f"{'holds' if o.holds else 'MISSES':6s}  {o.role:9s}  {o.check.name}  [{o.check.robot}]")
+        print(f"        paper: {o.check.claim}")
+        print(f"        model: {' '.join(shown.split())}")
+
+
+def cmd_facts(args) -> int:
+    import json
+
+    from ..studies.facts import CHECKS, evaluate
+
+    names = args.check
+    if names is None:
+        names = [c.name for c in CHECKS.values() if args.robot is None or c.robot in args.robot]
+    outcomes = evaluate(names)
+    if args.json:
+        print(json.dumps([o.as_dict() for o in outcomes], indent=1))
+    else:
+        _print_outcomes(outcomes)
+        held = [o for o in outcomes if o.role == "predicted"]
+        print(
+            f"predicted: {sum(o.holds for o in held)} of {len(held)} hold; trained: "
+            f"{sum(o.holds for o in outcomes if o.role == 'trained')} of {len(outcomes) - len(held)} hold"
+        )
+    return 0
+
+
+def cmd_identify(args) -> int:
+    import json
+
+    from ..studies.identify import identify
+
+    result = identify(args.robot, args.param, args.train, args.predict, args.grid)
+    if args.out is not None:
+        args.out.write_text(
+            f"# {result.robot}, identified by: microwalk identify {args.robot} "
+            + " ".join(f"--param {p}" for p in args.param)
+            + " "
+            + " ".join(f"--train {t}" for t in args.train)
+            + "\n"
+            + result.config_text
+        )
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=1))
+        return 0
+    for p, v, h in zip(result.parameters, result.values, result.holding, strict=True):
+        span = f"; the training checks hold over [{h[0]:.4g}, {h[1]:.4g}] of the values tried" if h else ""
+        print(f"{p.path} = {v:.4g} (searched [{p.low:g}, {p.high:g}]{span})")
+    print(
+        f"{result.evaluations} evaluations; the training checks' distance from their ranges' middles "
+        f"{result.distance:.3g}"
+    )
+    print("trained:")
+    _print_outcomes(result.trained)
+    print("predicted (held out):")
+    _print_outcomes(result.predicted)
+    held = result.predicted
+    print(f"held-out checks holding: {sum(o.holds for o in held)} of {len(held)}")
+    if args.out is not None:
+        print(f"identified robot: {args.out}")
     return 0
 
 
@@ -779,6 +884,8 @@ def main(argv: list[str] | None = None) -> int:
             "predict": cmd_predict,
             "diagnose-benchmark": cmd_benchmark,
             "robot": cmd_robot,
+            "facts": cmd_facts,
+            "identify": cmd_identify,
             "sensitivity": cmd_sensitivity,
             "compile": cmd_compile,
         }[args.command]

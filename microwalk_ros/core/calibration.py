@@ -3,12 +3,23 @@
 The paper gives no actuator gain, only that "the 80 mm prototype with 60 V input has a
 vertical deflection of about 166 um near resonance". With the legs' modes known
 (Table 3 and beam theory), the free foot response is linear in the gain, so the gain
-follows from that one figure. The same steady-state response serves as the check.
+follows from that one figure. The same steady-state response serves as the check, and
+identifies each leg's forward actuation from the free motion ratio of Fig. 12.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+
+from .robot import RobotParams, forward_frequency_ratios, leg_masses, mode_axis_scales, mode_parameters
+
+
+def calibration_modes(robot: RobotParams) -> int:
+    """Modes a calibration counts: the paper's two, or as many effective masses as the robot gives."""
+    given = robot.effective_masses_kg
+    return 2 if given is None else min(2, given.shape[1])
 
 
 def free_foot_amplitude(
@@ -74,3 +85,46 @@ def gain_for_free_amplitude(
         for k, b in zip(np.atleast_2d(stiffness_per_mass), np.atleast_2d(damping_per_mass), strict=True)
     ]
     return target_amplitude_m / float(np.mean(unit))
+
+
+def _leg_families(robot: RobotParams, n_modes: int):
+    """Per-leg (k, b, relative gain) of the vertical and the forward mode families (unit leg gain)."""
+    k, b, _ = mode_parameters(robot, n_modes)
+    shapes = leg_masses(robot, n_modes)
+    pulse = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg  # Eq. 3, each mode against the first
+    axes = mode_axis_scales(robot, n_modes)
+    r = forward_frequency_ratios(robot)[:, None]
+    return (k, b, pulse * axes[1]), (k * r**2, b * r, pulse * axes[0])
+
+
+def free_motion_ratio(robot: RobotParams, n_modes: int | None = None) -> np.ndarray:
+    """(legs,): each held leg's free foot amplitude, vertical over forward, at its vertical resonance.
+
+    Fig. 12's ratio ("the maximum free motion amplitude in z-direction over y-direction").
+    Forward and vertical modes at different frequencies (``forward_frequency_ratio``) make
+    it differ from the actuation ratio ``1 / forward_per_vertical``.
+    """
+    (kz, bz, gz), (ky, by, gy) = _leg_families(robot, n_modes or calibration_modes(robot))
+    out = np.empty(robot.n_legs)
+    for j in range(robot.n_legs):
+        vertical, at_hz = resonant_amplitude(kz[j], bz[j], gz, 1.0)
+        forward = free_foot_amplitude(ky[j], by[j], gy * robot.forward_per_vertical[j], at_hz, 1.0)
+        out[j] = vertical / forward if forward > 0 else np.inf
+    return out
+
+
+def with_free_motion_ratio(
+    robot: RobotParams, vertical_over_forward: float | np.ndarray, n_modes: int | None = None
+) -> RobotParams:
+    """A copy of ``robot`` whose legs' forward actuation gives the free ratio ``vertical_over_forward``.
+
+    The free response is linear in the forward actuation, so one evaluation identifies it
+    (keeping each leg's sign).
+    """
+    target = np.broadcast_to(np.asarray(vertical_over_forward, dtype=float), (robot.n_legs,))
+    if not np.all(np.isfinite(target) & (target > 0)):
+        raise ValueError(f"vertical_over_forward must be finite and > 0, got {target}")
+    if not np.all(robot.forward_per_vertical != 0):
+        raise ValueError("every leg needs a non-zero forward actuation to scale (forward_per_vertical)")
+    now = free_motion_ratio(robot, n_modes)
+    return replace(robot, forward_per_vertical=robot.forward_per_vertical * now / target)

@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..core.calibration import gain_for_free_amplitude
+from ..core.calibration import calibration_modes, gain_for_free_amplitude, with_free_motion_ratio
 from ..core.robot import RobotParams, Surface, mode_axis_scales, mode_parameters
 from .units import to_si
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 ROBOT_FORMAT = "microwalk-robot/1"
 SURFACES_FORMAT = "microwalk-surfaces/1"
-QUANTITY_KEYS = ("value", "unit", "source", "spread")
+QUANTITY_KEYS = ("value", "unit", "source", "spread", "bounds")
 # the fields of a robot YAML, by section (README, "Your own robot")
 ROBOT_FIELDS = {
     section: tuple(keys.split())
@@ -112,6 +112,29 @@ def robot_names() -> list[str]:
     return sorted(p.stem for p in (config_dir() / "robots").glob("*.yaml"))
 
 
+def _bounds(node: _Reader, value: object) -> tuple[float, float]:
+    """An entry's physical bounds (``{value: [low, high], source}``, in the entry's unit), its value within them.
+
+    What ``microwalk identify`` may search for a parameter the paper does not state.
+    """
+    if not isinstance(node.data, dict) or "value" not in node.data or "source" not in node.data:
+        raise node.fail("must be a mapping {value: [low, high], source: why}, in the entry's unit")
+    node.only("value", "source")
+    try:
+        low, high = (float(v) for v in node.data["value"])
+    except (TypeError, ValueError):
+        raise node.fail(f"value must be [low, high], got {node.data['value']!r}") from None
+    if not (np.isfinite(low) and np.isfinite(high) and low < high):
+        raise node.fail(f"value must be finite with low < high, got {node.data['value']!r}")
+    try:
+        inside = np.all((low <= np.asarray(value, dtype=float)) & (np.asarray(value, dtype=float) <= high))
+    except (TypeError, ValueError):
+        inside = True  # the entry's own check names a malformed value
+    if not inside:
+        raise node.fail(f"the entry's value {value!r} lies outside its bounds [{low:g}, {high:g}]")
+    return low, high
+
+
 class _Reader:
     """Walks a YAML mapping and reports errors with the dotted field path."""
 
@@ -153,6 +176,8 @@ class _Reader:
             factor = to_si(1.0, str(node.data["unit"]), node.path)
         except ValueError as exc:  # an unknown unit: the message names the field, add the file
             raise ConfigError(f"{self.where}: {exc}") from None
+        if "bounds" in node.data:
+            _bounds(node.child("bounds"), node.data["value"])
         return node, node.data["value"], factor
 
     @staticmethod
@@ -339,13 +364,13 @@ def _parse_robot(path: Path) -> RobotConfig:
         "forward_frequency_ratio", minimum=0, exclusive=True, maximum=100, length=n_legs, required=False
     )
     act = r.child("actuator")
-    ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True, length=n_legs)  # measured per leg
+    # the free foot's vertical over forward amplitude (Fig. 12), measured per leg
+    ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True, length=n_legs)
     sign_node = act.child("forward_sign")
     sign = sign_node.data.get("value") if isinstance(sign_node.data, dict) else None
     if sign not in (-1, 1):
         raise sign_node.fail(f"value must be -1 or 1, got {sign!r}")
     drag = r.quantity("air_drag", minimum=0)
-    forward_per_vertical = sign / ratio
 
     params = RobotParams(
         name=name,
@@ -357,7 +382,7 @@ def _parse_robot(path: Path) -> RobotConfig:
         first_mode_stiffness_per_mass=k1,
         first_mode_damping_per_mass=b1,
         actuator_gain_m_s2_per_v=np.ones(n_legs),
-        forward_per_vertical=forward_per_vertical,
+        forward_per_vertical=np.full(n_legs, float(sign)),
         foot_clearance_m=clearance,
         drag_coefficient_kg_m=drag,
         higher_mode_stiffness_per_mass=higher_k,
@@ -368,6 +393,9 @@ def _parse_robot(path: Path) -> RobotConfig:
     )
     gain = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
+    # identified: the forward actuation that gives the free ratio (the actuation ratio itself
+    # where forward and vertical bend alike)
+    params = with_free_motion_ratio(params, ratio)
 
     var = r.child("variation", required=False)
     variation = Variation()
@@ -522,8 +550,7 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
         raise act.fail(f"needs exactly one of 'gain', 'calibration' or 'scaled_from', got {', '.join(ways) or 'none'}")
     if ways[0] == "gain":
         return act.quantity("gain", minimum=0, exclusive=True)
-    given = params.effective_masses_kg
-    k, b, shapes = mode_parameters(params, 2 if given is None else min(2, given.shape[1]))
+    k, b, shapes = mode_parameters(params, calibration_modes(params))
     relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg * mode_axis_scales(params, len(shapes.pulse_mass_kg))[1]
     if ways[0] == "calibration":
         cal = act.child("calibration")

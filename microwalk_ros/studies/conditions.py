@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..core.calibration import with_free_motion_ratio
 from ..core.robot import RobotParams
 from ..core.simulation import Simulation, Trajectory
 from ..core.summary import Summary, summarize
@@ -22,7 +23,7 @@ def experiment(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotPar
     """
     robot = robot or cfg.params
     if cond.vertical_over_forward is not None:  # Fig. 12: the same vertical motion, more or less forward
-        robot = replace(robot, forward_per_vertical=np.sign(robot.forward_per_vertical) / cond.vertical_over_forward)
+        robot = with_free_motion_ratio(robot, cond.vertical_over_forward)
     exp = Experiment(robot, run_params(cfg, cond, num), cond)
     return apply_all(exp, from_config(cfg.effects) + list(effects))
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core import kernel
-from ..core.calibration import free_foot_amplitude, resonant_amplitude
+from ..core.calibration import free_foot_amplitude, free_motion_ratio, resonant_amplitude
 from ..core.robot import GRAVITY_M_S2, RunParams, forward_frequency_ratios, mode_axis_scales, mode_parameters
 from ..core.simulation import Simulation
 from ..io.config import RobotConfig, surface
@@ -42,7 +42,8 @@ class Datasheet:
     participation_mass_kg: np.ndarray  # (modes,)
     effective_masses: str  # "config" or "beam theory"
     actuator_gain_m_s2_per_v: np.ndarray  # (legs,)
-    vertical_over_forward: np.ndarray  # (legs,)
+    vertical_over_forward: np.ndarray  # (legs,): the free foot's, at each leg's resonance (Fig. 12)
+    actuation_vertical_over_forward: np.ndarray  # (legs,): 1 / forward_per_vertical
     mode_axes: np.ndarray  # (2, modes): each mode's forward and vertical drive relative to the leg's
     free_amplitude_m: np.ndarray  # (legs,): held leg, nominal drive
     resonant_amplitude_m: np.ndarray  # (legs,): held leg, nominal voltage at its own resonance
@@ -83,6 +84,7 @@ class Datasheet:
             "actuator": {
                 "gain_m_s2_per_v": self.actuator_gain_m_s2_per_v.tolist(),
                 "vertical_over_forward": self.vertical_over_forward.tolist(),
+                "actuation_vertical_over_forward": self.actuation_vertical_over_forward.tolist(),
                 "mode_axes_forward_vertical": self.mode_axes.tolist(),
             },
             "free_foot_amplitude_um": {
@@ -135,7 +137,8 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
         participation_mass_kg=masses.participation_mass_kg,
         effective_masses="beam theory" if robot.effective_masses_kg is None else "config",
         actuator_gain_m_s2_per_v=np.asarray(robot.actuator_gain_m_s2_per_v, dtype=float),
-        vertical_over_forward=1.0 / np.abs(robot.forward_per_vertical),
+        vertical_over_forward=free_motion_ratio(robot),
+        actuation_vertical_over_forward=1.0 / np.abs(robot.forward_per_vertical),
         mode_axes=axes,
         free_amplitude_m=np.array(free),
         resonant_amplitude_m=np.array(peak),

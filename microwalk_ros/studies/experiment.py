@@ -29,7 +29,7 @@ class Condition:
     cof: float | None = None  # override the surface's coefficient of friction
     cor: float | None = None  # override its coefficient of restitution
     gait: str = "tripod"  # leg phasing, a key of actuation.GAITS
-    vertical_over_forward: float | None = None  # override every leg's z/y actuation ratio (Fig. 12)
+    vertical_over_forward: float | None = None  # override every leg's free foot z/y ratio (Fig. 12)
 
     def __post_init__(self) -> None:
         if self.gait not in GAITS:
@@ -55,7 +55,7 @@ LABELS = {
     "cof": "coefficient of friction",
     "cor": "coefficient of restitution",
     "gait": "gait",
-    "vertical_over_forward": "vertical / forward actuation ratio",
+    "vertical_over_forward": "free foot vertical / forward amplitude",
 }
 
 

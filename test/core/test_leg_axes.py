@@ -1,18 +1,24 @@
 """Legs that vibrate in two axes: a forward family of modes at its own frequencies, and
-per-mode drive along each axis. Off (the shipped robots), the model is the one-axis one
-to the bit; on, the free foot runs on a loop and the physics still holds."""
+per-mode drive along each axis. Off, the model is the one-axis one to the bit; on (the
+80 mm robot), the free foot runs on a loop and the physics still holds."""
 
 from dataclasses import fields, replace
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import REPO, one_axis
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import tripod
+from microwalk_ros.core.calibration import with_free_motion_ratio
 from microwalk_ros.core.robot import RunParams, Surface, assemble
 from microwalk_ros.core.simulation import Simulation
 from microwalk_ros.io.config import ConfigError, load_robot
+
+
+def _one_axis(cfg):
+    """The 80 mm robot with legs as stiff forward as vertically, at the same free z/y of 10."""
+    return with_free_motion_ratio(replace(cfg.params, forward_frequency_ratio=None), 10.0)
 
 
 def _two_axes(cfg, ratio=1.75):
@@ -35,8 +41,9 @@ def _loop_fill(params, frequency_hz=140.0) -> float:
 
 def test_ratio_one_and_unit_mode_axes_are_the_one_axis_model_to_the_bit(proto_80mm):
     run = RunParams(Surface("s", 0.59, 0.27), n_modes=2)
-    base = assemble(proto_80mm.params, run)
-    same = replace(proto_80mm.params, forward_frequency_ratio=np.ones(6), mode_axes=np.ones((2, 2)))
+    line = _one_axis(proto_80mm)
+    base = assemble(line, run)
+    same = replace(line, forward_frequency_ratio=np.ones(6), mode_axes=np.ones((2, 2)))
     other = assemble(same, run)
     for f in fields(base):
         a, b = getattr(base, f.name), getattr(other, f.name)
@@ -47,21 +54,25 @@ def test_ratio_one_and_unit_mode_axes_are_the_one_axis_model_to_the_bit(proto_80
 def test_a_leg_stiffer_forward_moves_its_free_foot_on_a_loop(proto_80mm, figure):
     """The z modes resonate near the drive, the stiffer forward ones do not: their phases
     differ and the foot runs on an ellipse (the paper's pseudo-elliptical trajectories)."""
-    line = _loop_fill(proto_80mm.params)
+    line = _loop_fill(_one_axis(proto_80mm))
     loop = _loop_fill(_two_axes(proto_80mm))
-    figure("free foot path area / bounding box at 140 Hz: one axis, forward 1.75x stiffer", [line, loop])
+    shipped = _loop_fill(proto_80mm.params)
+    label = "free foot path area / bounding box at 140 Hz: one axis, forward 1.75x stiffer, the 80 mm robot"
+    figure(label, [line, loop, shipped])
     assert line < 0.01
-    assert loop > 0.5
+    assert loop > 0.5 and shipped > 0.5
 
 
 def test_two_axes_keep_forward_momentum_without_friction_and_cannot_walk(proto_80mm):
     params = _two_axes(proto_80mm)
     sim = Simulation(params, RunParams(Surface("ice", 0.59, 0.0)), tripod(30, 120))
     fwd = int(sim.model.scalars[kernel.S_FWD])
-    p0 = sim.model.mass_matrix[fwd] @ sim.v
+    row = sim.model.mass_matrix[fwd]
+    p0, c0 = row @ sim.v, row @ sim.x / row[fwd]
     sim.run(1.0)
-    assert abs(sim.model.mass_matrix[fwd] @ sim.v - p0) < 1e-12
-    assert abs(sim.x[fwd]) < 1e-6  # no walking (1 um in 1 s)
+    assert abs(row @ sim.v - p0) < 1e-12
+    # no walking: the centre of mass stays (1 um in 1 s) while the body sways against its legs
+    assert abs(row @ sim.x / row[fwd] - c0) < 1e-6
 
 
 def test_two_axes_an_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm):
@@ -89,7 +100,7 @@ def test_mode_axes_scale_each_mode_s_drive_along_each_axis(proto_80mm):
 
 
 def _robot_yaml(tmp_path, legs_extra: str) -> str:
-    text = (REPO / "config" / "robots" / "proto_80mm.yaml").read_text()
+    text = one_axis((REPO / "config" / "robots" / "proto_80mm.yaml").read_text())
     text = text.replace("\nlegs:\n", "\nlegs:\n" + legs_extra, 1)
     path = tmp_path / "two_axes.yaml"
     path.write_text(text)

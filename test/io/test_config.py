@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import REPO, one_axis
 
 from microwalk_ros.cli.main import main
 from microwalk_ros.core import kernel
@@ -91,10 +91,12 @@ def test_higher_modes_by_stiffness_and_damping_per_mass_as_table_3_gives_them(tm
 
 
 def test_the_forward_over_vertical_ratio_may_be_measured_per_leg(tmp_path):
-    """Fig. 12's ratio is an average over the legs measured; a leg's own ratio sets its foot's path."""
+    """Fig. 12's ratio is an average over the legs measured; a leg's own ratio sets its foot's path
+    (a one-axis leg's foot moves on a line, its z/y the same at every drive)."""
     path = tmp_path / "ratios.yaml"
     line = next(x for x in PAPER_ROBOT.splitlines() if "vertical_over_forward:" in x)
-    path.write_text(PAPER_ROBOT.replace(line, "  vertical_over_forward: {value: [10, 10, 5, 10, 10, 20], unit: '1'}"))
+    text = one_axis(PAPER_ROBOT).replace(line, "  vertical_over_forward: {value: [10, 10, 5, 10, 10, 20], unit: '1'}")
+    path.write_text(text)
     run = RunParams(load_surfaces()["wood"], dofs="held", ground=False, time_step_s=10e-6)
     sim = Simulation(load_robot(path).params, run, tripod(30.0, 120.0))
     sim.run(0.3)
@@ -151,39 +153,38 @@ def test_effective_masses_from_the_config_replace_beam_theory(tmp_path, capsys):
 
 
 def test_effective_masses_that_claim_more_than_the_leg_are_refused(tmp_path, capsys):
-    beam = leg_modes(2, 0.30e-3, 0.08e-3)
-    path = with_masses(tmp_path, beam.modal_mass_kg, beam.pulse_mass_kg, 1.2 * beam.participation_mass_kg)
+    paper = load_robot("proto_80mm").params
+    beam = leg_modes(2, paper.leg_beam_mass_kg, paper.foot_mass_kg)
+    path = with_masses(tmp_path, beam.modal_mass_kg, beam.pulse_mass_kg, 1.4 * beam.participation_mass_kg)
     assert main(["simulate", "--robot", str(path), "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert "legs.effective_masses: the modes carry participation^2 / modal" in err
-    assert "not less than the leg's mass (0.38 g" in err
+    assert f"not less than the leg's mass ({paper.leg_mass_kg * 1e3:.4g} g" in err
 
 
 def test_a_leg_beam_given_by_its_layers_is_its_mass(tmp_path, capsys):
     """rho A L over the layers (Eqs. 1-3 scale with it): a PLA frame with its PZT strip weighs what
     the sum says, and the robot runs as the same robot given that mass."""
-    mass_line = next(x for x in PAPER_ROBOT.splitlines(keepends=True) if "leg_beam:" in x)
-    layers = (
-        "  beam:\n    length: {value: 27.9, unit: mm, source: Table 2}\n"
-        "    width: {value: [3.5, 3.2], unit: mm, source: Table 2}\n"
-        "    thickness: {value: [2.0, 0.48], unit: mm, source: Table 2}\n"
-        "    density: {value: [0.6, 7.8], unit: g/cm^3, source: 'PLA at 50 % infill, PZT'}\n"
-    )
+    start = PAPER_ROBOT.index("  beam:")
+    end = PAPER_ROBOT.index("\n", PAPER_ROBOT.index("    density:", start)) + 1
+    layers = PAPER_ROBOT[start:end]
+    assert "value: [3.5, 3.2]" in layers and "value: [0.62, 7.8]" in layers
     layered = tmp_path / "layered.yaml"
-    layered.write_text(PAPER_ROBOT.replace(mass_line, "").replace("legs:\n", "legs:\n" + layers))
-    beam_kg = 27.9e-3 * (3.5e-3 * 2.0e-3 * 600 + 3.2e-3 * 0.48e-3 * 7800)
+    layered.write_text(PAPER_ROBOT)
+    beam_kg = 27.9e-3 * (3.5e-3 * 2.0e-3 * 620 + 3.2e-3 * 0.48e-3 * 7800)
     assert load_robot(layered).params.leg_beam_mass_kg == pytest.approx(beam_kg, rel=1e-12)
+    mass_line = f"  leg_beam: {{value: {beam_kg!r}, unit: kg, source: x}}\n"
     by_mass = tmp_path / "by_mass.yaml"
-    by_mass.write_text(PAPER_ROBOT.replace(mass_line, f"  leg_beam: {{value: {beam_kg!r}, unit: kg, source: x}}\n"))
+    by_mass.write_text(PAPER_ROBOT.replace(layers, "").replace("mass:\n", "mass:\n" + mass_line, 1))
     cond, num = Condition(120, 30), Numerics(duration_s=0.6, transient_s=0.2)
     assert simulate(load_robot(layered), cond, num)[0].forward_velocity_mm_s == pytest.approx(
         simulate(load_robot(by_mass), cond, num)[0].forward_velocity_mm_s, rel=1e-9
     )
     both = tmp_path / "both.yaml"
-    both.write_text(PAPER_ROBOT.replace("legs:\n", "legs:\n" + layers))
+    both.write_text(PAPER_ROBOT.replace("mass:\n", "mass:\n" + mass_line, 1))
     assert main(["simulate", "--robot", str(both), "--duration", "1"]) == 2
     assert "mass: needs exactly one of 'leg_beam' (a mass) or legs.beam" in capsys.readouterr().err
-    edit(layered, layered.read_text().replace("value: [0.6, 7.8]", "value: [0.6, 7.8, 1.0]"))
+    edit(layered, layered.read_text().replace("value: [0.62, 7.8]", "value: [0.62, 7.8, 1.0]"))
     assert main(["simulate", "--robot", str(layered), "--duration", "1"]) == 2
     assert "legs.beam.width: value lists 2 layers, another field 3" in capsys.readouterr().err
 

@@ -1,0 +1,242 @@
+"""Identification: named unstated parameters fitted on named training checks, every other check predicted.
+
+A robot config states what the paper states; what it does not (a forward bending
+frequency, a gain) can be *identified*: searched within physical bounds so that the
+training checks (:mod:`.facts`, those with a target range) come closest to the middle of
+their ranges. Which checks train is given by the caller before anything is measured;
+every other check of the robot is then reported as a prediction of the identified robot.
+The identified config is the original with the parameters' values and sources replaced.
+
+A parameter is a dotted path to a ``{value, unit, source}`` entry of the robot YAML
+(``legs.forward_frequency_ratio``), searched in that entry's own unit within the bounds
+given (or the entry's own ``bounds``); a list value is set to one number for every entry.
+"""
+
+from __future__ import annotations
+
+import copy
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.optimize import minimize, minimize_scalar
+
+from ..io.config import ConfigError, RobotConfig, load_robot, resolve_robot_path
+from .facts import CALIBRATED, CHECKS, Outcome, evaluate
+
+MAX_PARAMETERS = 3
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One unstated parameter: its YAML path and the physical bounds searched (in its entry's unit)."""
+
+    path: str
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.low) and np.isfinite(self.high) and self.low < self.high):
+            raise ValueError(
+                f"parameter {self.path}: bounds must be finite with low < high, got {self.low}, {self.high}"
+            )
+
+    @classmethod
+    def parse(cls, text: str) -> Parameter:
+        """``PATH=LOW:HIGH``, e.g. ``legs.forward_frequency_ratio=1.0:1.75``."""
+        try:
+            path, bounds = text.split("=", 1)
+            low, high = (float(v) for v in bounds.split(":", 1))
+        except ValueError:
+            raise ValueError(
+                f"parameter {text!r}: expected PATH=LOW:HIGH, e.g. legs.forward_frequency_ratio=1.0:1.75"
+            ) from None
+        return cls(path.strip(), low, high)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """What :func:`identify` found, and the predictions of the identified robot."""
+
+    robot: str
+    parameters: tuple[Parameter, ...]
+    train: tuple[str, ...]
+    values: np.ndarray  # (parameters,)
+    distance: float  # the training checks' summed distance from their ranges' middles at ``values``
+    holding: tuple[tuple[float, float] | None, ...]  # per parameter: the span of tried points where all train hold
+    evaluations: int
+    trained: tuple[Outcome, ...]
+    predicted: tuple[Outcome, ...]
+    config_text: str  # the identified robot YAML
+
+    def as_dict(self) -> dict:
+        return {
+            "robot": self.robot,
+            "train": list(self.train),
+            "parameters": [
+                {
+                    "path": p.path,
+                    "bounds": [p.low, p.high],
+                    "value": float(v),
+                    "training_checks_hold_over": None if h is None else list(h),
+                }
+                for p, v, h in zip(self.parameters, self.values, self.holding, strict=True)
+            ],
+            "distance": self.distance,
+            "evaluations": self.evaluations,
+            "trained": [o.as_dict() for o in self.trained],
+            "predicted": [o.as_dict() for o in self.predicted],
+        }
+
+
+def _entry(data: dict, path: str) -> dict:
+    node = data
+    for key in path.split("."):
+        if not isinstance(node, dict) or key not in node:
+            raise ConfigError(
+                f"{path}: no such entry in the robot config; add it with its unit (and a source) before identifying it"
+            )
+        node = node[key]
+    if not isinstance(node, dict) or "value" not in node:
+        raise ConfigError(f"{path}: not a {{value, unit, source}} entry")
+    return node
+
+
+def _set(data: dict, parameters: tuple[Parameter, ...], values, sources=None) -> dict:
+    out = copy.deepcopy(data)
+    for i, (p, v) in enumerate(zip(parameters, values, strict=True)):
+        entry = _entry(out, p.path)
+        entry["value"] = [float(v)] * len(entry["value"]) if isinstance(entry["value"], list) else float(v)
+        if sources is not None:
+            entry["source"] = sources[i]
+    return out
+
+
+def _parameter(spec: Parameter | str, data: dict) -> Parameter:
+    """``PATH=LOW:HIGH``, or ``PATH`` with the bounds its config entry gives (``bounds: {value: [low, high]}``)."""
+    if isinstance(spec, Parameter):
+        return spec
+    if "=" in spec:
+        return Parameter.parse(spec)
+    bounds = _entry(data, spec).get("bounds")
+    if not isinstance(bounds, dict) or "value" not in bounds:
+        raise ValueError(f"{spec}: its config entry gives no bounds; give them as {spec}=LOW:HIGH")
+    low, high = bounds["value"]
+    return Parameter(spec, float(low), float(high))
+
+
+def identify(
+    robot: str | Path,
+    parameters: list[Parameter | str],
+    train: list[str],
+    predict: list[str] | None = None,
+    grid: int | None = None,
+) -> Identification:
+    """Fit ``parameters`` of ``robot`` on the ``train`` checks; judge ``predict``.
+
+    ``predict`` defaults to every other check stated for the robot, except the calibrations
+    loading a config fits (:data:`.facts.CALIBRATED`); a check cannot both train and predict.
+    """
+    train = tuple(dict.fromkeys(train))
+    path = resolve_robot_path(robot).resolve()
+    data = yaml.safe_load(path.read_text())
+    parameters = tuple(_parameter(p, data) for p in parameters)
+    if not 1 <= len(parameters) <= MAX_PARAMETERS:
+        raise ValueError(f"identify fits 1 to {MAX_PARAMETERS} parameters, got {len(parameters)}")
+    if not train:
+        raise ValueError("name at least one training check")
+    base = load_robot(path)
+    name = base.params.name
+    for t in train:
+        if t not in CHECKS:
+            raise ValueError(f"no check {t!r}; known: {', '.join(CHECKS)}")
+        if CHECKS[t].target is None:
+            raise ValueError(f"check {t!r} states a trend, not a range: it cannot train (give one with a range)")
+        if CHECKS[t].robot != name:
+            raise ValueError(f"check {t!r} is stated for {CHECKS[t].robot}, not {name}")
+    fitted = tuple(dict.fromkeys(CALIBRATED + train))  # loading a config fits the calibrations
+    if predict is None:
+        predict = [c.name for c in CHECKS.values() if c.robot == name and c.name not in fitted]
+    leak = sorted(set(predict) & set(fitted))
+    if leak:
+        raise ValueError(f"checks both train and predict: {', '.join(leak)}")
+    for p in parameters:
+        _entry(data, p.path)
+
+    tried: list[tuple[np.ndarray, float, bool]] = []
+    with tempfile.TemporaryDirectory(prefix="microwalk-identify-") as tmp:
+        trial = Path(tmp) / path.name
+
+        def config(values) -> RobotConfig:
+            trial.write_text(yaml.safe_dump(_set(data, parameters, values), sort_keys=False))
+            return load_robot(trial)
+
+        def distance(values) -> float:
+            values = np.clip(np.asarray(values, dtype=float), [p.low for p in parameters], [p.high for p in parameters])
+            try:
+                cfg = config(values)
+            except (ConfigError, ValueError):
+                tried.append((values, np.inf, False))
+                return 1e12
+            d, ok = 0.0, True
+            for o in evaluate(list(train), robots={name: cfg}, trained=train):
+                d += o.check.distance(o.value)
+                ok &= o.holds
+            tried.append((values, d, ok))
+            return d if np.isfinite(d) else 1e12
+
+        best = _search(distance, parameters, grid)
+        final = config(best)
+        trained = evaluate(list(train), robots={name: final}, trained=fitted)
+        predicted = evaluate(list(predict), robots={name: final}, trained=fitted)
+    d_best = float(sum(o.check.distance(o.value) for o in trained))
+    holding = []
+    for i in range(len(parameters)):
+        ok = [v[i] for v, _, good in tried if good]
+        holding.append((float(min(ok)), float(max(ok))) if ok else None)
+    sources = [
+        f"identified: microwalk identify on {', '.join(train)} (data/paper_facts.yaml), searched over "
+        f"[{p.low:g}, {p.high:g}]: {best[i]:.4g}"
+        + (f"; the training checks hold over [{h[0]:.4g}, {h[1]:.4g}] of the values tried" if h else "")
+        for i, (p, h) in enumerate(zip(parameters, holding, strict=True))
+    ]
+    text = yaml.safe_dump(_set(data, parameters, best, sources), sort_keys=False, width=120)
+    return Identification(
+        robot=name,
+        parameters=parameters,
+        train=train,
+        values=best,
+        distance=d_best,
+        holding=tuple(holding),
+        evaluations=len(tried),
+        trained=tuple(trained),
+        predicted=tuple(predicted),
+        config_text=text,
+    )
+
+
+def _search(distance, parameters: tuple[Parameter, ...], grid: int | None) -> np.ndarray:
+    """A grid over the bounds, then a bounded local refinement from its best point."""
+    d = len(parameters)
+    n = grid or {1: 9, 2: 5}.get(d, 3)
+    axes = [np.linspace(p.low, p.high, n) for p in parameters]
+    points = np.array(np.meshgrid(*axes, indexing="ij")).reshape(d, -1).T
+    scores = np.array([distance(x) for x in points])
+    start = points[int(np.argmin(scores))]
+    if d == 1:
+        step = (parameters[0].high - parameters[0].low) / (n - 1)
+        lo, hi = max(parameters[0].low, start[0] - step), min(parameters[0].high, start[0] + step)
+        res = minimize_scalar(lambda x: distance([x]), bounds=(lo, hi), method="bounded", options={"xatol": step / 50})
+        x = np.array([res.x])
+    else:
+        res = minimize(
+            distance,
+            start,
+            method="Powell",
+            bounds=[(p.low, p.high) for p in parameters],
+            options={"maxfev": 20 * d, "xtol": 1e-3},
+        )
+        x = np.asarray(res.x)
+    return x if distance(x) <= float(scores.min()) else start

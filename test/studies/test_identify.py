@@ -1,0 +1,96 @@
+"""Identification on named training checks: bounds, provenance, train/test separation, the fit itself."""
+
+import numpy as np
+import pytest
+import yaml
+from conftest import REPO
+
+from microwalk_ros.cli.main import main
+from microwalk_ros.io.config import ConfigError, load_robot
+from microwalk_ros.studies.facts import CALIBRATED, CHECKS, SHIPPED_TRAINED, paper_results
+from microwalk_ros.studies.identify import Parameter, identify
+
+ROBOT = REPO / "config" / "robots" / "proto_80mm.yaml"
+
+
+def test_every_check_cites_a_stated_result_and_a_shipped_robot():
+    results = paper_results()
+    for check in CHECKS.values():
+        assert check.fact in results, check.name
+        assert load_robot(check.robot).params.name == check.robot
+        if check.target is not None:
+            lo, hi = check.target
+            assert lo < hi and check.distance([lo]) == pytest.approx(1.0) and check.distance([0.5 * (lo + hi)]) == 0.0
+    assert set(SHIPPED_TRAINED) <= set(CHECKS) and set(CALIBRATED) <= set(SHIPPED_TRAINED)
+
+
+def test_a_trend_cannot_train_and_a_check_cannot_both_train_and_predict():
+    with pytest.raises(ValueError, match="trend"):
+        identify("proto_80mm", ["legs.forward_frequency_ratio"], ["restitution_trend"])
+    with pytest.raises(ValueError, match="both train and predict"):
+        identify(
+            "proto_80mm", ["legs.forward_frequency_ratio"], ["yz_motion_ratio_80mm"], predict=["yz_motion_ratio_80mm"]
+        )
+    with pytest.raises(ValueError, match="stated for proto_30mm"):
+        identify("proto_80mm", ["legs.forward_frequency_ratio"], ["speed_30mm_15v"])
+
+
+def test_parameters_need_an_entry_and_bounds(tmp_path):
+    with pytest.raises(ConfigError, match="no such entry"):
+        identify("proto_80mm", ["legs.stiffness_of_nothing"], ["yz_motion_ratio_80mm"], predict=[])
+    with pytest.raises(ValueError, match="gives no bounds"):
+        identify("proto_80mm", ["legs.depth"], ["yz_motion_ratio_80mm"], predict=[])
+    with pytest.raises(ValueError, match="low < high"):
+        Parameter.parse("legs.depth=3:1")
+    with pytest.raises(ValueError, match="PATH=LOW:HIGH"):
+        Parameter.parse("legs.depth=3")
+    bad = tmp_path / "bad.yaml"  # a config's bounds are checked when it loads
+    bad.write_text(ROBOT.read_text().replace("value: [1.0, 1.75]", "value: [1.5, 1.75]"))
+    with pytest.raises(ConfigError, match="outside its bounds"):
+        load_robot(bad)
+
+
+def test_identify_finds_a_stated_ratio_from_a_wrong_start_and_writes_its_provenance(tmp_path):
+    """Starting from a robot whose free z/y is 4 (not the paper's 10), identify the ratio on the
+    simulated free foot's z/y (the check measures it in the time domain, the config identifies
+    the actuation analytically: two routes that must agree)."""
+    data = yaml.safe_load(ROBOT.read_text())
+    data["actuator"]["vertical_over_forward"]["value"] = 4.0
+    start = tmp_path / "start.yaml"
+    start.write_text(yaml.safe_dump(data, sort_keys=False))
+    result = identify(start, ["actuator.vertical_over_forward=2:30"], ["yz_motion_ratio_80mm"], predict=[])
+    assert result.values[0] == pytest.approx(10.0, rel=0.03)
+    assert result.trained[0].holds and result.predicted == ()
+    lo, hi = result.holding[0]
+    assert lo <= result.values[0] <= hi and hi < 30
+    out = tmp_path / "identified.yaml"
+    out.write_text(result.config_text)
+    cfg = load_robot(out)
+    entry = yaml.safe_load(out.read_text())["actuator"]["vertical_over_forward"]
+    assert entry["source"].startswith("identified: microwalk identify on yz_motion_ratio_80mm")
+    assert np.allclose(entry["value"], result.values[0])
+    assert cfg.params.name == "proto_80mm"
+    # everything else is the original's, source and all
+    assert yaml.safe_load(out.read_text())["legs"]["first_mode_stiffness"] == data["legs"]["first_mode_stiffness"]
+
+
+def test_cli_identify_reports_training_and_held_out_checks(tmp_path, capsys):
+    out = tmp_path / "robot.yaml"
+    code = main(
+        [
+            "identify", "proto_80mm", "--param", "actuator.vertical_over_forward=5:20", "--train",
+            "yz_motion_ratio_80mm", "--predict", "leg_variation_effect", "--grid", "3", "--out", str(out),
+        ]
+    )  # fmt: skip
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "predicted (held out):" in text and "leg_variation_effect" in text
+    assert out.read_text().startswith("# proto_80mm, identified by: microwalk identify proto_80mm")
+    load_robot(out)
+
+
+def test_cli_facts_prints_each_check_with_its_role(capsys):
+    assert main(["facts", "--check", "yz_motion_ratio_80mm", "--check", "unloaded_feet_in_contact"]) == 0
+    text = capsys.readouterr().out
+    assert "trained    yz_motion_ratio_80mm" in text and "predicted  unloaded_feet_in_contact" in text
+    assert main(["facts", "--check", "no_such_check"]) == 2
