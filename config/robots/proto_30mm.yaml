@@ -24,9 +24,13 @@ legs:
   higher_modes: {value: beam_theory, source: "assumed: Euler-Bernoulli frequency ratio, first mode's damping ratio"}
   foot_clearance: {value: [0, 0, 0, 0, 0, 0], unit: um, source: "assumed: no fabrication offsets stated"}
 actuator:
-  scaled_from:
-    robot: {value: proto_80mm, source: "derived: piezo cantilever static tip deflection per volt scales as L^2/t^2 (Table 2: 27.9 -> 9.4 mm legs, 2.48 -> 0.71 mm total thickness), halved for a unimorph driving one of two beams"}
-    factor: {value: 0.69, unit: "1", source: "derived: (9.4/27.9)^2 (2.48/0.71)^2 / 2"}
+  laminate:  # the actuated beam of each double leg, bottom layer up: its PLA beam, the unimorph strip on it
+    length:    {value: 9.4, unit: mm, source: "Table 2: leg length (the strip's 1.6 mm beyond it sits on the body)"}
+    width:     {value: [2.2, 0.95], unit: mm, source: "Table 2: leg width 2.2 mm; piezoelectric strip 11x0.95x0.12 mm"}
+    thickness: {value: [0.59, 0.12], unit: mm, source: "Table 2: leg thickness 0.59 mm; strip 0.12 mm"}
+    modulus:   {value: [3.5, 62], unit: GPa, source: "assumed: bulk PLA ~3.5 GPa; PZT-5A ceramic Y11 ~62 GPa (typical datasheet)"}
+    d31:       {value: [0, -190], unit: pm/V, source: "assumed: PZT-5A strip, d31 ~ -190 pm/V (typical datasheet); PLA passive"}
+    passive_beams: {value: 1, source: "Fig. 3 / Detailed Prototype Design: two beams joined at one foot, the other left unactuated"}
   vertical_over_forward: {value: 10, unit: "1", source: "assumed: the 80 mm robot's measured ratio (Fig. 12)"}
   forward_sign:  {value: 1, unit: "1", source: "assumed, as for the 80 mm robot"}
 air_drag:        {value: 1.3e-4, unit: kg/m, source: "derived: 0.5 rho_air C_d A with C_d = 1.2 and the 11.2x16.5 mm body; the paper considers air damping for this robot"}

@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 
 from ..core.calibration import calibration_modes, gain_for_free_amplitude, with_free_motion_ratio
+from ..core.laminate import Laminate
 from ..core.robot import RobotParams, Surface, mode_axis_scales, mode_parameters
 from .units import to_si
 
@@ -39,7 +40,8 @@ ROBOT_FIELDS = {
         "legs.higher_modes": "frequency frequency_ratio stiffness damping_ratio damping source",
         "legs.mode_axes": "forward vertical source",
         "legs.effective_masses": "modal pulse participation source",
-        "actuator": "gain calibration scaled_from vertical_over_forward forward_sign",
+        "actuator": "gain calibration scaled_from laminate vertical_over_forward forward_sign",
+        "actuator.laminate": "length width thickness modulus d31 passive_beams",
         "actuator.calibration": "free_vertical_amplitude amplitude",
         "actuator.scaled_from": "robot factor",
         "variation": "stiffness_rel_std damping_rel_std gain_rel_std",
@@ -544,10 +546,12 @@ def _mode_axes(node: _Reader | None) -> np.ndarray | None:
 
 
 def _actuator_gain(act: _Reader, params: RobotParams) -> float:
-    """First-mode actuator gain: given, calibrated to a free amplitude, or scaled."""
-    ways = [key for key in ("gain", "calibration", "scaled_from") if key in act.data]
+    """First-mode actuator gain: given, calibrated to a free amplitude, from laminate theory, or scaled."""
+    ways = [key for key in ("gain", "calibration", "laminate", "scaled_from") if key in act.data]
     if len(ways) != 1:
-        raise act.fail(f"needs exactly one of 'gain', 'calibration' or 'scaled_from', got {', '.join(ways) or 'none'}")
+        raise act.fail(
+            f"needs exactly one of 'gain', 'calibration', 'laminate' or 'scaled_from', got {', '.join(ways) or 'none'}"
+        )
     if ways[0] == "gain":
         return act.quantity("gain", minimum=0, exclusive=True)
     k, b, shapes = mode_parameters(params, calibration_modes(params))
@@ -558,6 +562,10 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
         target = cal.quantity("free_vertical_amplitude", minimum=0, exclusive=True)
         volts = cal.quantity("amplitude", minimum=0, exclusive=True)
         return gain_for_free_amplitude(k, b, relative, target, volts)
+    if ways[0] == "laminate":
+        static = _laminate(act.child("laminate")).tip_deflection_per_volt()
+        # the gain whose modes, summed, deflect the held foot statically by what laminate theory says
+        return float(np.mean(static / np.sum(relative / k, axis=1)))
     scaled = act.child("scaled_from")
     scaled.only(*ROBOT_FIELDS["actuator.scaled_from"])
     robot_node = scaled.child("robot")
@@ -567,6 +575,35 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
     # static first-mode deflection per volt of the reference robot, scaled by geometry
     static_per_volt = float(np.mean(other.actuator_gain_m_s2_per_v / other.first_mode_stiffness_per_mass))
     return float(np.mean(params.first_mode_stiffness_per_mass)) * static_per_volt * factor
+
+
+def _laminate(node: _Reader) -> Laminate:
+    """``actuator.laminate``: the actuated leg beam's layers from the bottom up (core.laminate)."""
+    node.only(*ROBOT_FIELDS["actuator.laminate"])
+    layers = {
+        key: node.series(key, "layer", minimum=None if key == "d31" else 0.0)
+        for key in ("width", "thickness", "modulus", "d31")
+    }
+    n = max(v.size for v in layers.values())
+    for key, values in layers.items():
+        if values.size not in (1, n):
+            raise node.child(key).fail(f"value lists {values.size} layers, another field {n}: give one per layer")
+        layers[key] = np.broadcast_to(values, (n,)).copy()
+    passive = node.child("passive_beams", required=False)
+    beams = 0 if passive is None else passive.data.get("value") if isinstance(passive.data, dict) else None
+    if not isinstance(beams, int) or beams < 0:
+        raise passive.fail(f"value must be a whole number >= 0, got {beams!r}")
+    try:
+        return Laminate(
+            node.quantity("length", minimum=0, exclusive=True),
+            layers["width"],
+            layers["thickness"],
+            layers["modulus"],
+            layers["d31"],
+            beams,
+        )
+    except ValueError as exc:
+        raise node.fail(str(exc).removeprefix("laminate: ")) from None
 
 
 def load_surfaces(path: str | Path | None = None) -> dict[str, Surface]:

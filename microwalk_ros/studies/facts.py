@@ -129,6 +129,16 @@ def _differ(v) -> bool:
     return bool(np.max(np.abs(one - two)) > 0.25 * np.max(np.abs(two)))
 
 
+def _ensemble_speeds(cfg: RobotConfig, cond: Condition) -> np.ndarray:
+    """Speeds (mm/s) of the nominal robot and seven leg variants: a chaotic flight is judged by its ensemble."""
+    robots = [cfg.params] + variants(cfg, 7, seed=3)
+    return batch_speeds(cfg, [cond], Numerics(duration_s=4.0), robots)[0]
+
+
+def _mean_in(lo: float, hi: float) -> Callable[[object], bool]:
+    return lambda v: bool(lo <= float(np.mean(v)) <= hi)
+
+
 def _body_bounce(cfg: RobotConfig, what: str) -> float:
     summary, _ = simulate(cfg, Condition(1400, 15), Numerics(duration_s=4.0 if what == "peak" else 2.0))
     return {
@@ -202,13 +212,13 @@ def _checks() -> list[Check]:
         ),
         Check(
             "speed_30mm_15v", "speed_30mm_15v", "proto_30mm",
-            f"1400 Hz / 15 V: {lo15}-{hi15} mm/s", lambda cfg: speed(cfg, Condition(1400, 15)), _in(lo15, hi15),
-            (lo15, hi15),
+            f"1400 Hz / 15 V: the mean of the nominal robot and 7 leg variants within {lo15}-{hi15} mm/s",
+            lambda cfg: _ensemble_speeds(cfg, Condition(1400, 15)), _mean_in(lo15, hi15), (lo15, hi15),
         ),
         Check(
             "speed_30mm_60v", "speed_30mm_60v", "proto_30mm",
-            f"1400 Hz / 60 V: {lo60}-{hi60} mm/s", lambda cfg: speed(cfg, Condition(1400, 60)), _in(lo60, hi60),
-            (lo60, hi60),
+            f"1400 Hz / 60 V: the mean of the nominal robot and 7 leg variants within {lo60}-{hi60} mm/s",
+            lambda cfg: _ensemble_speeds(cfg, Condition(1400, 60)), _mean_in(lo60, hi60), (lo60, hi60),
         ),
         Check(
             "body_bounce_30mm.airborne", "body_bounce_30mm", "proto_30mm",

@@ -18,11 +18,11 @@ from microwalk_ros.studies.facts import CHECKS, SHIPPED_TRAINED, speed
 pytestmark = pytest.mark.slow  # (pytest -m "not slow": the fast tests alone)
 
 MISSES = {
-    "speed_30mm_15v": "the 30 mm gain is scaled from the 80 mm calibration by L^2/t^2 (the paper states no 30 mm leg "
-    "amplitude): the body flies most of the time and walks ~16 mm/s, 4x the measured 2.2-4.1 mm/s",
-    "speed_30mm_60v": "the same scaled 30 mm gain: ~56 mm/s at 60 V against 12-26 mm/s measured",
-    "body_bounce_30mm.first_peak": "the scaled 30 mm gain throws the body too high: its first body-z spectral peak "
-    "is near 6 Hz (long flights), not in the measured 50-100 Hz band",
+    "body_bounce_30mm.footfalls": "with the laminate-theory gain (6.7 um free at 15 V) the 30 mm robot hops once "
+    "every drive cycle (1.0 footfalls per leg and cycle, airborne 94 %), not for several cycles between impacts",
+    "body_bounce_30mm.first_peak": "the body hops at the drive: its body-z spectrum peaks at the drive's harmonics "
+    "(2800 Hz), not in the measured 50-100 Hz band; flights that long need more leg amplitude than laminate theory "
+    "with typical PZT-5A constants gives",
     "yz_motion_ratio_80mm.trend": "the model's speed peaks near the measured ratio (2.41, 2.54, 2.05 mm/s at free "
     "z/y 20, 10, 5) instead of rising on to 5; the paper also notes 'a more pronounced local optimum'",
     "impact_every_cycle_80mm": "leg 3, the least damped (zeta 0.09), strikes 1.2 times a drive cycle: its foot "
@@ -39,6 +39,8 @@ MISSES = {
 }
 EDGES = {
     "friction_threshold.below": "on the threshold: 1.50 mm/s at CoF 0.05 against half of 3.02 at 0.3",
+    "speed_30mm_15v": "on the range's edge: the mean of eight robots 4.17 mm/s (spread 0.24) against 2.2-4.1",
+    "speed_30mm_60v": "on the range's edge: the mean of eight robots 11.1 mm/s (spread 1.4) against 12-26",
 }
 
 
