@@ -117,7 +117,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="time step (s); default: the longest the robot config says is converged for each drive",
     )
     p.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
-    p.add_argument("--dofs", choices=("5dof", "3dof", "held"), default="5dof", help="body degrees of freedom")
+    p.add_argument(
+        "--dofs",
+        choices=("5dof", "3dof", "vertical", "held"),
+        default="5dof",
+        help="body degrees of freedom (vertical: up and down only, as Table 4's trapped robot)",
+    )
     p.add_argument(
         "--effect",
         action="append",

@@ -23,8 +23,9 @@ from .oscillator import propagators
 
 GRAVITY_M_S2 = 9.80665
 BODY_COORDINATES = ("forward", "vertical", "pitch", "roll", "yaw")
-DOF_SETS = {"5dof": (0, 1, 2, 3, 4), "3dof": (0, 1, 2), "held": ()}
-DofSet = Literal["5dof", "3dof", "held"]
+# "vertical": the body moves up and down only, as Table 4's restitution test traps the robot
+DOF_SETS = {"5dof": (0, 1, 2, 3, 4), "3dof": (0, 1, 2), "vertical": (1,), "held": ()}
+DofSet = Literal["5dof", "3dof", "vertical", "held"]
 
 
 @dataclass(frozen=True)

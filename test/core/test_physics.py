@@ -4,14 +4,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import speed
+import yaml
+from conftest import REPO, speed
 
 from microwalk_ros.core import kernel
 from microwalk_ros.core.actuation import SquareWave, tripod
 from microwalk_ros.core.kernel.contact import PGS_TOLERANCE
 from microwalk_ros.core.robot import GRAVITY_M_S2, RunParams, Surface
 from microwalk_ros.core.simulation import Simulation
-from microwalk_ros.io.config import load_robot, robot_names
+from microwalk_ros.io.config import load_robot, robot_names, surface
 from microwalk_ros.studies.conditions import batch_speeds, experiment, simulate, variants
 from microwalk_ros.studies.experiment import Condition, Numerics, drive
 
@@ -63,6 +64,42 @@ def test_dropped_foot_rebounds_with_the_configured_restitution(proto_80mm, figur
                 after = tr.feet[0, j, kernel.F_VZ_GROUND]
         figure(f"rebound ratio at CoR {cor:g}", after / -before)
         assert after / -before == pytest.approx(cor, abs=0.02)
+
+
+@pytest.mark.parametrize("name", ["wood", "metal"])
+def test_table4_s_trapped_robot_measures_its_surface_s_restitution_at_the_feet(proto_80mm, name, figure):
+    """Table 4's CoR was measured on the robot trapped to move vertically only, from each leg's
+    sudden changes in z velocity (LDV): the model's trapped, driven robot gives its surface's CoR
+    back at the feet, within Table 4's spread. The body of a dropped robot, in contrast,
+    rebounds on its legs' springs by much the same whatever the surface: a surface's CoR is its
+    feet's, not the body's."""
+    ground = surface(name)
+    sim = Simulation(proto_80mm.params, RunParams(ground, dofs="vertical", time_step_s=20e-6), tripod(30, 130))
+    sim.run(0.1)
+    ratios = []
+    for _ in range(10_000):
+        tr = sim.step(1, 1)
+        for _t, leg, v_before, _, _ in tr.events:
+            if v_before < -5 * sim.model.run.contact.resting_velocity_m_s:  # an impact, not a resting foot
+                ratios.append(tr.feet[0, int(leg), kernel.F_VZ_GROUND] / -v_before)
+    figure(
+        f"{name}: feet's rebound ratio, mean of {len(ratios)} impacts, and Table 4's CoR",
+        [np.mean(ratios), ground.coefficient_of_restitution],
+    )
+    assert len(ratios) >= 20
+    spread = yaml.safe_load((REPO / "config" / "surfaces.yaml").read_text())["surfaces"][name]["cor_pm"]
+    assert np.mean(ratios) == pytest.approx(ground.coefficient_of_restitution, abs=spread)
+    body = []
+    for cor in (0.3, 0.9):
+        sim, vert = _drop(proto_80mm, 1e-3, cor=cor, dofs="vertical")
+        tr = sim.run(0.04, sample_rate_hz=100_000)
+        vz = tr.body_twist[:, 1]
+        first = int(tr.contact.any(axis=1).argmax())
+        after = vz[first:]
+        up = int(np.argmax(after > 0))
+        body.append(after[up : up + int(np.argmax(after[up:] < 0))].max() / -vz[first])
+    figure("a dropped robot's body rebound at foot CoR 0.3 and 0.9", body)
+    assert abs(body[0] - body[1]) < 0.1 and min(body) > 0.5
 
 
 def test_friction_impulse_follows_eq8(proto_80mm):
