@@ -145,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_robot(sub)
     _add_facts(sub)
     _add_identify(sub)
+    _add_figures(sub)
     _add_compile(sub)
     _add_bag(sub)
     return parser
@@ -336,6 +337,15 @@ def _add_identify(sub) -> None:
     idf.add_argument("--grid", type=_integer("--grid", 2), default=None, help="grid points per parameter")
     idf.add_argument("--out", type=Path, default=None, help="write the identified robot YAML here")
     idf.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _add_figures(sub) -> None:
+    fg = sub.add_parser("figures", help="the paper's simulation figures and a page with every check (index.html)")
+    fg.add_argument("--out", type=Path, required=True, help="directory for the images and index.html")
+    fg.add_argument("--mc", type=_integer("--mc", 0), default=9, help="Monte Carlo leg variants (the paper: ten runs)")
+    fg.add_argument("--seed", type=int, default=0, help="seed of the leg variants")
+    fg.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (0.5 s is a transient)")
+    fg.add_argument("--no-checks", action="store_true", help="leave the table of the paper's checks out")
 
 
 def _add_compile(sub) -> None:
@@ -839,6 +849,8 @@ def cmd_identify(args) -> int:
 
     from ..studies.identify import identify
 
+    if args.out is not None:
+        _output_file(args.out)
     result = identify(args.robot, args.param, args.train, args.predict, args.grid)
     if args.out is not None:
         args.out.write_text(
@@ -870,6 +882,22 @@ def cmd_identify(args) -> int:
     return 0
 
 
+def cmd_figures(args) -> int:
+    from ..studies.figures import make_figures
+
+    if not args.duration > 0.5:
+        raise CliError(f"--duration must be over the 0.5 s transient, got {args.duration}")
+    _output_dir(args.out, "the figures' directory")
+    figures, outcomes = make_figures(args.out, args.mc, args.seed, args.duration, not args.no_checks)
+    for f in figures:
+        print(f"{args.out / f.file}: {f.title}")
+    held = [o for o in outcomes if o.role == "predicted"]
+    if outcomes:
+        print(f"checks: {sum(o.holds for o in held)} of {len(held)} predicted hold")
+    print(f"page: {args.out / 'index.html'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -891,6 +919,7 @@ def main(argv: list[str] | None = None) -> int:
             "robot": cmd_robot,
             "facts": cmd_facts,
             "identify": cmd_identify,
+            "figures": cmd_figures,
             "sensitivity": cmd_sensitivity,
             "compile": cmd_compile,
         }[args.command]
