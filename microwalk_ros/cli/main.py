@@ -763,7 +763,7 @@ def cmd_robot(args) -> int:
     _ensure_compiled(args)
     sheet = datasheet(cfg, args.modes, args.surface)
     if args.json:
-        print(json.dumps(sheet.as_dict(), indent=2))
+        print(json.dumps({**sheet.as_dict(), "derivation": list(cfg.derivation)}, indent=2))
         return 0
     d = sheet
     modes = range(d.mode_frequency_hz.shape[1])
@@ -775,6 +775,8 @@ def cmd_robot(args) -> int:
         f"nominal drive {d.nominal_frequency_hz:g} Hz {d.nominal_amplitude_v:g} V, time step {d.time_step_s:g} s "
         f"({d.steps_per_period:.0f} steps per period)"
     )
+    for line in cfg.derivation:
+        print(f"derived: {line}")
     print(f"higher modes from {d.higher_modes}; effective masses from {d.effective_masses} (g, per mode):")
     for label, values in (
         ("modal", d.modal_mass_kg),

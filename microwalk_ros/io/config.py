@@ -79,6 +79,7 @@ class RobotConfig:
     # than a drive period over ``fast_steps_per_period``; None: time_step_s
     fast_time_step_s: float | None = None
     fast_steps_per_period: float | None = None
+    derivation: tuple[str, ...] = ()  # how loading derived the masses, gain and forward actuation (microwalk robot)
 
     def fast_step_s(self, frequency_hz: float) -> float:
         """The longest converged step for a drive at ``frequency_hz``: ``fast_time_step`` or a
@@ -393,11 +394,19 @@ def _parse_robot(path: Path) -> RobotConfig:
         mode_axes=axes,
         forward_frequency_ratio=forward_ratio,
     )
-    gain = _actuator_gain(act, params)
+    gain, gain_how = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
     # identified: the forward actuation that gives the free ratio (the actuation ratio itself
     # where forward and vertical bend alike)
     params = with_free_motion_ratio(params, ratio)
+    layered = "beam" in legs.data
+    derivation = (
+        f"leg beam {beam * 1e3:.4g} g ({'rho A L over its layers, legs.beam' if layered else 'mass.leg_beam'}); "
+        f"chassis {chassis_mass * 1e3:.4g} g (the total less {n_legs} legs of beam and foot)",
+        f"actuator gain {gain:.4g} m/s^2/V: {gain_how}",
+        f"forward actuation: actuation z/y {_per_leg(1 / np.abs(params.forward_per_vertical))} for the free z/y "
+        f"{_per_leg(ratio)} at each leg's resonance (actuator.vertical_over_forward)",
+    )
 
     var = r.child("variation", required=False)
     variation = Variation()
@@ -437,7 +446,14 @@ def _parse_robot(path: Path) -> RobotConfig:
         effects=tuple(effects),
         fast_time_step_s=fast_step,
         fast_steps_per_period=fast_per_period,
+        derivation=derivation,
     )
+
+
+def _per_leg(values: np.ndarray) -> str:
+    if np.allclose(values, values[0], rtol=1e-9):
+        return f"{values[0]:.3g} (every leg)"
+    return ", ".join(f"{v:.3g}" for v in values)
 
 
 def _beam_mass(mass: _Reader, geometry: _Reader | None) -> float:
@@ -545,15 +561,15 @@ def _mode_axes(node: _Reader | None) -> np.ndarray | None:
     return np.array([forward, vertical])
 
 
-def _actuator_gain(act: _Reader, params: RobotParams) -> float:
-    """First-mode actuator gain: given, calibrated to a free amplitude, from laminate theory, or scaled."""
+def _actuator_gain(act: _Reader, params: RobotParams) -> tuple[float, str]:
+    """First-mode actuator gain (given, calibrated to a free amplitude, from laminate theory, or scaled), and how."""
     ways = [key for key in ("gain", "calibration", "laminate", "scaled_from") if key in act.data]
     if len(ways) != 1:
         raise act.fail(
             f"needs exactly one of 'gain', 'calibration', 'laminate' or 'scaled_from', got {', '.join(ways) or 'none'}"
         )
     if ways[0] == "gain":
-        return act.quantity("gain", minimum=0, exclusive=True)
+        return act.quantity("gain", minimum=0, exclusive=True), "given (actuator.gain)"
     k, b, shapes = mode_parameters(params, calibration_modes(params))
     relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg * mode_axis_scales(params, len(shapes.pulse_mass_kg))[1]
     if ways[0] == "calibration":
@@ -561,11 +577,18 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
         cal.only(*ROBOT_FIELDS["actuator.calibration"])
         target = cal.quantity("free_vertical_amplitude", minimum=0, exclusive=True)
         volts = cal.quantity("amplitude", minimum=0, exclusive=True)
-        return gain_for_free_amplitude(k, b, relative, target, volts)
+        gain = gain_for_free_amplitude(k, b, relative, target, volts)
+        return gain, f"calibrated to a {target * 1e6:.4g} um free amplitude at {volts:g} V near resonance"
     if ways[0] == "laminate":
-        static = _laminate(act.child("laminate")).tip_deflection_per_volt()
+        lam = _laminate(act.child("laminate"))
+        static = lam.tip_deflection_per_volt()
         # the gain whose modes, summed, deflect the held foot statically by what laminate theory says
-        return float(np.mean(static / np.sum(relative / k, axis=1)))
+        how = (
+            f"laminate theory: free curvature {abs(lam.curvature_per_volt()):.4g} 1/m/V, EI "
+            f"{lam.bending_stiffness_nm2():.4g} N m^2, {lam.passive_beams} passive beam(s): static tip "
+            f"{static * 1e6:.4g} um/V"
+        )
+        return float(np.mean(static / np.sum(relative / k, axis=1))), how
     scaled = act.child("scaled_from")
     scaled.only(*ROBOT_FIELDS["actuator.scaled_from"])
     robot_node = scaled.child("robot")
@@ -574,7 +597,8 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> float:
     factor = scaled.quantity("factor", minimum=0, exclusive=True)
     # static first-mode deflection per volt of the reference robot, scaled by geometry
     static_per_volt = float(np.mean(other.actuator_gain_m_s2_per_v / other.first_mode_stiffness_per_mass))
-    return float(np.mean(params.first_mode_stiffness_per_mass)) * static_per_volt * factor
+    how = f"{other.name}'s static first-mode deflection per volt ({static_per_volt * 1e6:.4g} um/V) times {factor:g}"
+    return float(np.mean(params.first_mode_stiffness_per_mass)) * static_per_volt * factor, how
 
 
 def _laminate(node: _Reader) -> Laminate:

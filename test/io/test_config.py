@@ -340,3 +340,13 @@ def test_the_data_sheet_of_a_robot_of_ones_own_names_its_measured_modes(tmp_path
     assert "higher modes from measured" in out and "    800 " in out
     assert main(["robot", str(path), "--modes", "0"]) == 2
     assert "--modes must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_the_data_sheet_says_how_masses_gain_and_forward_actuation_were_derived(capsys):
+    assert main(["robot", "proto_30mm"]) == 0
+    text = capsys.readouterr().out
+    assert "derived: actuator gain" in text and "laminate theory" in text and "1 passive beam(s)" in text
+    assert main(["robot", "proto_80mm"]) == 0
+    text = capsys.readouterr().out
+    assert "rho A L over its layers" in text and "calibrated to a 166 um free amplitude at 30 V" in text
+    assert "for the free z/y 10 (every leg)" in text
