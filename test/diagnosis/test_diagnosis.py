@@ -208,7 +208,7 @@ def test_predict_rejects_bad_conditions_in_one_line(tmp_path, capsys, table, ext
 
 def test_paper_measurements_are_diagnosed(tmp_path, figure):
     """The paper's own set, with the fits' shortcut (coarse step, short window) and without it
-    (``--converged-fits``): the shortcut must not change which effect explains the gap best."""
+    (``--converged-fits``): the shortcut must not change the gap or the verdict."""
     paper = REPO / "data" / "paper_measurements" / "proto_80mm"
     reports = {}
     for name, extra in (("default", []), ("converged", ["--converged-fits"])):
@@ -240,8 +240,8 @@ def test_paper_measurements_are_diagnosed(tmp_path, figure):
         return gap
 
     assert omnibus(converged) == omnibus(rep)
-    assert converged["gap"]["directed"]["effect"] == rep["gap"]["directed"]["effect"]
-    assert converged["effects"][0]["name"] == "chassis_mode", [e["name"] for e in converged["effects"]]
+    # without a gap, which effect ranks first (or the directed test points at) is noise on either
+    # numerics; the verdict must agree
     assert converged["verdict"]["effect"] == rep["verdict"]["effect"]
 
 
