@@ -167,9 +167,10 @@ def identify(
 
     tried: list[tuple[np.ndarray, float, bool]] = []
     with tempfile.TemporaryDirectory(prefix="microwalk-identify-") as tmp:
-        trial = Path(tmp) / path.name
 
         def config(values) -> RobotConfig:
+            # a file per trial: configs are cached by path, modification time and size
+            trial = Path(tmp) / f"trial{len(tried):04d}_{path.name}"
             trial.write_text(yaml.safe_dump(_set(data, parameters, values), sort_keys=False))
             return load_robot(trial)
 
