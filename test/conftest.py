@@ -24,8 +24,7 @@ os.environ["MICROWALK_CACHE_DIR"] = _cache_dir
 atexit.register(shutil.rmtree, _cache_dir, ignore_errors=True)
 
 from microwalk_ros.io.config import load_robot  # noqa: E402
-from microwalk_ros.studies.conditions import simulate  # noqa: E402
-from microwalk_ros.studies.experiment import Condition, Numerics  # noqa: E402
+from microwalk_ros.studies.facts import speed  # noqa: E402, F401 - the tests' speed is the paper checks'
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -55,12 +54,6 @@ def proto_80mm():
 @pytest.fixture(scope="session")
 def proto_30mm():
     return load_robot("proto_30mm")
-
-
-def speed(cfg, cond: Condition, num: Numerics | None = None, effects=()) -> float:
-    """Forward speed (mm/s) of one condition."""
-    summary, _ = simulate(cfg, cond, num or Numerics(duration_s=3.0), effects=effects)
-    return summary.forward_velocity_mm_s
 
 
 @pytest.fixture

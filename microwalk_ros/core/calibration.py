@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .robot import RobotParams, forward_frequency_ratios, leg_masses, mode_axis_scales, mode_parameters
+from .robot import RobotParams, forward_frequency_ratios, mode_axis_scales, mode_parameters
 
 
 def calibration_modes(robot: RobotParams) -> int:
@@ -87,10 +87,14 @@ def gain_for_free_amplitude(
     return target_amplitude_m / float(np.mean(unit))
 
 
-def _leg_families(robot: RobotParams, n_modes: int):
-    """Per-leg (k, b, relative gain) of the vertical and the forward mode families (unit leg gain)."""
-    k, b, _ = mode_parameters(robot, n_modes)
-    shapes = leg_masses(robot, n_modes)
+def mode_families(robot: RobotParams, n_modes: int) -> tuple[tuple, tuple]:
+    """Per-leg ``(k, b, relative gain)`` of the vertical and of the forward mode family.
+
+    ``k`` and ``b`` are ``(legs, modes)`` per mass; the relative gain, ``(modes,)``, is each
+    mode's drive for a unit leg gain (Eq. 3, against the first mode, times its axis scale);
+    the forward family's is still to be multiplied by the leg's ``forward_per_vertical``.
+    """
+    k, b, shapes = mode_parameters(robot, n_modes)
     pulse = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg  # Eq. 3, each mode against the first
     axes = mode_axis_scales(robot, n_modes)
     r = forward_frequency_ratios(robot)[:, None]
@@ -104,7 +108,7 @@ def free_motion_ratio(robot: RobotParams, n_modes: int | None = None) -> np.ndar
     Forward and vertical modes at different frequencies (``forward_frequency_ratio``) make
     it differ from the actuation ratio ``1 / forward_per_vertical``.
     """
-    (kz, bz, gz), (ky, by, gy) = _leg_families(robot, n_modes or calibration_modes(robot))
+    (kz, bz, gz), (ky, by, gy) = mode_families(robot, n_modes or calibration_modes(robot))
     out = np.empty(robot.n_legs)
     for j in range(robot.n_legs):
         vertical, at_hz = resonant_amplitude(kz[j], bz[j], gz, 1.0)

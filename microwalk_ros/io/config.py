@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..core.calibration import calibration_modes, gain_for_free_amplitude, with_free_motion_ratio
+from ..core.calibration import calibration_modes, gain_for_free_amplitude, mode_families, with_free_motion_ratio
 from ..core.laminate import Laminate
-from ..core.robot import RobotParams, Surface, mode_axis_scales, mode_parameters
+from ..core.robot import RobotParams, Surface
 from .units import to_si
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
@@ -570,8 +570,7 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> tuple[float, str]:
         )
     if ways[0] == "gain":
         return act.quantity("gain", minimum=0, exclusive=True), "given (actuator.gain)"
-    k, b, shapes = mode_parameters(params, calibration_modes(params))
-    relative = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg * mode_axis_scales(params, len(shapes.pulse_mass_kg))[1]
+    (k, b, relative), _ = mode_families(params, calibration_modes(params))
     if ways[0] == "calibration":
         cal = act.child("calibration")
         cal.only(*ROBOT_FIELDS["actuator.calibration"])

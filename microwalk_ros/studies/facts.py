@@ -42,9 +42,9 @@ def paper_results() -> dict[str, dict]:
     return {r["id"]: r for r in yaml.safe_load(path.read_text())["results"]}
 
 
-def speed(cfg: RobotConfig, cond: Condition, num: Numerics | None = None) -> float:
-    """Forward speed (mm/s) of one condition on the config's nominal robot."""
-    return simulate(cfg, cond, num or Numerics(duration_s=SPEED_S))[0].forward_velocity_mm_s
+def speed(cfg: RobotConfig, cond: Condition, num: Numerics | None = None, effects=()) -> float:
+    """Forward speed (mm/s) of one condition on the config's nominal robot (with ``effects``)."""
+    return simulate(cfg, cond, num or Numerics(duration_s=SPEED_S), effects=effects)[0].forward_velocity_mm_s
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,11 @@ def _ensemble(cfg: RobotConfig, conds: list[Condition], num: Numerics, robots) -
     return s.mean(axis=1), s.std(axis=1)
 
 
+def _errorbars(ax, x, mean, sd, label: str) -> None:
+    """The model's curve: the robots' mean with their standard deviation, as the paper's error bars."""
+    ax.errorbar(x, mean, sd, fmt="o-", ms=3, capsize=2, label=label)
+
+
 def _save(fig, out: Path, name: str) -> str:
     fig.tight_layout()
     fig.savefig(out / name, dpi=110)
@@ -65,7 +70,7 @@ def _frequency(cfg, robots, num, out) -> Figure:
     fig, ax = plt.subplots(figsize=(6, 3.6))
     ax.fill_between([110, 140], lo, hi, color="0.85", label=f"paper: measured {lo}-{hi} mm/s")
     ax.axvline(paper_results()["chassis_mode_80mm"]["frequency_hz"], color="0.6", ls=":", label="paper: chassis mode")
-    ax.errorbar(freqs, mean, sd, fmt="o-", ms=3, capsize=2, label=f"model, {len(robots)} robots")
+    _errorbars(ax, freqs, mean, sd, f"model, {len(robots)} robots")
     ax.set(xlabel="drive frequency (Hz)", ylabel="speed (mm/s)", title="Fig. 9: 80 mm robot, wood, 30 V")
     ax.legend(fontsize=7)
     return Figure(_save(fig, out, "fig09_frequency.png"), "Fig. 9: speed over frequency", "wood, 30 V square waves")
@@ -79,7 +84,7 @@ def _voltage(cfg, robots, num, out) -> Figure:
         mean, sd = _ensemble(
             cfg, [Condition(140, v, surface="metal") for v in volts], replace(num, n_modes=modes), robots
         )
-        ax.errorbar(volts, mean, sd, fmt="o-", ms=3, capsize=2, label=f"model, {modes} mode{'s' * (modes > 1)}")
+        _errorbars(ax, volts, mean, sd, f"model, {modes} mode{'s' * (modes > 1)}")
     ax.set(xlabel="amplitude (V)", ylabel="speed (mm/s)", title="Fig. 10: 80 mm robot, metal, 140 Hz")
     ax.text(0.02, 0.04, "paper: a local maximum in voltage", transform=ax.transAxes, fontsize=7)
     ax.legend(fontsize=7)
@@ -94,7 +99,7 @@ def _payload(cfg, robots, num, out) -> Figure:
     for label, c in (("four feet (the config's clearances)", cfg), ("six feet", six_cfg)):
         rs = [c.params] + [replace(r, foot_clearance_m=c.params.foot_clearance_m) for r in robots[1:]]
         mean, sd = _ensemble(c, [Condition(130, 30, payload_ratio=r) for r in ratios], num, rs)
-        ax.errorbar(ratios, mean, sd, fmt="o-", ms=3, capsize=2, label=f"model, {label}")
+        _errorbars(ax, ratios, mean, sd, f"model, {label}")
     ax.set(xlabel="mass ratio (total / robot)", ylabel="speed (mm/s)", title="Fig. 11: 80 mm robot, 130 Hz, 30 V")
     ax.text(0.02, 0.04, "paper: carries more than its own mass, slower", transform=ax.transAxes, fontsize=7)
     ax.legend(fontsize=7)
@@ -109,7 +114,7 @@ def _ratio(cfg, robots, num, out) -> Figure:
     )
     fig, ax = plt.subplots(figsize=(6, 3.6))
     ax.axvline(paper_results()["yz_motion_ratio_80mm"]["z_over_y"], color="0.6", ls=":", label="paper: measured 10")
-    ax.errorbar(ratios, mean, sd, fmt="o-", ms=3, capsize=2, label=f"model, {len(robots)} robots")
+    _errorbars(ax, ratios, mean, sd, f"model, {len(robots)} robots")
     ax.set(xscale="log", xlabel="free foot z / y", ylabel="speed (mm/s)", title="Fig. 12: 80 mm robot, metal, 140 Hz")
     ax.legend(fontsize=7)
     return Figure(_save(fig, out, "fig12_ratio.png"), "Fig. 12: vertical over axial motion", "30 V")
@@ -125,7 +130,7 @@ def _contact(cfg, robots, num, out) -> Figure:
     ):
         mean, sd = _ensemble(cfg, [Condition(120, 30, **{key: v}) for v in values], num, robots)
         ax.axhspan(lo, hi, color="0.88", label=f"paper: experimental range {lo}-{hi}")
-        ax.errorbar(values, mean, sd, fmt="o-", ms=3, capsize=2, label="model")
+        _errorbars(ax, values, mean, sd, "model")
         ax.set(xlabel=key.upper(), title=f"Fig. 13: {key.upper()}, 120 Hz, 30 V")
     axes[0].set_ylabel("speed (mm/s)")
     axes[0].legend(fontsize=7)

@@ -165,7 +165,7 @@ def identify(
     for p in parameters:
         _entry(data, p.path)
 
-    tried: list[tuple[np.ndarray, float, bool]] = []
+    tried: list[tuple[np.ndarray, float, bool, list[Outcome]]] = []  # values, distance, all hold, outcomes
     with tempfile.TemporaryDirectory(prefix="microwalk-identify-") as tmp:
 
         def config(values) -> RobotConfig:
@@ -179,23 +179,24 @@ def identify(
             try:
                 cfg = config(values)
             except (ConfigError, ValueError):
-                tried.append((values, np.inf, False))
+                tried.append((values, np.inf, False, []))
                 return 1e12
-            d, ok = 0.0, True
-            for o in evaluate(list(train), robots={name: cfg}, trained=train):
-                d += o.check.distance(o.value)
-                ok &= o.holds
-            tried.append((values, d, ok))
+            outcomes = evaluate(list(train), robots={name: cfg}, trained=fitted)
+            d = sum(o.check.distance(o.value) for o in outcomes)
+            tried.append((values, d, all(o.holds for o in outcomes), outcomes))
             return d if np.isfinite(d) else 1e12
 
         best = _search(distance, parameters, grid)
-        final = config(best)
-        trained = evaluate(list(train), robots={name: final}, trained=fitted)
-        predicted = evaluate(list(predict), robots={name: final}, trained=fitted)
-    d_best = float(sum(o.check.distance(o.value) for o in trained))
+        # the search measured the training checks at every value it tried, the best among them
+        found = next((t for t in tried if np.array_equal(t[0], best)), None)
+        if found is None:  # (an optimiser reporting a point it did not pass to the distance)
+            distance(best)
+            found = tried[-1]
+        _, d_best, _, trained = found
+        predicted = evaluate(list(predict), robots={name: config(best)}, trained=fitted)
     holding = []
     for i in range(len(parameters)):
-        ok = [v[i] for v, _, good in tried if good]
+        ok = [v[i] for v, _, good, _ in tried if good]
         holding.append((float(min(ok)), float(max(ok))) if ok else None)
     sources = [
         f"identified: microwalk identify on {', '.join(train)} (data/paper_facts.yaml), searched over "
@@ -209,7 +210,7 @@ def identify(
         parameters=parameters,
         train=train,
         values=best,
-        distance=d_best,
+        distance=float(d_best),
         holding=tuple(holding),
         evaluations=len(tried),
         trained=tuple(trained),
@@ -219,7 +220,7 @@ def identify(
 
 
 def _search(distance, parameters: tuple[Parameter, ...], grid: int | None) -> np.ndarray:
-    """A grid over the bounds, then a bounded local refinement from its best point."""
+    """A grid over the bounds, then a bounded local refinement from its best point; the best value tried."""
     d = len(parameters)
     n = grid or {1: 9, 2: 5}.get(d, 3)
     axes = [np.linspace(p.low, p.high, n) for p in parameters]
@@ -240,4 +241,4 @@ def _search(distance, parameters: tuple[Parameter, ...], grid: int | None) -> np
             options={"maxfev": 20 * d, "xtol": 1e-3},
         )
         x = np.asarray(res.x)
-    return x if distance(x) <= float(scores.min()) else start
+    return x if res.fun <= float(scores.min()) else start
