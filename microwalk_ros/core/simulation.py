@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -11,6 +11,7 @@ from .actuation import SquareWave, Waveform, highest_frequency_hz, pack, resolut
 from .robot import Model, RobotParams, RunParams, assemble
 
 EVENT_CAPACITY = 200_000
+MODELS_KEPT = 8  # time steps whose assembled models a simulation keeps (a live drive's few steps)
 # what every command and node says while :meth:`Simulation.compile` runs
 COMPILE_NOTICE = "loading the model's compiled kernels (compiling them takes 1-3 min once after an install)"
 
@@ -92,6 +93,7 @@ class Simulation:
 
     def __init__(self, robot: RobotParams, run: RunParams, waves: list[Waveform] | None = None) -> None:
         self.model: Model = assemble(robot, run)
+        self._models: dict[float, Model] = {run.time_step_s: self.model}  # by time step: see model_at
         n = self.model.n_coordinates
         self.x = np.zeros(n)
         self.v = np.zeros(n)
@@ -111,15 +113,38 @@ class Simulation:
     def dt(self) -> float:
         return self.model.run.time_step_s
 
-    def set_waveforms(self, waves: list[Waveform]) -> None:
-        """Replace the drive; raises ``ValueError`` if the time step cannot resolve it."""
+    def set_waveforms(self, waves: list[Waveform], time_step_s: float | None = None) -> None:
+        """Replace the drive, and with ``time_step_s`` the step it runs at (the state goes on).
+
+        Raises ``ValueError``, changing nothing, if the step cannot resolve the drive.
+        """
+        dt = self.dt if time_step_s is None else time_step_s
         for w in waves:
-            problem = resolution_error(w, getattr(w, "frequency_hz", 0.0), self.dt)
+            problem = resolution_error(w, getattr(w, "frequency_hz", 0.0), dt)
             if problem:
                 raise ValueError(f"frequency {problem}")
+        if dt != self.dt:
+            self.model = self.model_at(dt)
         self._waves = pack(list(waves), self.model.n_legs)
         self.waveforms = list(waves)
         self.wave_state = np.full((self.model.n_legs, 3), -np.inf)
+
+    def model_at(self, time_step_s: float) -> Model:
+        """This robot's model at another time step (assembled once per step, then kept).
+
+        Only the propagators depend on the step: the coordinates, and so the state, are the
+        same, which is why :meth:`set_waveforms` can change the step mid-run. Assembling takes
+        10-40 ms; callers with a real-time thread call this first, outside their lock.
+        """
+        if not time_step_s > 0:
+            raise ValueError(f"time step must be > 0 s, got {time_step_s}")
+        model = self._models.get(time_step_s)
+        if model is None:
+            model = assemble(self.model.robot, replace(self.model.run, time_step_s=time_step_s))
+            if len(self._models) >= MODELS_KEPT:  # the oldest but the one built first (the reference step)
+                self._models.pop(list(self._models)[1])
+            self._models[time_step_s] = model
+        return model
 
     def reset(self) -> None:
         """Back to rest at the origin, time zero; the drive is kept."""

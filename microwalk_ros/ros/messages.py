@@ -54,7 +54,9 @@ def simulator_topics(n_legs: int) -> list[Topic]:
     """Every topic the simulator publishes, with its type, QoS and meaning."""
     ns = NAMESPACE
     topics = [
-        Topic("/clock", "rosgraph_msgs/msg/Clock", Qos(reliability="best_effort", depth=1), "simulated time"),
+        # reliable, as the player's own clock: every subscriber matches it (a best-effort one, as
+        # rclcpp's time source, too), and a recorder stalled for a moment still gets every tick
+        Topic("/clock", "rosgraph_msgs/msg/Clock", Qos(depth=100), "simulated time"),
         Topic(f"{ns}/odom", "nav_msgs/msg/Odometry", SENSOR_QOS, "body pose in odom and twist in base_link"),
         Topic(f"{ns}/pose", "geometry_msgs/msg/PoseStamped", SENSOR_QOS, "body pose in odom"),
         Topic(f"{ns}/twist", "geometry_msgs/msg/TwistStamped", SENSOR_QOS, "body twist in base_link"),
@@ -73,7 +75,10 @@ def simulator_topics(n_legs: int) -> list[Topic]:
             "vector = (normal velocity before, normal impulse, tangential impulse)",
         ),
         Topic(
-            f"{ns}/markers", "visualization_msgs/msg/MarkerArray", Qos(depth=1), "body, legs and feet for RViz/Foxglove"
+            f"{ns}/markers",
+            "visualization_msgs/msg/MarkerArray",
+            Qos(depth=100),
+            "body, legs and feet for RViz/Foxglove",
         ),
     ]
     for leg in leg_names(n_legs):

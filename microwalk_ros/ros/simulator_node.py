@@ -75,7 +75,12 @@ PARAMETERS = {
     "payload_ratio": (1.0, "total mass over robot mass", (1.0, 20.0)),
     "dofs": ("5dof", "body degrees of freedom: 5dof or 3dof", None),
     "n_modes": (2, "vibration modes per leg", (1, 8)),
-    "time_step": (0.0, "model time step in s; 0 = the robot config's converged step", (0.0, 1e-3)),
+    "time_step": (
+        0.0,
+        "model time step in s; 0 = the longest converged step for the drive in force (it follows the drive, "
+        "dividing the publish period; voltage tables run at the robot config's time_step)",
+        (0.0, 1e-3),
+    ),
     "seed": (-1, "Monte Carlo leg variant seed; -1 = nominal legs", (-1, 2**31 - 1)),
     "effects": ([""], "unmodelled effects added: NAME:param=value,... or module:Class:param=value,...", None),
     "initial_x": (0.0, "initial world x (m)", (-1e3, 1e3)),
@@ -184,10 +189,14 @@ class SimulatorNode(Node):
         """
         sim, cfg, effects = built
         with self._lock:
+            waves = sim.waveforms if previous is None else self.sim.waveforms
+            step = live.time_step_for(cfg, settings, waves, self._rates())
             if previous is not None:
-                problem = live.carry_over(sim, self.sim, settings.places(previous))
+                problem = live.carry_over(sim, self.sim, settings.places(previous), step)
                 if problem:
                     self.get_logger().warning(f"the drive in force cannot run on the new model ({problem}); legs idle")
+            else:
+                sim.set_waveforms(waves, time_step_s=step)
             self.sim, self.cfg, self.settings, self.effects = sim, cfg, settings, effects
             self.legs = messages.leg_names(sim.model.n_legs)
             self.converter = messages.SampleConverter(
@@ -201,11 +210,37 @@ class SimulatorNode(Node):
                 self._make_publishers()  # per-leg topics follow the number of legs
 
     def limits(self) -> Limits:
-        return Limits(max_voltage_v=float(self.get_parameter("max_voltage").value), time_step_s=self.sim.dt)
+        """What commands are checked against: the voltage bound and the shortest step the node runs at."""
+        step = live.reference_step(self.cfg, self.settings)
+        return Limits(max_voltage_v=float(self.get_parameter("max_voltage").value), time_step_s=step)
+
+    def _rates(self, changes: dict | None = None) -> list[float]:
+        """The topics' rates (publish_rate first), with ``changes`` not yet in force."""
+        return [float((changes or {}).get(n, self.get_parameter(n).value)) for n in RATES]
+
+    def _set_drive(self, sim: Simulation, waves: list) -> None:
+        """Drive ``sim`` (the simulation in force, the lock held) with ``waves`` at their live step."""
+        sim.set_waveforms(waves, time_step_s=live.time_step_for(self.cfg, self.settings, waves, self._rates()))
+
+    def _restep(self) -> None:
+        """Run the drive in force at its live step now (after the rates or ``time_step`` changed).
+
+        The state goes on; a fixed ``time_step`` too long for the drive idles the legs, as a
+        rebuild does.
+        """
+        sim = self.sim
+        sim.model_at(live.time_step_for(self.cfg, self.settings, sim.waveforms, self._rates()))  # unlocked
+        with self._lock:
+            try:
+                self._set_drive(self.sim, self.sim.waveforms)
+            except ValueError as exc:
+                self.get_logger().warning(f"the drive in force cannot run at the new step ({exc}); legs idle")
+                self._set_drive(self.sim, [SquareWave(0.0, self.cfg.nominal_frequency_hz)] * self.sim.model.n_legs)
+                self.tables = None
 
     def _check_rates(self, changes: dict, time_step_s: float) -> str | None:
         """Why the publishing rates cannot hold with the model's step (None: they can)."""
-        rate = {n: float(changes.get(n, self.get_parameter(n).value)) for n in RATES}
+        rate = dict(zip(RATES, self._rates(changes), strict=True))
         step_rate = 1.0 / time_step_s
         for name in RATES:
             if rate[name] > step_rate * (1 + 1e-9):
@@ -234,7 +269,7 @@ class SimulatorNode(Node):
                 self._checked = (candidate, prepared)  # the post-set callback builds from it, unchecked again
                 time_step = prepared.exp.run.time_step_s
             elif any(k in RATES for k in changes):
-                time_step = self._pending[1] if self._rebuild_requested else self.sim.dt
+                time_step = self._pending[1] if self._rebuild_requested else self.limits().time_step_s
             if time_step is not None:
                 problem = self._check_rates(changes, time_step)
                 if problem:
@@ -245,18 +280,28 @@ class SimulatorNode(Node):
         return SetParametersResult(successful=True)
 
     def _after_parameters(self, params: list[Parameter]) -> None:
-        """Apply an accepted structural change: build its model for the tick thread to take between ticks."""
+        """Apply an accepted change: a structural one builds its model for the tick thread to take
+        between ticks; a change of the step alone, or of the rates, resteps the model in force."""
         if not any(p.name in STRUCTURAL for p in params):
+            if any(p.name in RATES for p in params) and not self._rebuild_requested:
+                self._restep()  # the live step divides the publish period and serves every rate
             return
         settings = self._settings()
         checked = self._checked
         self._checked = None
+        if not self._rebuild_requested and settings.only_the_step_differs(self.settings):
+            with self._lock:
+                self.settings = settings
+            self._restep()
+            return
         try:
             built = live.build(checked[1] if checked is not None and checked[0] == settings else settings)
         except Exception as exc:  # noqa: BLE001 - checked already: keep running on the old model regardless
             self.get_logger().error(f"the accepted change cannot be built, keeping the old model: {exc}")
             return
-        self._pending = (settings, built.sim.dt, built)  # one object: the tick thread reads it whole
+        built.sim.model_at(live.time_step_for(built.cfg, settings, self.sim.waveforms, self._rates()))  # unlocked
+        # one object: the tick thread reads it whole
+        self._pending = (settings, live.reference_step(built.cfg, settings), built)
         self._rebuild_requested = True
 
     # ---- commands -----------------------------------------------------------------
@@ -290,10 +335,11 @@ class SimulatorNode(Node):
         try:
             sim = self.sim  # parsed outside the lock; applied only to the model it was checked on
             waves = [self._through_effects(w, sim) for w in parse_square(msg.data, sim.model.n_legs, self.limits())]
+            sim.model_at(live.time_step_for(self.cfg, self.settings, waves, self._rates()))  # assembled unlocked
             with self._lock:
                 if self.sim is not sim:
                     raise CommandError("square: the model was rebuilt while the command was checked; send it again")
-                self.sim.set_waveforms(waves)
+                self._set_drive(self.sim, waves)
                 self.tables = None
                 self._drive_frequency = max(w.frequency_hz for w in waves)
         except (CommandError, ValueError) as exc:
@@ -310,7 +356,7 @@ class SimulatorNode(Node):
     def _apply_tables(self) -> None:
         for tb in self.tables:
             tb.prune(self.sim.t)
-        self.sim.set_waveforms([tb.wave() for tb in self.tables])
+        self._set_drive(self.sim, [tb.wave() for tb in self.tables])
 
     def _on_segments(self, data: bytes) -> None:
         try:
@@ -473,6 +519,7 @@ class SimulatorNode(Node):
             "dropped_commands": self.dropped_commands,
             "paused": self._paused,
             "tick_thread_priority": self.tick_thread_priority,
+            "time_step_s": self.sim.dt,
             "rejected_commands": self.rejected_commands,
             "last_rejection": self.last_rejection,
         }

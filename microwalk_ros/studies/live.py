@@ -2,7 +2,9 @@
 
 The node holds a :class:`SimulationSettings`; changing any of its fields at run time
 rebuilds the simulation, and :func:`carry_over` keeps simulated time, the planar path and
-the drive going across the rebuild. :func:`check` validates settings cheaply (the robot
+the drive going across the rebuild (a change of ``time_step`` alone keeps the whole state:
+:func:`only_the_step_differs`). :func:`time_step_for` is the step a drive runs at: the
+longest converged one for its frequency unless the settings fix one. :func:`check` validates settings cheaply (the robot
 file, the effects parsed and applied, the body DOFs) without assembling the model, which
 :func:`build` does; effects are parsed once per change, never per command.
 """
@@ -12,8 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
-from ..core.actuation import SquareWave
+from ..core.actuation import SineWave, SquareWave, Waveform, highest_frequency_hz
 from ..core.simulation import Simulation
+from ..io.bag import step_dividing
 from ..io.config import RobotConfig, load_robot
 from .conditions import experiment, variants
 from .effects import parse_effect
@@ -32,7 +35,7 @@ class SimulationSettings:
     payload_ratio: float  # total mass over robot mass
     dofs: str  # body DOFs: 5dof or 3dof
     n_modes: int  # vibration modes per leg
-    time_step: float  # s; 0: the robot config's step
+    time_step: float  # s; 0: the longest converged step for the drive in force (time_step_for)
     seed: int  # leg variant seed; -1: the nominal legs
     initial_x: float  # m, world
     initial_y: float  # m, world
@@ -41,6 +44,10 @@ class SimulationSettings:
     @classmethod
     def names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+    def only_the_step_differs(self, other: SimulationSettings) -> bool:
+        """Whether ``other`` is these settings at another ``time_step``: the same model, restepped."""
+        return self != other and replace(other, time_step=self.time_step) == self
 
     def places(self, other: SimulationSettings) -> bool:
         """Whether these settings put the robot somewhere other than ``other`` does."""
@@ -85,8 +92,33 @@ def build(s: SimulationSettings | Prepared) -> Built:
     return Built(sim, prepared.cfg, prepared.effects)
 
 
-def carry_over(new: Simulation, old: Simulation, placed: bool) -> str | None:
-    """Continue ``old``'s run in the rebuilt ``new``: its time, its path (unless ``placed``) and its drive.
+def reference_step(cfg: RobotConfig, settings: SimulationSettings) -> float:
+    """The shortest step a live simulation of ``settings`` runs at: commands are checked against it."""
+    return settings.time_step or cfg.time_step_s
+
+
+def time_step_for(
+    cfg: RobotConfig, settings: SimulationSettings, waves: list[Waveform], rates_hz: list[float]
+) -> float:
+    """The step ``waves`` run at live, publishing at ``rates_hz`` (the publish rate first).
+
+    The settings' ``time_step`` if set. Otherwise periodic waves run at the robot's fast step
+    for their highest frequency (the longest at which the speed is converged,
+    :meth:`RobotConfig.fast_step_s`), no longer than the fastest topic's period and dividing
+    the publish period exactly; voltage tables (arbitrary switching times) at the config's
+    reference step.
+    """
+    if settings.time_step:
+        return settings.time_step
+    if not waves or not all(isinstance(w, (SquareWave, SineWave)) for w in waves):
+        return cfg.time_step_s
+    dt = min(cfg.fast_step_s(highest_frequency_hz(waves)), 1.0 / max(rates_hz))
+    return step_dividing(dt, rates_hz[0])
+
+
+def carry_over(new: Simulation, old: Simulation, placed: bool, time_step_s: float | None = None) -> str | None:
+    """Continue ``old``'s run in the rebuilt ``new``: its time, its path (unless ``placed``) and its drive
+    (at ``time_step_s``, by default ``new``'s step).
 
     The robot restarts at rest on its feet, since its coordinates are the new model's.
     Returns why the drive in force cannot run on the new model (then its legs idle), or None.
@@ -97,7 +129,7 @@ def carry_over(new: Simulation, old: Simulation, placed: bool) -> str | None:
     if new.model.n_legs != old.model.n_legs:
         return f"the new model has {new.model.n_legs} legs, the drive {old.model.n_legs}"
     try:
-        new.set_waveforms(old.waveforms)
+        new.set_waveforms(old.waveforms, time_step_s=time_step_s)
     except ValueError as exc:
         return str(exc)
     return None

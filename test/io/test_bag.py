@@ -111,8 +111,8 @@ def test_recorded_qos_depth_is_the_offered_one(bag):
     from microwalk_ros.io.bag import offered_qos
 
     qos = offered_qos(bag)
-    assert qos["/clock"].depth == 1 and qos["/clock"].reliability == "best_effort"
-    assert qos["/microwalk/markers"].depth == 1
+    assert qos["/clock"].depth == 100 and qos["/clock"].reliability == "reliable"
+    assert qos["/microwalk/markers"].depth == 100
 
 
 class _FullDisk:

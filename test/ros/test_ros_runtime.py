@@ -16,6 +16,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosproc import fresh_domain
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from microwalk_ros.ros.simulator_node import SimulatorNode
 
@@ -111,6 +113,54 @@ def test_another_number_of_legs_rebuilds_the_per_leg_publishers(running):
         assert _set(sim, "robot", robot).successful
         spin(0.3)
     assert sim._thread.is_alive() and sim.sim.model.n_legs == 6
+
+
+def _tripod(volts: float, hz: float) -> Float64MultiArray:
+    return Float64MultiArray(data=[x for j in range(6) for x in (volts, 0.0, hz, 0.5, 0.5 * (j % 2))])
+
+
+def _switch(sim, command) -> tuple[float, float]:
+    """Apply ``command`` between two ticks; returns the steps before and after and checks the state went on."""
+    with sim._lock:
+        before, x, v = sim.sim.dt, sim.sim.x.copy(), sim.sim.v.copy()
+        command()
+        assert (sim.sim.x == x).all() and (sim.sim.v == v).all(), "the robot was restarted"
+        return before, sim.sim.dt
+
+
+def test_the_step_follows_the_drive_and_the_state_goes_on(running):
+    """``time_step`` 0: each square drive runs at its longest converged step, voltage tables at the
+    config's; a change of the drive, the rates or a fixed ``time_step`` keeps the robot moving."""
+    sim, spin, diags = running
+    cfg, period = sim.cfg, 1e-3  # the publish period
+    idle = sim.sim.dt
+    assert idle > 2 * cfg.time_step_s, "the idle robot steps at the reference step, not the fast one"
+    assert period / idle == pytest.approx(round(period / idle), abs=1e-9), "the step does not divide the period"
+    _switch(sim, lambda: sim._on_square(_tripod(30.0, 110.0)))
+    spin(1.5)
+    walking = sim.sim.path[3]
+    assert walking > 0 and float(diags[-1]["time_step_s"]) == pytest.approx(sim.sim.dt)
+    step_110, step_400 = _switch(sim, lambda: sim._on_square(_tripod(30.0, 400.0)))
+    assert step_400 < step_110 <= cfg.fast_step_s(110.0)
+    assert step_400 <= cfg.fast_step_s(400.0)
+    fastest = 0.2 / cfg.time_step_s / 4  # a square resolvable only near the reference step
+    _, step_top = _switch(sim, lambda: sim._on_square(_tripod(10.0, fastest)))
+    assert sim.rejected_commands == 0 and step_top <= 1 / (4 * fastest)
+    _, step_table = _switch(sim, lambda: sim._on_voltage(JointState(name=["leg1"], position=[5.0])))
+    assert step_table == cfg.time_step_s and sim.rejected_commands == 0
+    _switch(sim, lambda: sim._on_square(_tripod(30.0, 110.0)))
+    spin(0.5)
+    assert sim.sim.dt == step_110
+    assert _set(sim, "publish_rate", 750.0).successful
+    assert (1 / 750.0) / sim.sim.dt == pytest.approx(round((1 / 750.0) / sim.sim.dt), abs=1e-9)
+    with sim._lock:
+        x, path = sim.sim.x.copy(), sim.sim.path.copy()
+        assert _set(sim, "time_step", 50e-6).successful
+        assert sim.sim.dt == 50e-6 and (sim.sim.x == x).all() and (sim.sim.path == path).all()
+    spin(1.0)
+    assert sim.sim.dt == 50e-6 and sim.sim.path[3] > walking, "the robot stopped walking"
+    assert _set(sim, "time_step", 0.0).successful and sim.sim.dt > 50e-6
+    assert sim._thread.is_alive()
 
 
 def test_a_failing_robot_file_or_effect_module_is_a_rejection_with_its_reason(running, tmp_path, monkeypatch):
