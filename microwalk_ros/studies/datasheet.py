@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core import kernel
-from ..core.calibration import free_foot_amplitude, free_motion_ratio, resonant_amplitude
+from ..core.calibration import free_foot_amplitude, free_motion_ratio, mode_families, resonant_amplitude
 from ..core.robot import GRAVITY_M_S2, RunParams, forward_frequency_ratios, mode_axis_scales, mode_parameters
 from ..core.simulation import Simulation
 from ..io.config import RobotConfig, surface
@@ -105,10 +105,8 @@ class Datasheet:
 def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") -> Datasheet:
     """Derive the data sheet of ``cfg`` with ``n_modes`` modes per leg, resting on ``surface_name``."""
     robot = cfg.params
-    k, b, masses = mode_parameters(robot, n_modes)
-    axes = mode_axis_scales(robot, n_modes)
-    # Eq. 3, each mode against the first, times its vertical drive (the free amplitude is vertical)
-    relative_gain = masses.pulse_mass_kg[0] / masses.pulse_mass_kg * axes[1]
+    _, _, masses = mode_parameters(robot, n_modes)
+    (k, b, relative_gain), _ = mode_families(robot, n_modes)  # the vertical family: the free amplitude is vertical
     free, peak, peak_hz = [], [], []
     for j in range(robot.n_legs):
         modal_gain = robot.actuator_gain_m_s2_per_v[j] * relative_gain
@@ -139,7 +137,7 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
         actuator_gain_m_s2_per_v=np.asarray(robot.actuator_gain_m_s2_per_v, dtype=float),
         vertical_over_forward=free_motion_ratio(robot),
         actuation_vertical_over_forward=1.0 / np.abs(robot.forward_per_vertical),
-        mode_axes=axes,
+        mode_axes=mode_axis_scales(robot, n_modes),
         free_amplitude_m=np.array(free),
         resonant_amplitude_m=np.array(peak),
         resonant_frequency_hz=np.array(peak_hz),
