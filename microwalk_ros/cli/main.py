@@ -256,6 +256,13 @@ def _add_diagnose(sub) -> None:
     )
     dg.add_argument("--seed", type=_integer("--seed", 0), default=0)
     dg.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the fits side by side on the Dask scheduler at ADDRESS (default: $MICROWALK_SCHEDULER, "
+        "else one after another here, each on every core)",
+    )
+    dg.add_argument(
         "--converged-fits",
         action="store_true",
         help="fit at the gap's time step and averaging window (about 2x slower; default: a coarser step and "
@@ -634,6 +641,7 @@ def cmd_diagnose(args) -> int:
     from ..diagnosis.diagnose import DiagnosisSettings, diagnose
     from ..diagnosis.measurements import load
     from ..studies.effects import BUILTIN, resolve
+    from ..studies.executor import SCHEDULER_ENV
 
     mset = load(args.set)
     effects = [resolve(e) for e in args.effect] if args.effect else [cls() for cls in BUILTIN.values()]
@@ -642,7 +650,12 @@ def cmd_diagnose(args) -> int:
     settings = DiagnosisSettings(mc=args.mc, seed=args.seed, cache=not args.no_cache)
     if args.converged_fits:  # no correction between numerics: a check of the default's shortcut
         settings = replace(settings, fit_step_factor=1.0, fit_average_s=None)
-    rep = diagnose(mset, effects, settings, progress=lambda m: print(f"diagnose: {m}", file=sys.stderr))
+    runner = _runner(args) if (args.scheduler or os.environ.get(SCHEDULER_ENV)) else None
+    try:
+        rep = diagnose(mset, effects, settings, lambda m: print(f"diagnose: {m}", file=sys.stderr), runner)
+    finally:
+        if runner is not None:
+            runner.close()
     report.write(rep, args.out)
     v = rep["verdict"]
     sig = "significant" if rep["gap"]["significant"] else "not significant"

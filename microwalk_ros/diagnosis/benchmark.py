@@ -28,6 +28,7 @@ from ..studies.experiment import Condition, Numerics
 from . import measurements, other_forms
 from .diagnose import DiagnosisSettings, diagnose
 
+SAME_FORM_TRIALS = 3  # trials behind each same-form row: its error is their spread over sqrt(3)
 # Hidden strengths: strong enough to be seen, within each effect's bounds.
 STRENGTHS = {
     "chassis_mode": {"frequency_hz": (150.0, 170.0), "gain": (1.2, 2.5), "damping_ratio": (0.05, 0.12)},
@@ -79,7 +80,7 @@ def generate(
                 values.update({(f"{part}.{k}" if "+" in label else k): v for k, v in drawn.items()})
         robot_variant = variants(cfg, 1, seed * 1000 + i)[0]
         true = batch_speeds(cfg, conds, num, [robot_variant], effects)[:, 0]
-        std = noise_rel * np.abs(true) + 0.05
+        std = noise_rel * np.abs(true) + 0.05  # the error of each measured mean
         measured = true + rng.standard_normal(len(true)) * std
         name = f"set{i:02d}"
         rows = [
@@ -88,8 +89,8 @@ def generate(
                 "frequency_hz": c.frequency_hz,
                 "amplitude_v": c.amplitude_v,
                 "velocity_mm_s": round(float(m), 4),
-                "velocity_std_mm_s": round(float(s), 4),
-                "n_trials": 3,
+                "velocity_std_mm_s": round(float(s) * np.sqrt(SAME_FORM_TRIALS), 4),  # the trials' spread
+                "n_trials": SAME_FORM_TRIALS,
             }
             for k, (c, m, s) in enumerate(zip(conds, measured, std, strict=True))
         ]

@@ -49,6 +49,11 @@ corrected by the nominal robot's difference between the two numerics at the same
 (the discretisation error and the short window's phase of a slow beat depend on the drive,
 hardly on the effect). Where that correction is not small against the measurement spread
 the fits fall back to the gap's numerics.
+
+The fits of steps 3-4 are independent of one another within a step: a ``runner`` (a
+:mod:`~microwalk_ros.studies.executor`) runs each step's fits side by side, on a Dask
+cluster say; by default they run one after another in this process, each simulating its
+conditions on every core. The report is the same either way (the runs are deterministic).
 """
 
 from __future__ import annotations
@@ -64,6 +69,7 @@ from scipy.stats import chi2 as chi2_dist
 from ..io.config import load_robot
 from ..studies.conditions import batch_speeds, variants
 from ..studies.effects import BUILTIN, Combination, Effect, RobotGain
+from ..studies.executor import DaskExecutor, LocalExecutor
 from ..studies.experiment import Numerics
 from . import traces
 from .measurements import MeasurementSet
@@ -666,36 +672,43 @@ class _Gap:
 
 
 def _spreads(mset: MeasurementSet, settings: DiagnosisSettings) -> np.ndarray:
-    """Each condition's measurement spread (mm/s): its own, shrunk towards the set's typical one.
+    """Each condition's measurement noise (mm/s): the standard error of its measured mean.
 
-    A spread from three trials is itself uncertain: by chance the trials can agree to a
-    fraction of their real scatter, and a chi-square at face value is then ruled by that one
-    condition. Each row's variance is pooled with the set's median relative spread (over the
-    rows that carry speed) at ``spread_prior_trials`` trials' weight, as a conjugate prior
-    would, and never falls below ``rel_floor`` of the speed. Rows without a spread take the
-    set's typical one (``default_rel_std`` when no row has one).
+    A row's ``velocity_std_mm_s`` is the spread of its trials; with ``n_trials`` the mean's
+    standard error is that spread over sqrt(n_trials), without it the spread is taken as the
+    mean's own (as a set giving ranges does). A spread from three trials is itself uncertain:
+    by chance the trials can agree to a fraction of their real scatter, and a chi-square at
+    face value is then ruled by that one condition. So each row's spread is first pooled
+    with the set's median relative spread (over the rows that carry speed) at
+    ``spread_prior_trials`` trials' weight, as a conjugate prior would; rows without a spread
+    take the set's typical one (``default_rel_std`` when no row has one). No condition's
+    error falls below ``rel_floor`` of its speed.
     """
     speed = np.abs(np.array([r.velocity_mm_s for r in mset.rows]))
     given = np.array([np.nan if r.velocity_std_mm_s is None else r.velocity_std_mm_s for r in mset.rows])
-    trials = np.array([r.n_trials or settings.default_trials for r in mset.rows], float)
+    stated = np.array([r.n_trials or 0 for r in mset.rows], float)
+    trials = np.where(stated > 0, stated, settings.default_trials)
     moving = ~np.isnan(given) & (speed > 10 * settings.floor_mm_s)
     typical_rel = float(np.median(given[moving] / speed[moving])) if moving.any() else settings.default_rel_std
     prior = typical_rel * speed  # (the floor is added to the noise once, in the gap's covariance)
     dof = np.maximum(trials - 1.0, 1.0)
     own = np.where(np.isnan(given), prior, given)
     pooled = np.sqrt((dof * own**2 + settings.spread_prior_trials * prior**2) / (dof + settings.spread_prior_trials))
-    return np.maximum(pooled, settings.rel_floor * speed)
+    return np.maximum(pooled / np.sqrt(np.maximum(stated, 1.0)), settings.rel_floor * speed)
 
 
 def _variant_speeds(cfg, conds, num: Numerics, settings: DiagnosisSettings, noise: np.ndarray, meas: np.ndarray):
     """The nominal robot's and leg variants' speeds: ``settings.mc`` variants, or as many as
     :data:`MC_STEPS` need until the gap's chi-square settles (a few variants estimate the
-    covariance across conditions poorly and underpower the test)."""
+    covariance across conditions poorly and underpower the test). Each count extends the
+    last: the first n of more variants are the n variants (one seeded draw, in order)."""
     steps = (settings.mc,) if settings.mc is not None else MC_STEPS
+    robots = [cfg.params] + variants(cfg, steps[-1], settings.seed)
+    speeds = np.zeros((len(conds), 0))
     last = None
     for n in steps:
-        robots = [cfg.params] + variants(cfg, n, settings.seed)
-        speeds = batch_speeds(cfg, conds, num, robots, cache=settings.cache)
+        more = robots[speeds.shape[1] : n + 1]
+        speeds = np.hstack([speeds, batch_speeds(cfg, conds, num, more, cache=settings.cache)])
         cov = _covariance(speeds[:, 1:], noise)
         chi2 = _chi2(meas - speeds[:, 1:].mean(axis=1), cov)
         if last is not None and abs(chi2 - last) < MC_SETTLED * (last + 1.0):
@@ -741,48 +754,59 @@ class _Candidates:
         self.results.sort(key=lambda r: -r.score)
 
 
-def _fit_effects(effects: list[Effect], data: _Data, progress) -> _Candidates:
-    """Step 2: each effect fitted on all conditions and on every held-out region's training half."""
+def _call(job: tuple):
+    """One fit, in whichever process the runner runs it: ``(function, *arguments)``."""
+    fn, *args = job
+    return fn(*args)
+
+
+Runner = LocalExecutor | DaskExecutor
+
+
+def _fit_effects(effects: list[Effect], gain: RobotGain | None, data: _Data, runner: Runner, progress):
+    """Steps 2-3a: each effect, and the robot's overall gain alone (the null of the directed
+    test, which a verdict must beat: the real robot is one leg draw), fitted on all conditions
+    and on every held-out region's training half. Returns the candidates and the gain's result
+    (None without a gain)."""
     found = _Candidates([], {e.name: e for e in effects}, {}, {})
-    for k, effect in enumerate(effects):
+    tried = effects + ([gain] if gain is not None else [])
+    gain_null, jobs = None, [(_evaluate, e, data) for e in tried]
+    for k, (effect, out) in enumerate(zip(tried, runner.imap(_call, jobs), strict=True)):
         if progress:
-            progress(f"effect {k + 1}/{len(effects)}: {effect.name}")
-        result, found.fold_bests[effect.name], found.fitted[effect.name] = _evaluate(effect, data)
-        found.results.append(result)
+            label = "the robot gain alone (nuisance null)" if effect is gain else effect.name
+            progress(f"fitted {k + 1}/{len(tried)}: {label}")
+        if effect is gain:
+            gain_null = out[0]
+        else:
+            result, found.fold_bests[effect.name], found.fitted[effect.name] = out
+            found.results.append(result)
     found.rank()
-    return found
+    return found, gain_null
 
 
-def _robot_gain_null(cfg, data: _Data, settings: DiagnosisSettings, progress) -> tuple:
-    """Step 3a: what the robot's overall gain alone explains (the real robot is one leg draw).
-
-    The null of the directed test, which a verdict must beat; ``(None, None)`` where the
-    robot's leg variation gives the gain no room.
-    """
+def _robot_gain(cfg, settings: DiagnosisSettings) -> RobotGain | None:
+    """The robot's overall gain as a nuisance, bounded by its legs' spread; None where the
+    robot's leg variation gives the gain no room."""
     bound = settings.gain_sigmas * cfg.variation.gain_rel_std / np.sqrt(cfg.params.n_legs)
     if not (0.0 < bound < 1.0 and settings.calibrate_top > 0):
-        return None, None
-    gain = RobotGain(min(bound, 0.5))
-    if progress:
-        progress("robot gain alone (nuisance null)")
-    gain_null, _, _ = _evaluate(gain, data)
-    return gain, gain_null
+        return None
+    return RobotGain(min(bound, 0.5))
 
 
-def _calibrate(found: _Candidates, gain: RobotGain, data: _Data, settings: DiagnosisSettings, progress) -> None:
+def _calibrate(found: _Candidates, gain: RobotGain, data: _Data, settings: DiagnosisSettings, runner: Runner, progress):
     """Step 3b: the best-fitting effects refitted with the robot's gain as a nuisance, kept where better."""
     candidates = sorted((r for r in found.results if r.n_params), key=lambda r: r.fit_chi2)[: settings.calibrate_top]
-    for single in candidates:
+    jobs = [(_calibrated, r, found.objects[r.name], gain, found.fold_bests[r.name], data) for r in candidates]
+    for single, (cal, speeds) in zip(candidates, runner.imap(_call, jobs), strict=True):
         if progress:
-            progress(f"{single.name} with the robot gain")
-        cal, speeds = _calibrated(single, found.objects[single.name], gain, found.fold_bests[single.name], data)
+            progress(f"{single.name} with the robot gain: held-out shrink {cal.heldout_shrink:.2f}")
         if cal.heldout_shrink > single.heldout_shrink:
             found.results[found.results.index(single)] = cal
             found.fitted[single.name] = speeds
     found.rank()
 
 
-def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSettings, progress) -> None:
+def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSettings, runner: Runner, progress):
     """Step 4: the best effect with each of the next few, where it alone leaves a significant gap.
 
     A pair is ranked only if it clearly beats both its parts on the held-out conditions
@@ -795,10 +819,10 @@ def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSe
     if not left < settings.alpha:
         return
     ra = results[0]
-    for rb in [r for r in results[1:] if "+" not in r.name][: settings.pair_partners]:
-        if progress:
-            progress(f"pair: {ra.name}+{rb.name}")
-        pair, result, found.fitted[f"{ra.name}+{rb.name}"] = _fit_pair(ra, rb, found.objects, found.fold_bests, data)
+    partners = [r for r in results[1:] if "+" not in r.name][: settings.pair_partners]
+    jobs = [(_fit_pair, ra, rb, found.objects, found.fold_bests, data) for rb in partners]
+    for rb, (pair, result, speeds) in zip(partners, runner.imap(_call, jobs), strict=True):
+        found.fitted[pair.name] = speeds
         found.objects[pair.name] = pair
         if progress:
             progress(f"pair {pair.name}: held-out shrink {result.heldout_shrink:.2f}")
@@ -966,16 +990,19 @@ def diagnose(
     effects: list[Effect] | None = None,
     settings: DiagnosisSettings = DiagnosisSettings(),
     progress=None,
+    runner: Runner | None = None,
 ) -> dict:
     """Diagnose a measurement set; returns the report (``microwalk-diagnosis/1``) as a dict.
 
     The steps (docs/diagnosis.md): the gap and its significance (:func:`_gap`); every
-    effect fitted with held-out regions (:func:`_fit_effects`); the robot's own gain as the
-    null and a nuisance (:func:`_robot_gain_null`, :func:`_calibrate`); pairs
+    effect, and the robot's own gain as the null, fitted with held-out regions
+    (:func:`_fit_effects`); the gain as a nuisance (:func:`_calibrate`); pairs
     (:func:`_try_pairs`); the verdict (:func:`_verdict`); the traces and observables of the
-    corrected model.
+    corrected model. ``runner`` runs each step's fits side by side (default: one after
+    another here).
     """
     t0 = time.perf_counter()
+    runner = runner or LocalExecutor(1)
     settings = settings or DiagnosisSettings()
     cfg = load_robot(mset.robot)
     measured_traces = traces.load_all(mset.rows)  # a bad bag fails now, not after the fits
@@ -987,17 +1014,17 @@ def diagnose(
     fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, gap.conds, num, gap.nominal, gap.sigma, settings)
     table = _AmplitudeTable(cfg, gap.conds, fit_num, numerics_correction, cache=settings.cache)
     data = _Data(cfg, mset, fit_num, gap.meas, gap.cov, gap.nominal, folds, settings, numerics_correction, table)
-    found = _fit_effects(effects, data, progress)
-    gain, gain_null = _robot_gain_null(cfg, data, settings, progress)
+    gain = _robot_gain(cfg, settings)
+    found, gain_null = _fit_effects(effects, gain, data, runner, progress)
     null_chi2 = _chi2(gap.meas - gap.nominal, gap.cov)
     if gain_null is not None:
         null_chi2 = min(null_chi2, gain_null.fit_chi2)
     directed = _directed_test(found.results, null_chi2)
     significant = gap.p_value < settings.alpha or (directed is not None and directed["p_value"] < settings.alpha)
     if significant and gain is not None:
-        _calibrate(found, gain, data, settings, progress)
+        _calibrate(found, gain, data, settings, runner, progress)
     if significant:
-        _try_pairs(found, gap, data, settings, progress)
+        _try_pairs(found, gap, data, settings, runner, progress)
     yardstick = _yardstick(mset, gap, folds) if folds else None
     where = _where(mset, gap.resid)
     verdict, parts = _verdict(significant, gap, directed, found, gain, gain_null, settings, null_chi2, yardstick, where)

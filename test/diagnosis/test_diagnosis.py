@@ -280,12 +280,24 @@ def mini_benchmark(tmp_path_factory):
     return out, benchmark.run(out, 7, seed=5, n_conditions=12)
 
 
-def test_a_set_diagnosed_again_without_the_result_cache_gets_the_same_report(mini_benchmark):
-    """A report read partly from the result cache is the one simulated afresh, number for number."""
+def test_a_set_diagnosed_again_on_a_dask_cluster_without_the_result_cache_gets_the_same_report(mini_benchmark):
+    """A report made here, partly from the result cache, is the one simulated afresh with the
+    fits side by side on a two-worker Dask cluster, number for number."""
+    import distributed
+
+    from microwalk_ros.studies.executor import DaskExecutor
+
     out, res = mini_benchmark
     name = next(p["set"] for p in res["per_set"] if p["truth"] != "none")
     worker = json.loads((out / name / "report.json").read_text())
-    here = diagnose(measurements.load(out / name), settings=DiagnosisSettings(cache=False))
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        runner = DaskExecutor(cluster.scheduler_address)
+        try:
+            here = diagnose(measurements.load(out / name), settings=DiagnosisSettings(cache=False), runner=runner)
+        finally:
+            runner.close()
     here = json.loads(json.dumps(here))
     for report in (worker, here):
         report.pop("seconds")

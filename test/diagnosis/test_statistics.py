@@ -55,10 +55,27 @@ def test_a_spread_of_a_few_trials_that_agree_by_chance_is_pooled_with_the_sets_t
     mset = _write(tmp_path, rows)
     settings = DiagnosisSettings()
     spread = _spreads(mset, settings)
-    assert spread[2] > 0.5  # pooled up from 0.03 mm/s towards the others' 1 mm/s
-    assert spread[0] == pytest.approx(1.0 + 0.0, rel=0.1)  # a typical row keeps about its own spread
+    mean_of_3 = 1.0 / np.sqrt(3.0)  # the mean of three trials: their spread over sqrt(3)
+    assert spread[2] > 0.5 * mean_of_3  # pooled up from 0.03 mm/s towards the others' 1 mm/s
+    assert spread[0] == pytest.approx(mean_of_3, rel=0.1)  # a typical row keeps about its own spread
     many = _spreads(_write(tmp_path, [{**r, "n_trials": 200} for r in rows]), settings)
     assert many[2] == pytest.approx(settings.rel_floor * 10.0)  # 200 trials: believed, down to the floor
+    ranges = _spreads(_write(tmp_path, [{k: v for k, v in r.items() if k != "n_trials"} for r in rows]), settings)
+    assert ranges[0] == pytest.approx(1.0, rel=0.1)  # no trial count: the spread is the mean's own
+
+
+def test_leg_variants_of_a_larger_draw_begin_with_those_of_a_smaller_one():
+    """The gap extends its 12 variants to 24 and 48 by simulating only the new ones."""
+    from dataclasses import fields
+
+    from microwalk_ros.studies.conditions import variants
+
+    cfg = load_robot("proto_80mm")
+    for small, large in zip(variants(cfg, 12, 7), variants(cfg, 48, 7)[:12], strict=True):
+        for f in fields(small):
+            a, b = getattr(small, f.name), getattr(large, f.name)
+            assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name
+    assert not np.array_equal(variants(cfg, 13, 7)[12].actuator_gain_m_s2_per_v, cfg.params.actuator_gain_m_s2_per_v)
 
 
 def _gap(meas, nominal, cov) -> _Gap:
