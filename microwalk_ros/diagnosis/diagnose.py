@@ -537,7 +537,7 @@ def _evaluate(effect, data: _Data, fold_starts=None, full_starts=None, budget: i
     return result, bests, problem.speeds(best)
 
 
-def _directed_test(results: list[EffectResult], null_chi2: float) -> dict | None:
+def _directed_test(results: list[EffectResult], null_chi2: float, inflation: float) -> dict | None:
     """The likelihood-ratio test of the library's best effect against the robot's own legs.
 
     The chi-square of the gap spreads its power over every direction the conditions span;
@@ -548,12 +548,14 @@ def _directed_test(results: list[EffectResult], null_chi2: float) -> dict | None
     with its number of parameters when there is no gap. Bonferroni over the candidates
     keeps the family's false-alarm rate at ``alpha``. It finds gaps the leg variants' spread
     hides from the omnibus test (a 0.83 mN tether on 12 conditions: omnibus p = 0.41).
+    The falls are divided by the gap's ``inflation``, as its own chi-square is.
     """
     tested = [r for r in results if r.n_params]
     if not tested:
         return None
     p_values = [
-        min(1.0, len(tested) * float(chi2_dist.sf(max(null_chi2 - r.fit_chi2, 0.0), r.n_params))) for r in tested
+        min(1.0, len(tested) * float(chi2_dist.sf(max(null_chi2 - r.fit_chi2, 0.0) / inflation, r.n_params)))
+        for r in tested
     ]
     k = int(np.argmin(p_values))
     return {
@@ -669,6 +671,7 @@ class _Gap:
     chi2: float
     p_value: float
     n_variants: int
+    inflation: float  # what a robot without a gap scores over chi-square's mean (:func:`_null_inflation`)
 
 
 def _spreads(mset: MeasurementSet, settings: DiagnosisSettings) -> np.ndarray:
@@ -724,6 +727,29 @@ def _covariance(mc: np.ndarray, noise: np.ndarray) -> np.ndarray:
     return np.diag(noise**2) + variant_cov * (1 + 1 / mc.shape[1])
 
 
+def _null_inflation(mc: np.ndarray, noise: np.ndarray, seed: int) -> float:
+    """How far a robot without a gap scores above the chi-square's degrees of freedom (>= 1).
+
+    The covariance comes from a few dozen leg variants, and a chi-square against an estimated
+    covariance is heavier-tailed than chi-square (Hotelling's T^2), the more so the more the
+    legs outweigh the measurement noise: with the means of 3-5 trials on 14 conditions, a set
+    without an effect scored p < 0.01 against 48 variants. Each variant in turn is taken as
+    the real robot (its speeds plus a draw of the measurement noise) and judged against the
+    others as :func:`_gap` judges the measurements; the gap's chi-squares are divided by
+    the mean of these over the degrees of freedom. No simulation is added.
+    """
+    n_conds, n = mc.shape
+    if n < 3:
+        return 1.0
+    rng = np.random.default_rng(seed)
+    scores = []
+    for i in range(n):
+        others = np.delete(mc, i, axis=1)
+        real = mc[:, i] + rng.standard_normal(n_conds) * noise
+        scores.append(_chi2(real - others.mean(axis=1), _covariance(others, noise)))
+    return max(1.0, float(np.mean(scores)) / n_conds)
+
+
 def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) -> _Gap:
     conds = [r.condition for r in mset.rows]
     meas = np.array([r.velocity_mm_s for r in mset.rows])
@@ -734,9 +760,11 @@ def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) 
     sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1)
     resid = meas - sim_mean
     chi2 = _chi2(resid, cov)
-    p_value = float(chi2_dist.sf(chi2, len(conds)))
+    inflation = _null_inflation(mc, noise, settings.seed)
+    p_value = float(chi2_dist.sf(chi2 / inflation, len(conds)))
+    sigma = np.sqrt(np.diag(cov))
     return _Gap(
-        conds, meas, meas_std, nominal, sim_mean, sim_std, cov, np.sqrt(np.diag(cov)), resid, chi2, p_value, mc.shape[1]
+        conds, meas, meas_std, nominal, sim_mean, sim_std, cov, sigma, resid, chi2, p_value, mc.shape[1], inflation
     )
 
 
@@ -815,7 +843,7 @@ def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSe
     results = found.results
     if len(results) < 2:
         return
-    left = chi2_dist.sf(_chi2(gap.meas - found.fitted[results[0].name], gap.cov), len(gap.conds))
+    left = chi2_dist.sf(_chi2(gap.meas - found.fitted[results[0].name], gap.cov) / gap.inflation, len(gap.conds))
     if not left < settings.alpha:
         return
     ra = results[0]
@@ -1019,7 +1047,7 @@ def diagnose(
     null_chi2 = _chi2(gap.meas - gap.nominal, gap.cov)
     if gain_null is not None:
         null_chi2 = min(null_chi2, gain_null.fit_chi2)
-    directed = _directed_test(found.results, null_chi2)
+    directed = _directed_test(found.results, null_chi2, gap.inflation)
     significant = gap.p_value < settings.alpha or (directed is not None and directed["p_value"] < settings.alpha)
     if significant and gain is not None:
         _calibrate(found, gain, data, settings, runner, progress)
@@ -1044,6 +1072,7 @@ def diagnose(
             "significant": significant,
             "chi2": gap.chi2,
             "p_value": gap.p_value,
+            "null_inflation": gap.inflation,
             "directed": directed,
             "rmse_mm_s": float(np.sqrt(np.mean(gap.resid**2))),
             "leg_variants": gap.n_variants,

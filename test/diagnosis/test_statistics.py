@@ -12,9 +12,12 @@ from microwalk_ros.diagnosis import DiagnosisSettings, measurements
 from microwalk_ros.diagnosis.diagnose import (
     EffectResult,
     _Candidates,
+    _chi2,
+    _covariance,
     _folds,
     _Gap,
     _HeldOut,
+    _null_inflation,
     _spreads,
     _verdict,
     _yardstick,
@@ -93,7 +96,33 @@ def _gap(meas, nominal, cov) -> _Gap:
         0.0,
         0.0,
         4,
+        1.0,
     )
+
+
+def test_a_robot_without_a_gap_is_not_called_one_against_a_covariance_of_a_few_dozen_variants():
+    """Legs that vary far more than the measurement noise, 48 variants, 14 conditions: the
+    plain chi-square calls a gap-free robot significant several times too often; divided by the
+    leave-one-out inflation it keeps near the nominal 1 %; with the noise dominating there is
+    nothing to correct."""
+    from scipy.stats import chi2 as chi2_dist
+
+    rng = np.random.default_rng(4)
+    n_conds, n_variants, trials = 14, 48, 400
+    mix = rng.standard_normal((n_conds, 4))  # the legs move the speeds along a few shapes together
+    legs = lambda n: mix @ rng.standard_normal((4, n)) + 0.3 * rng.standard_normal((n_conds, n))  # noqa: E731
+    noise = np.full(n_conds, 0.2)
+    plain, calibrated = 0, 0
+    for _ in range(trials):
+        mc = legs(n_variants)
+        real = legs(1)[:, 0] + rng.standard_normal(n_conds) * noise
+        chi2 = _chi2(real - mc.mean(axis=1), _covariance(mc, noise))
+        inflation = _null_inflation(mc, noise, 0)
+        plain += chi2_dist.sf(chi2, n_conds) < 0.01
+        calibrated += chi2_dist.sf(chi2 / inflation, n_conds) < 0.01
+    assert plain / trials > 0.04  # the plain test's false alarms, several times its 1 %
+    assert calibrated / trials < 0.025
+    assert _null_inflation(legs(n_variants), np.full(n_conds, 30.0), 0) < 1.1
 
 
 def test_the_yardstick_predicts_a_smooth_gap_and_not_noise(tmp_path):
