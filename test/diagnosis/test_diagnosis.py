@@ -637,8 +637,8 @@ def test_other_form_benchmark_hides_its_truth_and_raises_no_false_alarm(other_fo
 @pytest.mark.xfail(
     reason="with each mean's error read as its trials' spread over sqrt(n_trials), the chassis set is named "
     "with a restitution-loss partner (chassis_mode+foot_adhesion at no pull-off; its corrected model predicts "
-    "the withheld conditions 58 % better) and the saturating piezo set's gap is found but unexplained (the "
-    "library's piezo_nonlinearity shrinks its held-out gap by -42 %): right 2 of 4",
+    "the withheld conditions 58 % better) and the saturating piezo set's gap is not significant once the "
+    "chi-square is calibrated (none): right 2 of 4",
     strict=False,
     raises=AssertionError,
 )
@@ -650,7 +650,7 @@ def test_other_form_benchmark_names_the_mechanisms(other_form_benchmark):
 @pytest.mark.xfail(
     reason="the median shrink on the withheld conditions of the four sets is 0.0: the chassis set's 58 %, the "
     "sticky surface's -3 % (its adhesion fit does not carry to the withheld drives), 0 for the piezo set "
-    "(unexplained) and the set without an effect",
+    "(none) and the set without an effect",
     strict=False,
     raises=AssertionError,
 )
