@@ -132,8 +132,9 @@ class Simulation:
     def model_at(self, time_step_s: float) -> Model:
         """This robot's model at another time step (assembled once per step, then kept).
 
-        Only the propagators depend on the step: the coordinates, and so the state, are the
-        same, which is why :meth:`set_waveforms` can change the step mid-run. Assembling takes
+        Only the matrices over a step depend on it (the modes' propagators, the body's
+        implicit matrix): the coordinates, and so the state, are the same, which is why
+        :meth:`set_waveforms` can change the step mid-run. Assembling takes
         10-40 ms; callers with a real-time thread call this first, outside their lock.
         """
         if not time_step_s > 0:
