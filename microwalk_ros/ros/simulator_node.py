@@ -233,10 +233,16 @@ class SimulatorNode(Node):
         with self._lock:
             try:
                 self._set_drive(self.sim, self.sim.waveforms)
+                return
             except ValueError as exc:
-                self.get_logger().warning(f"the drive in force cannot run at the new step ({exc}); legs idle")
+                problem = exc
+            try:
                 self._set_drive(self.sim, [SquareWave(0.0, self.cfg.nominal_frequency_hz)] * self.sim.model.n_legs)
-                self.tables = None
+            except ValueError as exc:  # not even the idle drive: the step stays as it was
+                self.get_logger().error(f"the new step cannot run this robot ({exc}); keeping {self.sim.dt:g} s")
+                return
+            self.get_logger().warning(f"the drive in force cannot run at the new step ({problem}); legs idle")
+            self.tables = None
 
     def _check_rates(self, changes: dict, time_step_s: float) -> str | None:
         """Why the publishing rates cannot hold with the model's step (None: they can)."""

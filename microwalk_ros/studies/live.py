@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
-from ..core.actuation import SineWave, SquareWave, Waveform, highest_frequency_hz
+from ..core.actuation import SineWave, SquareWave, Waveform, highest_frequency_hz, resolution_error
 from ..core.simulation import Simulation
 from ..io.bag import step_dividing
 from ..io.config import RobotConfig, load_robot
@@ -76,6 +76,9 @@ def check(s: SimulationSettings) -> Prepared:
     if s.dofs not in LIVE_DOFS:
         raise ValueError(f"dofs must be one of {', '.join(repr(d) for d in LIVE_DOFS)}, got {s.dofs!r}")
     cfg = load_robot(s.robot)
+    problem = resolution_error(SquareWave, cfg.nominal_frequency_hz, reference_step(cfg, s))
+    if problem:
+        raise ValueError(f"time_step: the robot's nominal drive at {problem}")
     num = Numerics(dofs=s.dofs, n_modes=s.n_modes, time_step_s=s.time_step or None)
     params = variants(cfg, 1, s.seed)[0] if s.seed >= 0 else cfg.params
     effects = [parse_effect(e) for e in s.effects if e]

@@ -198,6 +198,16 @@ def test_a_publish_rate_above_the_step_rate_is_rejected(running):
     assert not res.successful and "step rate" in res.reason
 
 
+def test_a_step_too_long_for_the_robot_s_own_drive_is_rejected_naming_the_field(running):
+    sim, spin, _ = running
+    res = sim.set_parameters_atomically([Parameter("robot", value="proto_30mm"), Parameter("time_step", value=1e-3)])
+    assert not res.successful and res.reason.startswith("time_step:") and "1400 Hz" in res.reason
+    assert sim.settings.robot == "proto_80mm" and sim.get_parameter("time_step").value == 0.0
+    t = sim.sim.t
+    spin(0.3)
+    assert sim.sim.t > t and sim._thread.is_alive()
+
+
 def test_diagnostics_go_on_while_paused_and_say_so(running):
     sim, spin, diags = running
     sim.pause(True)
