@@ -554,8 +554,7 @@ def _directed_test(results: list[EffectResult], null_chi2: float, inflation: flo
     if not tested:
         return None
     p_values = [
-        min(1.0, len(tested) * float(chi2_dist.sf(max(null_chi2 - r.fit_chi2, 0.0) / inflation, r.n_params)))
-        for r in tested
+        min(1.0, len(tested) * _p_value(max(null_chi2 - r.fit_chi2, 0.0), r.n_params, inflation)) for r in tested
     ]
     k = int(np.argmin(p_values))
     return {
@@ -750,6 +749,11 @@ def _null_inflation(mc: np.ndarray, noise: np.ndarray, seed: int) -> float:
     return max(1.0, float(np.mean(scores)) / n_conds)
 
 
+def _p_value(chi2: float, dof: int, inflation: float) -> float:
+    """The chance of a chi-square this large without a gap, calibrated by :func:`_null_inflation`."""
+    return float(chi2_dist.sf(chi2 / inflation, dof))
+
+
 def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) -> _Gap:
     conds = [r.condition for r in mset.rows]
     meas = np.array([r.velocity_mm_s for r in mset.rows])
@@ -761,7 +765,7 @@ def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) 
     resid = meas - sim_mean
     chi2 = _chi2(resid, cov)
     inflation = _null_inflation(mc, noise, settings.seed)
-    p_value = float(chi2_dist.sf(chi2 / inflation, len(conds)))
+    p_value = _p_value(chi2, len(conds), inflation)
     sigma = np.sqrt(np.diag(cov))
     return _Gap(
         conds, meas, meas_std, nominal, sim_mean, sim_std, cov, sigma, resid, chi2, p_value, mc.shape[1], inflation
@@ -843,7 +847,7 @@ def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSe
     results = found.results
     if len(results) < 2:
         return
-    left = chi2_dist.sf(_chi2(gap.meas - found.fitted[results[0].name], gap.cov) / gap.inflation, len(gap.conds))
+    left = _p_value(_chi2(gap.meas - found.fitted[results[0].name], gap.cov), len(gap.conds), gap.inflation)
     if not left < settings.alpha:
         return
     ra = results[0]

@@ -3,10 +3,11 @@
 The node holds a :class:`SimulationSettings`; changing any of its fields at run time
 rebuilds the simulation, and :func:`carry_over` keeps simulated time, the planar path and
 the drive going across the rebuild (a change of ``time_step`` alone keeps the whole state:
-:func:`only_the_step_differs`). :func:`time_step_for` is the step a drive runs at: the
-longest converged one for its frequency unless the settings fix one. :func:`check` validates settings cheaply (the robot
-file, the effects parsed and applied, the body DOFs) without assembling the model, which
-:func:`build` does; effects are parsed once per change, never per command.
+:meth:`SimulationSettings.only_the_step_differs`). :func:`time_step_for` is the step a
+drive runs at: the longest converged one for its frequency unless the settings fix one.
+:func:`check` validates settings cheaply (the robot file, the effects parsed and applied,
+the body DOFs, the step against the robot's nominal drive) without assembling the model,
+which :func:`build` does; effects are parsed once per change, never per command.
 """
 
 from __future__ import annotations
