@@ -19,6 +19,8 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from .runtime import local_dds_defaults
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, as every error here
@@ -64,44 +66,39 @@ def odometry_speed(bag: Path, skip_s: float = 0.5) -> tuple[float, int]:
     return 1e3 * dist / (t[-1] - t[0]), len(t)
 
 
-def _set_paused(node, paused: bool) -> bool:
-    """Call the simulator's ~/pause service."""
-    import rclpy
-    from std_srvs.srv import SetBool
+class _Control:
+    """One rclpy node for the whole run, un-pausing the simulator and pausing it again.
 
-    cli = node.create_client(SetBool, "/microwalk_simulator/pause")
-    if not cli.wait_for_service(timeout_sec=30.0):
-        print("bringup: error: the simulator's ~/pause service did not appear", file=sys.stderr)
-        return False
-    fut = cli.call_async(SetBool.Request(data=paused))
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
-    return bool(fut.done() and fut.result().success)
-
-
-def pause_before_stop() -> None:
-    """Pause the simulator and give the recorder time to write what is in flight."""
-    import rclpy
-
-    rclpy.init(args=[])
-    try:
-        node = rclpy.create_node("microwalk_bringup_stop")
-        _set_paused(node, True)
-        node.destroy_node()
-        time.sleep(1.0)
-    finally:
-        rclpy.shutdown()
-
-
-def start_when_recorded(procs: dict, timeout_s: float) -> bool:
-    """Wait until the recorder subscribes to the simulator's topics, then un-pause the simulator.
-
-    The simulator starts paused, so the bag holds every message it publishes.
+    The pause client is discovered once, before the run starts, so the simulator runs for
+    ``--duration``, not for ``--duration`` plus a new node's discovery at the stop. rclpy's
+    own signal handlers stay off: Ctrl-C stops ``bringup`` as any Python program.
     """
-    import rclpy
 
-    rclpy.init(args=[])
-    try:
-        node = rclpy.create_node("microwalk_bringup")
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from std_srvs.srv import SetBool
+
+        self._rclpy = rclpy
+        self._request = SetBool.Request
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("microwalk_bringup")
+        self._pause = self.node.create_client(SetBool, "/microwalk_simulator/pause")
+
+    def set_paused(self, paused: bool) -> bool:
+        """Call the simulator's ~/pause service."""
+        if not self._pause.wait_for_service(timeout_sec=30.0):
+            print("bringup: error: the simulator's ~/pause service did not appear", file=sys.stderr)
+            return False
+        fut = self._pause.call_async(self._request(data=paused))
+        self._rclpy.spin_until_future_complete(self.node, fut, timeout_sec=10.0)
+        return bool(fut.done() and fut.result().success)
+
+    def start_when_recorded(self, procs: dict, timeout_s: float) -> bool:
+        """Wait until the recorder subscribes to the simulator's topics, then un-pause the simulator.
+
+        The simulator starts paused, so the bag holds every message it publishes.
+        """
         t_end = time.monotonic() + timeout_s
         topics = ("/microwalk/odom", "/microwalk/feet/state", "/clock")
         t_say = time.monotonic() + 30.0
@@ -112,18 +109,23 @@ def start_when_recorded(procs: dict, timeout_s: float) -> bool:
             if any(p.poll() is not None for p in procs.values()):
                 print("bringup: error: a node exited during start-up", file=sys.stderr)
                 return False
-            if all(node.count_subscribers(t) >= 1 for t in topics):
+            if all(self.node.count_subscribers(t) >= 1 for t in topics) and self._pause.service_is_ready():
                 break
-            rclpy.spin_once(node, timeout_sec=0.1)
+            self._rclpy.spin_once(self.node, timeout_sec=0.1)
         else:
             print(f"bringup: error: the recorder did not subscribe within {timeout_s:g} s", file=sys.stderr)
             return False
         time.sleep(0.5)  # let the recorder finish matching every topic
-        ok = _set_paused(node, False)
-        node.destroy_node()
-        return ok
-    finally:
-        rclpy.shutdown()
+        return self.set_paused(False)
+
+    def pause_before_stop(self) -> None:
+        """Pause the simulator and give the recorder time to write what is in flight."""
+        self.set_paused(True)
+        time.sleep(1.0)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._rclpy.try_shutdown()
 
 
 # The nodes' start-up: seconds when the kernels are cached; a simulator that has to compile
@@ -213,10 +215,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bringup: error: {problem}", file=sys.stderr)
         return 2
     compile_first(args.robot)
+    local_dds_defaults()  # for this process's own node and the nodes it starts
     env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)  # a venv of the PyPI wheels: no sourced install
     py = [sys.executable, "-m"]
+    control = _Control()  # before the nodes: its DDS participant is discovered while they start
     procs = {
         "recorder": subprocess.Popen(
             py + ["microwalk_ros.ros.recorder_node"] + _ros_args({"output": str(out)}), env=env
@@ -241,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     code = 0
     try:
-        if not start_when_recorded(procs, timeout_s=START_TIMEOUT_S):
+        if not control.start_when_recorded(procs, timeout_s=START_TIMEOUT_S):
             code = 1
         t_end = time.monotonic() + args.duration if code == 0 else 0
         while time.monotonic() < t_end:
@@ -250,15 +252,16 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"bringup: error: {name} exited early with code {p.returncode}", file=sys.stderr)
                     code = 1
                     t_end = 0
-            time.sleep(0.1)
+            time.sleep(0.01)
     except KeyboardInterrupt:
         pass
     finally:
         if procs["simulator"].poll() is None:
             try:
-                pause_before_stop()
+                control.pause_before_stop()
             except Exception as exc:  # noqa: BLE001 - stopping goes on regardless
                 print(f"bringup: could not pause the simulator before stopping: {exc}", file=sys.stderr)
+        control.close()
         for name in ("driver", "simulator", "recorder"):
             if procs[name].poll() is None:
                 procs[name].send_signal(signal.SIGINT)
