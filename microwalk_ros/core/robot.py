@@ -342,7 +342,7 @@ def held_force_response(
     the velocity response times ``dt`` let a robot held by friction creep by ``b a dt^2``.
     Both are symmetric, as ``M``, ``C`` and ``K`` are (reciprocity).
     """
-    from scipy.linalg import expm
+    from scipy.linalg import expm, matrix_balance
 
     n = mass.shape[0]
     n_body = n - len(stiffness)
@@ -352,7 +352,10 @@ def held_force_response(
     system[n : 2 * n, n_body:n] = -minv[:, n_body:] * stiffness
     system[n : 2 * n, n + n_body : 2 * n] = -minv[:, n_body:] * damping
     system[n : 2 * n, 2 * n :] = minv
-    response = expm(system * dt)[: 2 * n, 2 * n :] / dt
+    # balanced first: positions, velocities and forces differ by ~omega dt in scale, which
+    # makes the unbalanced exponential 10-30x dearer; the scaling is by powers of two (exact)
+    balanced, (scale, _) = matrix_balance(system * dt, permute=False, separate=True)
+    response = expm(balanced)[: 2 * n, 2 * n :] * (scale[: 2 * n, None] / scale[None, 2 * n :]) / dt
     out = []
     for rigid, exact in ((0.5 * dt * minv, response[:n]), (minv, response[n:])):
         # what the leg modes' springs and dampers take: M (rigid - exact) M. Its body rows and

@@ -398,6 +398,43 @@ def test_held_contact_force_acts_through_the_leg_dampers(proto_80mm):
                 assert model.contact_response[kernel.IMPACT, 2 * leg, c] == pytest.approx(1 / mass, rel=1e-12)
 
 
+@pytest.mark.parametrize("name, dt", [("proto_80mm", 80e-6), ("proto_30mm", 20e-6)])
+def test_a_force_held_over_a_step_moves_the_free_robot_as_its_equations_integrated_do(name, dt):
+    """The held response of the coupled robot (body free, every leg mode) is the motion of ``M x'' + C x' + K x = F``.
+
+    Integrated independently (classical Runge-Kutta, a thousand substeps) from rest with
+    each unit impulse spread over the step as a force: the velocity and the position at the
+    step's end are the held responses' columns.
+    """
+    from microwalk_ros.core.robot import assemble, held_force_response
+
+    model = assemble(load_robot(name).params, RunParams(WOOD, time_step_s=dt))
+    mass, n_body, n = model.mass_matrix, model.n_body, model.n_coordinates
+    modal_mass = np.diag(mass)[n_body:]
+    stiffness = np.zeros(n)
+    damping = np.zeros(n)
+    stiffness[n_body:] = modal_mass * model.mode_par[kernel.MP_K]
+    damping[n_body:] = modal_mass * model.mode_par[kernel.MP_B]
+    velocity, position = held_force_response(mass, stiffness[n_body:], damping[n_body:], dt)
+    minv = np.linalg.inv(mass)
+    force = np.eye(n) / dt  # one column per coordinate pushed
+
+    def rate(x, v):
+        return v, minv @ (force - stiffness[:, None] * x - damping[:, None] * v)
+
+    x, v = np.zeros((n, n)), np.zeros((n, n))
+    h = dt / 1000
+    for _ in range(1000):
+        k1 = rate(x, v)
+        k2 = rate(x + 0.5 * h * k1[0], v + 0.5 * h * k1[1])
+        k3 = rate(x + 0.5 * h * k2[0], v + 0.5 * h * k2[1])
+        k4 = rate(x + h * k3[0], v + h * k3[1])
+        x = x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    np.testing.assert_allclose(velocity, v, rtol=0, atol=1e-9 * np.abs(velocity).max())
+    np.testing.assert_allclose(position, x, rtol=0, atol=1e-9 * np.abs(position).max())
+
+
 def test_plastic_contact_converges_at_second_order_steps(proto_80mm):
     """With restitution 0 the coarse step keeps the speed within 1 % of 1 us up to 60 us.
 
