@@ -15,13 +15,10 @@ from .free_motion import free_motion
 from .layout import FASTMATH, S_VREST
 from .linalg import copy_rows
 
-# Newton corrections of a touchdown's instant on the exact free motion; it counts as found
-# within this height of the ground or when the next correction would move it by less than
-# TOUCHDOWN_TIME_FRACTION of a step (the cubic's estimate mostly is: each correction is a
-# free motion of the whole robot, a third of a touchdown's cost)
+# Newton corrections of a touchdown's instant on the exact free motion, and the height from
+# the ground at which it counts as found
 TOUCHDOWN_ITERATIONS = 4
 TOUCHDOWN_TOLERANCE_M = 1e-9
-TOUCHDOWN_TIME_FRACTION = 1e-2
 
 
 @nb.njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -111,7 +108,7 @@ def locate_touchdown(first, touch, remaining, dt, t, x0, v0, x1, v1, model, n_mo
     hi = remaining
     for _ in range(TOUCHDOWN_ITERATIONS):  # kept in the bracket
         h, _, _, _, _, _, vz = foot_state(x1, v1, touch, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance)
-        if abs(h) <= TOUCHDOWN_TOLERANCE_M or abs(h) <= -vz * TOUCHDOWN_TIME_FRACTION * dt:
+        if abs(h) <= TOUCHDOWN_TOLERANCE_M:
             break
         better, lo, hi = bracketed_newton(first, h, vz, lo, hi)
         if not (better > 1e-3 * dt and better < remaining - 1e-3 * dt):
