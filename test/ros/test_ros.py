@@ -550,20 +550,18 @@ def test_bringup_runs_the_system_and_reports_the_speed(tmp_path):
     speed = float(r.stdout.split("walked ")[1].split()[0])
     assert speed > 0
     published = _published_counts(r.stderr)
+    from rclpy.serialization import deserialize_message
+
     recorded: dict[str, int] = {}
-    for topic, _, _, _ in read_messages(bag):
+    odom_stamps = []
+    for topic, _, _, data in read_messages(bag):
         recorded[topic] = recorded.get(topic, 0) + 1
+        if topic == "/microwalk/odom":
+            odom_stamps.append(messages.seconds(deserialize_message(data, Odometry).header.stamp))
     assert published["/microwalk/odom"] >= 2500
     assert recorded["/microwalk/odom"] == published["/microwalk/odom"]
     # --duration is how long the robot runs: the stop's pause is not delayed by a discovery
-    from nav_msgs.msg import Odometry
-    from rclpy.serialization import deserialize_message
-
-    stamps = [
-        deserialize_message(data, Odometry).header.stamp
-        for topic, _, _, data in read_messages(bag, ["/microwalk/odom"])
-    ]
-    simulated_s = (stamps[-1].sec - stamps[0].sec) + 1e-9 * (stamps[-1].nanosec - stamps[0].nanosec)
+    simulated_s = odom_stamps[-1] - odom_stamps[0]
     assert simulated_s <= 3.0 + 1.0, simulated_s
 
 
