@@ -43,7 +43,7 @@ def _ros_args(params: dict) -> list[str]:
 
 
 def odometry_speed(bag: Path, skip_s: float = 0.5) -> tuple[float, int]:
-    """Forward speed (mm/s) along the recorded path after ``skip_s``, and the odometry count."""
+    """Forward speed (mm/s) along the recorded path after ``skip_s``, and how many odometry messages the bag holds."""
     import numpy as np
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
@@ -59,11 +59,12 @@ def odometry_speed(bag: Path, skip_s: float = 0.5) -> tuple[float, int]:
             s.append((m.pose.pose.position.x, m.pose.pose.position.y))
     if len(t) < 2:
         return float("nan"), len(t)
+    n = len(t)
     t, s = np.array(t), np.array(s)
     keep = t >= t[0] + min(skip_s, 0.5 * (t[-1] - t[0]))
     t, s = t[keep], s[keep]
     dist = np.sum(np.hypot(*np.diff(s, axis=0).T) * np.sign(np.diff(s[:, 0]) + 1e-30))
-    return 1e3 * dist / (t[-1] - t[0]), len(t)
+    return 1e3 * dist / (t[-1] - t[0]), n
 
 
 class _Control:
