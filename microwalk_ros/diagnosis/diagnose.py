@@ -42,7 +42,8 @@ variants are as many as the gap's chi-square needs to settle (:data:`MC_STEPS`).
 Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
 parameter whose interval spans most of its bounds is reported as not identifiable.
 
-The gap is measured at the robot's converged time step, its speeds averaged over
+The gap is measured at each drive's converged time step (``fast_steps``:
+:meth:`~microwalk_ros.io.config.RobotConfig.fast_step_s`), its speeds averaged over
 ``duration_s - transient_s``. The fits, nine tenths of the work, run at ``fit_step_factor``
 times that step and average over ``fit_average_s`` after the same transient, each speed
 corrected by the nominal robot's difference between the two numerics at the same condition
@@ -70,7 +71,7 @@ from ..io.config import load_robot
 from ..studies.conditions import batch_speeds, variants
 from ..studies.effects import BUILTIN, Combination, Effect, RobotGain
 from ..studies.executor import DaskExecutor, LocalExecutor
-from ..studies.experiment import Numerics
+from ..studies.experiment import Numerics, time_step
 from . import traces
 from .measurements import MeasurementSet
 
@@ -103,7 +104,9 @@ class DiagnosisSettings:
     # fitted to one hidden effect gains and what a hidden pair gains
     pair_margin: float = 0.1
     pair_partners: int = 2  # the best effect is paired with this many of the next ones
-    fit_step_factor: float = 2.0  # fits run at this multiple of the robot's time step (1: the same step)
+    fast_steps: bool = True  # each drive's converged step (RobotConfig.fast_step_s); False: the config's time_step
+    # fits run at this multiple of the gap's time step (a coarser step gains little: contact events cost most)
+    fit_step_factor: float = 1.0
     fit_average_s: float | None = 0.6  # fits average the speed this long after the transient (None: as the gap)
     max_step_correction: float = 0.5  # RMS numerics correction / spread above which fits use the gap's numerics
     calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
@@ -609,20 +612,21 @@ def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndar
 
     Falls back to the gap's numerics where the correction is not small against the spread.
     """
-    base_dt = num.time_step_s or cfg.time_step_s
+    window = num.duration_s - num.transient_s
+    if settings.fit_average_s is not None:
+        window = min(window, settings.fit_average_s)
+    factor = num.step_factor * max(settings.fit_step_factor, 1.0)
+    fit = replace(num, step_factor=factor, duration_s=num.transient_s + window)
+    gap_steps = [time_step(cfg, c, num) for c in conds]
     info = {
-        "gap_time_step_s": base_dt,
-        "fit_time_step_s": base_dt,
+        "gap_time_steps_s": gap_steps,
+        "fit_time_steps_s": gap_steps,
         "gap_duration_s": num.duration_s,
         "fit_duration_s": num.duration_s,
         "transient_s": num.transient_s,
         "step_correction_rms_mm_s": 0.0,
     }
-    window = num.duration_s - num.transient_s
-    if settings.fit_average_s is not None:
-        window = min(window, settings.fit_average_s)
-    fit = replace(num, time_step_s=base_dt * max(settings.fit_step_factor, 1.0), duration_s=num.transient_s + window)
-    if fit == replace(num, time_step_s=base_dt):
+    if fit == num:
         return num, np.zeros(len(conds)), info
     try:
         correction = nominal - batch_speeds(cfg, conds, fit, [cfg.params], cache=settings.cache)[:, 0]
@@ -635,7 +639,7 @@ def _fit_numerics(cfg, conds, num: Numerics, nominal: np.ndarray, sigma: np.ndar
     if relative > settings.max_step_correction:
         info["fallback"] = f"numerics correction {relative:.2f} of the spread > {settings.max_step_correction:g}"
         return num, np.zeros(len(conds)), info
-    info["fit_time_step_s"] = fit.time_step_s
+    info["fit_time_steps_s"] = [time_step(cfg, c, fit) for c in conds]
     info["fit_duration_s"] = fit.duration_s
     return fit, correction, info
 
@@ -1039,7 +1043,7 @@ def diagnose(
     cfg = load_robot(mset.robot)
     measured_traces = traces.load_all(mset.rows)  # a bad bag fails now, not after the fits
     effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
-    num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s)
+    num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s, fast=settings.fast_steps)
     gap = _gap(cfg, mset, num, settings)
     carrying = np.abs(gap.meas) > CARRYING_SIGMAS * gap.sigma
     folds = [_HeldOut.of(label, held, gap.cov) for label, held in _folds(mset, carrying)]

@@ -84,13 +84,17 @@ class Numerics:
     dofs: DofSet = "5dof"
     ground: bool = True
     fast: bool = False  # with no time_step_s: the longest step converged for each condition's drive
+    step_factor: float = 1.0  # the chosen step times this (coarse runs whose error is corrected elsewhere)
 
 
 def time_step(cfg: RobotConfig, cond: Condition, num: Numerics) -> float:
-    """The step a condition runs at: the one asked for, else the config's fast one for its drive or its reference."""
+    """The step a condition runs at: the one asked for, else the config's fast one for its drive or its
+    reference; times ``step_factor``."""
     if num.time_step_s:
-        return num.time_step_s
-    return cfg.fast_step_s(cond.frequency_hz) if num.fast else cfg.time_step_s
+        base = num.time_step_s
+    else:
+        base = cfg.fast_step_s(cond.frequency_hz) if num.fast else cfg.time_step_s
+    return base * num.step_factor
 
 
 def run_params(cfg: RobotConfig, cond: Condition, num: Numerics) -> RunParams:

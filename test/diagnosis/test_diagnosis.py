@@ -224,12 +224,14 @@ def test_paper_measurements_are_diagnosed(tmp_path, figure):
     # the 80 mm robot's forward bending ratio was identified on these very speeds (Fig. 9's ~3 mm/s,
     # microwalk identify): in-sample, no significant gap is left and nothing is named
     assert rep["gap"]["p_value"] > 0.05 and rep["verdict"]["effect"] == "none"
-    numerics = rep["numerics"]  # the fits ran at the coarse step and short window: small correction here
-    assert numerics["fit_time_step_s"] == pytest.approx(2 * numerics["gap_time_step_s"]) and "fallback" not in numerics
+    cfg = load_robot("proto_80mm")
+    numerics = rep["numerics"]  # each drive's converged step, the fits over a shorter window: small correction
+    steps = [cfg.fast_step_s(c["frequency_hz"]) for c in rep["gap"]["per_condition"]]
+    assert numerics["gap_time_steps_s"] == pytest.approx(steps) and "fallback" not in numerics
     assert numerics["fit_duration_s"] < numerics["gap_duration_s"]
     converged = reports["converged"]
     numerics = converged["numerics"]
-    assert numerics["fit_time_step_s"] == numerics["gap_time_step_s"]
+    assert numerics["fit_time_steps_s"] == numerics["gap_time_steps_s"]
     assert numerics["fit_duration_s"] == numerics["gap_duration_s"] and "fallback" not in numerics
 
     # the gap is measured alike; the directed test and the corrected speeds rest on the fits,
@@ -246,7 +248,7 @@ def test_paper_measurements_are_diagnosed(tmp_path, figure):
 
 
 def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
-    """The coarse step and short window are used only where their correction is small against the spread."""
+    """A coarse step and short window are used only where their correction is small against the spread."""
     import numpy as np
 
     from microwalk_ros.diagnosis.diagnose import DiagnosisSettings, _fit_numerics
@@ -254,17 +256,20 @@ def test_fits_fall_back_to_the_gaps_numerics_when_theirs_are_not_close_enough():
 
     cfg = load_robot("proto_80mm")
     conds = [Condition(110, 30), Condition(130, 30)]
-    num = Numerics(duration_s=1.5, transient_s=0.4)
+    num = Numerics(duration_s=1.5, transient_s=0.4, fast=True)
     nominal = batch_speeds(cfg, conds, num, [cfg.params])[:, 0]
     wide, narrow = np.full(2, 1.0), np.full(2, 1e-6)
-    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, DiagnosisSettings())
-    assert fit_num.time_step_s == pytest.approx(2 * cfg.time_step_s) and "fallback" not in info
+    coarse = DiagnosisSettings(fit_step_factor=2.0)
+    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, coarse)
+    fast = [cfg.fast_step_s(c.frequency_hz) for c in conds]
+    assert info["gap_time_steps_s"] == pytest.approx(fast) and "fallback" not in info
+    assert info["fit_time_steps_s"] == pytest.approx([2 * dt for dt in fast])
     assert fit_num.transient_s == num.transient_s and fit_num.duration_s == pytest.approx(0.4 + 0.6)
     assert info["fit_duration_s"] == pytest.approx(1.0) and info["gap_duration_s"] == 1.5
-    coarse = batch_speeds(cfg, conds, fit_num, [cfg.params])[:, 0]
-    assert np.allclose(coarse + correction, nominal, atol=1e-6)  # the correction restores the converged speeds
-    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, narrow, DiagnosisSettings())
-    assert (fit_num.time_step_s or cfg.time_step_s) == cfg.time_step_s and fit_num.duration_s == num.duration_s
+    fitted = batch_speeds(cfg, conds, fit_num, [cfg.params])[:, 0]
+    assert np.allclose(fitted + correction, nominal, atol=1e-6)  # the correction restores the converged speeds
+    fit_num, correction, info = _fit_numerics(cfg, conds, num, nominal, narrow, coarse)
+    assert fit_num == num and info["fit_time_steps_s"] == info["gap_time_steps_s"]
     assert "numerics correction" in info["fallback"] and not correction.any()
     as_gap = DiagnosisSettings(fit_step_factor=1.0, fit_average_s=None)
     same, correction, info = _fit_numerics(cfg, conds, num, nominal, wide, as_gap)
@@ -319,9 +324,10 @@ def test_blind_benchmark_hides_labels_and_raises_few_false_alarms(mini_benchmark
 
 
 @pytest.mark.xfail(
-    reason="on the two-axis 80 mm robot a tether's fit does not carry over to held-out regions: 6 of 7 named "
-    "(tether_drag -> unexplained: fitted 0.03 of the weight against 0.019, held-out shrink 28 % < the 30 % rule), "
-    "median held-out shrink 0.69",
+    reason="6 of 7 named, median held-out shrink 0.61: the uneven-loading set is named ground_compliance, "
+    "whose held-out shrink (56 %) is that of uneven_loading (58 %) within the folds' scatter and which pays the "
+    "parameter penalty for one parameter fewer, although its fit on all conditions is worse (chi-square 72 "
+    "against 40)",
     strict=False,
     raises=AssertionError,
 )
@@ -647,13 +653,6 @@ def test_other_form_benchmark_names_the_mechanisms(other_form_benchmark):
     assert res["right"] >= 0.75, res["per_set"]
 
 
-@pytest.mark.xfail(
-    reason="the median shrink on the withheld conditions of the four sets is 0.0: the chassis set's 58 %, the "
-    "sticky surface's -3 % (its adhesion fit does not carry to the withheld drives), 0 for the piezo set "
-    "(none) and the set without an effect",
-    strict=False,
-    raises=AssertionError,
-)
 def test_other_form_benchmark_s_corrected_models_predict_withheld_conditions_better(other_form_benchmark, figure):
     _, res = other_form_benchmark
     assert res["median_withheld_shrink"] > 0.0, res["per_set"]
