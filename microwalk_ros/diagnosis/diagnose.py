@@ -36,8 +36,10 @@
    judged on the same regions); ``unexplained`` otherwise, with where the gap lies:
    nothing is invented.
 
-The measured spreads are pooled with the set's typical one (:func:`_spreads`), and the leg
-variants are as many as the gap's chi-square needs to settle (:data:`MC_STEPS`).
+The measured spreads are pooled with the set's typical one (:func:`_spreads`), the leg
+variants are as many as the gap's chi-square needs to settle (:data:`MC_STEPS`), and the
+gap's chi-square is judged against the scores of gap-free robots built from them
+(:func:`_null_distribution`).
 
 Fitted parameters come with a likelihood-ratio interval from the search's evaluations; a
 parameter whose interval spans most of its bounds is reported as not identifiable.
@@ -674,11 +676,16 @@ class _Gap:
     chi2: float
     p_value: float
     n_variants: int
-    inflation: float  # what a robot without a gap scores over chi-square's mean (:func:`_null_inflation`)
+    null: _Null  # what a robot without a gap scores (:func:`_null_distribution`)
+
+    @property
+    def inflation(self) -> float:
+        return self.null.inflation
 
 
-def _spreads(mset: MeasurementSet, settings: DiagnosisSettings) -> np.ndarray:
-    """Each condition's measurement noise (mm/s): the standard error of its measured mean.
+def _spreads(mset: MeasurementSet, settings: DiagnosisSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Each condition's measurement noise (mm/s): the standard error of its measured mean, and
+    the degrees of freedom of that estimate (its trials' less one, plus the prior's weight).
 
     A row's ``velocity_std_mm_s`` is the spread of its trials; with ``n_trials`` the mean's
     standard error is that spread over sqrt(n_trials), without it the spread is taken as the
@@ -700,7 +707,8 @@ def _spreads(mset: MeasurementSet, settings: DiagnosisSettings) -> np.ndarray:
     dof = np.maximum(trials - 1.0, 1.0)
     own = np.where(np.isnan(given), prior, given)
     pooled = np.sqrt((dof * own**2 + settings.spread_prior_trials * prior**2) / (dof + settings.spread_prior_trials))
-    return np.maximum(pooled / np.sqrt(np.maximum(stated, 1.0)), settings.rel_floor * speed)
+    std = np.maximum(pooled / np.sqrt(np.maximum(stated, 1.0)), settings.rel_floor * speed)
+    return std, np.where(np.isnan(given), settings.spread_prior_trials, dof + settings.spread_prior_trials)
 
 
 def _variant_speeds(cfg, conds, num: Numerics, settings: DiagnosisSettings, noise: np.ndarray, meas: np.ndarray):
@@ -730,50 +738,96 @@ def _covariance(mc: np.ndarray, noise: np.ndarray) -> np.ndarray:
     return np.diag(noise**2) + variant_cov * (1 + 1 / mc.shape[1])
 
 
-def _null_inflation(mc: np.ndarray, noise: np.ndarray, seed: int) -> float:
-    """How far a robot without a gap scores above the chi-square's degrees of freedom (>= 1).
+NULL_DRAWS = 240  # robots without a gap scored for the null distribution (leave-one-out variants, noise redrawn)
 
-    The covariance comes from a few dozen leg variants, and a chi-square against an estimated
-    covariance is heavier-tailed than chi-square (Hotelling's T^2), the more so the more the
-    legs outweigh the measurement noise: with the means of 3-5 trials on 14 conditions, a set
+
+@dataclass(frozen=True)
+class _Null:
+    """What a robot without a gap scores: ``scale`` x chi-square with ``dof`` degrees of freedom.
+
+    Matched to the scores' mean and variance (Satterthwaite's approximation): a chi-square
+    against an estimated covariance and estimated spreads is heavier-tailed than chi-square
+    with one degree per condition, which a scale on its mean alone does not capture.
+    """
+
+    scale: float
+    dof: float
+    n_conds: int
+
+    @property
+    def inflation(self) -> float:
+        """The null's mean over chi-square's (>= 1)."""
+        return self.scale * self.dof / self.n_conds
+
+    def p_value(self, chi2: float) -> float:
+        """The chance of a chi-square this large without a gap."""
+        return float(chi2_dist.sf(chi2 / self.scale, self.dof))
+
+
+def _null_distribution(mc: np.ndarray, noise: np.ndarray, seed: int, redraw=None) -> _Null:
+    """The distribution of the gap's chi-square for a robot without a gap.
+
+    The covariance comes from a few dozen leg variants and the spreads from a few trials
+    each, so a chi-square against them is heavier-tailed than chi-square (Hotelling's T^2;
+    Student's t for the spreads): with the means of 3-5 trials on 14 conditions, a set
     without an effect scored p < 0.01 against 48 variants. Each variant in turn is taken as
-    the real robot (its speeds plus a draw of the measurement noise) and judged against the
-    others as :func:`_gap` judges the measurements; the gap's chi-squares are divided by
-    the mean of these over the degrees of freedom. No simulation is added.
+    the real robot (its speeds plus a draw of the measurement noise, ``noise``) and judged
+    against the others as :func:`_gap` judges the measurements, with the spreads estimated
+    anew (``redraw(rng)``: the noise as a set's own few trials would estimate it; None: taken
+    as known), :data:`NULL_DRAWS` times in all; a scaled chi-square is matched to the
+    scores (:class:`_Null`), never lighter than chi-square itself. No simulation is added.
     """
     n_conds, n = mc.shape
+    plain = _Null(1.0, float(n_conds), n_conds)
     if n < 3:
-        return 1.0
+        return plain
     rng = np.random.default_rng(seed)
     scores = []
-    for i in range(n):
-        others = np.delete(mc, i, axis=1)
-        real = mc[:, i] + rng.standard_normal(n_conds) * noise
-        scores.append(_chi2(real - others.mean(axis=1), _covariance(others, noise)))
-    return max(1.0, float(np.mean(scores)) / n_conds)
+    for _ in range(-(-NULL_DRAWS // n)):
+        for i in range(n):
+            others = np.delete(mc, i, axis=1)
+            real = mc[:, i] + rng.standard_normal(n_conds) * noise
+            judged = noise if redraw is None else redraw(rng)
+            scores.append(_chi2(real - others.mean(axis=1), _covariance(others, judged)))
+    mean, var = float(np.mean(scores)), float(np.var(scores))
+    if mean <= n_conds:
+        return plain
+    scale = max(var / (2.0 * mean), 1.0)
+    return _Null(scale, mean / scale, n_conds)
+
+
+def _spread_redraw(std: np.ndarray, dof: np.ndarray, least: np.ndarray, floor_mm_s: float):
+    """Draws of the measurement noise as a set's own trials would estimate it (chi-square with ``dof``)."""
+
+    def redraw(rng: np.random.Generator) -> np.ndarray:
+        estimate = np.maximum(std * np.sqrt(rng.chisquare(dof) / dof), least)
+        return np.sqrt(estimate**2 + floor_mm_s**2)
+
+    return redraw
 
 
 def _p_value(chi2: float, dof: int, inflation: float) -> float:
-    """The chance of a chi-square this large without a gap, calibrated by :func:`_null_inflation`."""
+    """The chance of a likelihood-ratio chi-square this large without a gap, scaled by the gap's inflation."""
     return float(chi2_dist.sf(chi2 / inflation, dof))
 
 
 def _gap(cfg, mset: MeasurementSet, num: Numerics, settings: DiagnosisSettings) -> _Gap:
     conds = [r.condition for r in mset.rows]
     meas = np.array([r.velocity_mm_s for r in mset.rows])
-    meas_std = _spreads(mset, settings)
+    meas_std, spread_dof = _spreads(mset, settings)
     noise = np.sqrt(meas_std**2 + settings.floor_mm_s**2)
     speeds, cov = _variant_speeds(cfg, conds, num, settings, noise, meas)
     nominal, mc = speeds[:, 0], speeds[:, 1:]
     sim_mean, sim_std = mc.mean(axis=1), mc.std(axis=1, ddof=1)
     resid = meas - sim_mean
     chi2 = _chi2(resid, cov)
-    inflation = _null_inflation(mc, noise, settings.seed)
-    p_value = _p_value(chi2, len(conds), inflation)
-    sigma = np.sqrt(np.diag(cov))
-    return _Gap(
-        conds, meas, meas_std, nominal, sim_mean, sim_std, cov, sigma, resid, chi2, p_value, mc.shape[1], inflation
+    least = settings.rel_floor * np.abs(meas)
+    null = _null_distribution(
+        mc, noise, settings.seed, _spread_redraw(meas_std, spread_dof, least, settings.floor_mm_s)
     )
+    p_value = null.p_value(chi2)
+    sigma = np.sqrt(np.diag(cov))
+    return _Gap(conds, meas, meas_std, nominal, sim_mean, sim_std, cov, sigma, resid, chi2, p_value, mc.shape[1], null)
 
 
 @dataclass
@@ -851,7 +905,7 @@ def _try_pairs(found: _Candidates, gap: _Gap, data: _Data, settings: DiagnosisSe
     results = found.results
     if len(results) < 2:
         return
-    left = _p_value(_chi2(gap.meas - found.fitted[results[0].name], gap.cov), len(gap.conds), gap.inflation)
+    left = gap.null.p_value(_chi2(gap.meas - found.fitted[results[0].name], gap.cov))
     if not left < settings.alpha:
         return
     ra = results[0]
@@ -1081,6 +1135,7 @@ def diagnose(
             "chi2": gap.chi2,
             "p_value": gap.p_value,
             "null_inflation": gap.inflation,
+            "null_dof": gap.null.dof,
             "directed": directed,
             "rmse_mm_s": float(np.sqrt(np.mean(gap.resid**2))),
             "leg_variants": gap.n_variants,

@@ -17,7 +17,9 @@ from microwalk_ros.diagnosis.diagnose import (
     _folds,
     _Gap,
     _HeldOut,
-    _null_inflation,
+    _Null,
+    _null_distribution,
+    _spread_redraw,
     _spreads,
     _verdict,
     _yardstick,
@@ -57,13 +59,14 @@ def test_a_spread_of_a_few_trials_that_agree_by_chance_is_pooled_with_the_sets_t
     rows[2]["velocity_std_mm_s"] = 0.03
     mset = _write(tmp_path, rows)
     settings = DiagnosisSettings()
-    spread = _spreads(mset, settings)
+    spread, dof = _spreads(mset, settings)
+    assert dof[0] == 2 + settings.spread_prior_trials  # three trials, and the prior's weight
     mean_of_3 = 1.0 / np.sqrt(3.0)  # the mean of three trials: their spread over sqrt(3)
     assert spread[2] > 0.5 * mean_of_3  # pooled up from 0.03 mm/s towards the others' 1 mm/s
     assert spread[0] == pytest.approx(mean_of_3, rel=0.1)  # a typical row keeps about its own spread
-    many = _spreads(_write(tmp_path, [{**r, "n_trials": 200} for r in rows]), settings)
+    many, _ = _spreads(_write(tmp_path, [{**r, "n_trials": 200} for r in rows]), settings)
     assert many[2] == pytest.approx(settings.rel_floor * 10.0)  # 200 trials: believed, down to the floor
-    ranges = _spreads(_write(tmp_path, [{k: v for k, v in r.items() if k != "n_trials"} for r in rows]), settings)
+    ranges, _ = _spreads(_write(tmp_path, [{k: v for k, v in r.items() if k != "n_trials"} for r in rows]), settings)
     assert ranges[0] == pytest.approx(1.0, rel=0.1)  # no trial count: the spread is the mean's own
 
 
@@ -96,15 +99,15 @@ def _gap(meas, nominal, cov) -> _Gap:
         0.0,
         0.0,
         4,
-        1.0,
+        _Null(1.0, n, n),
     )
 
 
 def test_a_robot_without_a_gap_is_not_called_one_against_a_covariance_of_a_few_dozen_variants():
     """Legs that vary far more than the measurement noise, 48 variants, 14 conditions: the
-    plain chi-square calls a gap-free robot significant several times too often; divided by the
-    leave-one-out inflation it keeps near the nominal 1 %; with the noise dominating there is
-    nothing to correct."""
+    plain chi-square calls a gap-free robot significant several times too often; against the
+    leave-one-out null distribution it keeps near the nominal 1 %; with the noise dominating
+    there is nothing to correct."""
     from scipy.stats import chi2 as chi2_dist
 
     rng = np.random.default_rng(4)
@@ -117,12 +120,36 @@ def test_a_robot_without_a_gap_is_not_called_one_against_a_covariance_of_a_few_d
         mc = legs(n_variants)
         real = legs(1)[:, 0] + rng.standard_normal(n_conds) * noise
         chi2 = _chi2(real - mc.mean(axis=1), _covariance(mc, noise))
-        inflation = _null_inflation(mc, noise, 0)
         plain += chi2_dist.sf(chi2, n_conds) < 0.01
-        calibrated += chi2_dist.sf(chi2 / inflation, n_conds) < 0.01
+        calibrated += _null_distribution(mc, noise, 0).p_value(chi2) < 0.01
     assert plain / trials > 0.04  # the plain test's false alarms, several times its 1 %
     assert calibrated / trials < 0.025
-    assert _null_inflation(legs(n_variants), np.full(n_conds, 30.0), 0) < 1.1
+    quiet = _null_distribution(legs(n_variants), np.full(n_conds, 30.0), 0)
+    assert quiet.inflation < 1.1 and quiet.p_value(n_conds) == pytest.approx(chi2_dist.sf(n_conds, n_conds), rel=0.1)
+
+
+def test_spreads_from_a_few_trials_each_do_not_raise_false_alarms():
+    """Each condition's spread estimated from four trials (with the prior's weight: 7 degrees
+    of freedom), 14 conditions, legs comparable to the noise: judged against the spreads as if
+    they were known, a gap-free robot is called significant well over 1 % of the time (a
+    chi-square against estimated variances is heavier-tailed, as Student's t is); with the
+    spreads redrawn in the null distribution it stays near 1 %."""
+    rng = np.random.default_rng(11)
+    n_conds, n_variants, trials = 14, 48, 400
+    mix = rng.standard_normal((n_conds, 3))
+    legs = lambda n: 0.15 * (mix @ rng.standard_normal((3, n))) + 0.05 * rng.standard_normal((n_conds, n))  # noqa: E731
+    true_noise, dof = np.full(n_conds, 0.2), np.full(n_conds, 7.0)
+    known, redrawn = 0, 0
+    for _ in range(trials):
+        mc = legs(n_variants)
+        real = legs(1)[:, 0] + rng.standard_normal(n_conds) * true_noise
+        estimated = true_noise * np.sqrt(rng.chisquare(dof) / dof)  # what the set's trials say
+        chi2 = _chi2(real - mc.mean(axis=1), _covariance(mc, estimated))
+        known += _null_distribution(mc, estimated, 0).p_value(chi2) < 0.01
+        redraw = _spread_redraw(estimated, dof, np.zeros(n_conds), 0.0)
+        redrawn += _null_distribution(mc, estimated, 0, redraw).p_value(chi2) < 0.01
+    assert known / trials > 0.03
+    assert redrawn / trials < 0.025
 
 
 def test_the_yardstick_predicts_a_smooth_gap_and_not_noise(tmp_path):
