@@ -673,6 +673,7 @@ def cmd_diagnose(args) -> int:
 
 def cmd_predict(args) -> int:
     from ..diagnosis.predict import corrected_model, predict
+    from ..diagnosis.report import step_range
 
     model = corrected_model(args.model)
 
@@ -682,9 +683,10 @@ def cmd_predict(args) -> int:
 
     prediction = predict(model, args.conditions, args.surface, args.mc, args.seed, before_simulating=before_simulating)
     prediction.write_csv(args.out)
+    steps = step_range(prediction.time_steps_s)
     print(
         f"{len(prediction.rows)} conditions predicted by {model.robot} with {len(model.effects)} effect(s) "
-        f"(surface {prediction.surface} where a row names none) -> {args.out}"
+        f"(surface {prediction.surface} where a row names none; each drive's converged step: {steps}) -> {args.out}"
     )
     return 0
 

@@ -11,11 +11,11 @@ import numpy as np
 
 from ..io.config import load_robot, surface
 from ..studies.conditions import batch_speeds, variants
-from ..studies.experiment import Numerics
+from ..studies.experiment import Numerics, time_step
 from .measurements import load_conditions
 from .report import CorrectedModel, load_model
 
-PREDICT_NUMERICS = Numerics(duration_s=2.0, transient_s=0.5)
+PREDICT_NUMERICS = Numerics(duration_s=2.0, transient_s=0.5, fast=True)  # each drive's converged step
 
 
 @dataclass
@@ -27,6 +27,7 @@ class Prediction:
     rows: list[dict]  # the conditions file's rows as read
     mean_mm_s: np.ndarray
     std_mm_s: np.ndarray
+    time_steps_s: list[float]  # the step each condition ran at
 
     def write_csv(self, path: Path) -> None:
         """The conditions file's columns, then ``predicted_velocity_mm_s`` and ``predicted_velocity_std_mm_s``."""
@@ -67,4 +68,5 @@ def predict(
     if before_simulating is not None:
         before_simulating()
     v = batch_speeds(cfg, conds, num, variants(cfg, mc, seed), model.effects)
-    return Prediction(model, where, rows, v.mean(axis=1), v.std(axis=1, ddof=1))
+    steps = [time_step(cfg, c, num) for c in conds]
+    return Prediction(model, where, rows, v.mean(axis=1), v.std(axis=1, ddof=1), steps)

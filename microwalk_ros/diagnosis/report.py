@@ -74,7 +74,7 @@ def spectra_plot(entries: list[dict], spectra: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def _steps(steps: list[float]) -> str:
+def step_range(steps: list[float]) -> str:
     """``[8e-05, 1e-04]`` -> ``80-100 us`` (one step per condition)."""
     low, high = 1e6 * min(steps), 1e6 * max(steps)
     return f"{low:.3g} us" if high - low < 1e-3 else f"{low:.3g}-{high:.3g} us"
@@ -85,8 +85,8 @@ def _numerics_line(n: dict | None) -> str:
         return ""
     gap_s, fit_s = n["gap_duration_s"] - n["transient_s"], n["fit_duration_s"] - n["transient_s"]
     line = (
-        f"Gap at time steps {_steps(n['gap_time_steps_s'])} averaged over {gap_s:g} s, "
-        f"fits at {_steps(n['fit_time_steps_s'])} over {fit_s:g} s "
+        f"Gap at time steps {step_range(n['gap_time_steps_s'])} averaged over {gap_s:g} s, "
+        f"fits at {step_range(n['fit_time_steps_s'])} over {fit_s:g} s "
         f"(numerics correction RMS {n['step_correction_rms_mm_s']:.3f} mm/s)"
     )
     return line + (f"; {n['fallback']}." if n.get("fallback") else ".")

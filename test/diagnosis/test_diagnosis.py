@@ -152,9 +152,10 @@ def test_user_defined_effect_works_in_simulate_and_diagnose(tmp_path, monkeypatc
     )
 
 
-def test_predict_with_a_corrected_model(tmp_path):
+def test_predict_with_a_corrected_model(tmp_path, capsys):
     """predict simulates the model's effects on the surface of the set it was diagnosed on,
-    and passes the rows' own columns through (a measured speed to compare with, say)."""
+    at each drive's converged step (and says which), and passes the rows' own columns
+    through (a measured speed to compare with, say)."""
     model = tmp_path / "model.yaml"
     model.write_text(
         yaml.safe_dump(
@@ -170,6 +171,9 @@ def test_predict_with_a_corrected_model(tmp_path):
     conds.write_text("condition,frequency_hz,amplitude_v,velocity_mm_s\nn1,110,30,2.5\nn2,120,40,\n")
     out = tmp_path / "pred.csv"
     assert main(["predict", "--model", str(model), "--conditions", str(conds), "--out", str(out), "--mc", "3"]) == 0
+    cfg = load_robot("proto_80mm")
+    fast = sorted(f"{1e6 * cfg.fast_step_s(f):.3g}" for f in (110, 120))
+    assert f"each drive's converged step: {fast[0]}-{fast[1]} us" in capsys.readouterr().out
     rows = list(csv.DictReader(open(out)))
     assert [(r["condition"], r["velocity_mm_s"]) for r in rows] == [("n1", "2.5"), ("n2", "")]
     plain = tmp_path / "plain.csv"
