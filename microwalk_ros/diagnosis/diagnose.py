@@ -31,10 +31,10 @@
    clearly more (``pair_margin``) than either alone.
 5. **Verdict.** ``none`` without a significant gap; else the best-ranked effect (or pair)
    that passes every rule of :func:`_refusal` (held-out shrink >= ``min_shrink``, a fit on
-   all conditions better than the robot alone, the robot's gain not ``null_margin``
-   better, and the yardstick beaten: :func:`_yardstick`, a Gaussian-process discrepancy
-   judged on the same regions); ``unexplained`` otherwise, with where the gap lies:
-   nothing is invented.
+   all conditions better than the robot alone and not itself far outside what a gap-free
+   robot scores (``misfit_alpha``), the robot's gain not ``null_margin`` better, and the
+   yardstick beaten: :func:`_yardstick`, a Gaussian-process discrepancy judged on the same
+   regions); ``unexplained`` otherwise, with where the gap lies: nothing is invented.
 
 The measured spreads are pooled with the set's typical one (:func:`_spreads`), the leg
 variants are as many as the gap's chi-square needs to settle (:data:`MC_STEPS`), and the
@@ -115,6 +115,10 @@ class DiagnosisSettings:
     gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
     null_margin: float = 0.05  # no verdict if the gain alone shrinks the held-out gap this much more than the best
     yardstick_margin: float = 0.0  # a named effect must shrink the held-out gap more than the yardstick by this much
+    # no effect is named whose fit on all conditions leaves a chi-square a gap-free robot scores
+    # this rarely: it explains part of the gap, not the gap (far below alpha: the null's tail is
+    # an approximation, and a right effect's small misfit must not refuse it)
+    misfit_alpha: float = 1e-6
     cache: bool = False  # read and keep every simulated speed in the result cache (studies.cache)
 
     def __post_init__(self) -> None:
@@ -979,12 +983,20 @@ def _yardstick(mset: MeasurementSet, gap: _Gap, folds: list[_HeldOut]) -> dict:
     return {"heldout_shrink": shrink, "fold_shrinks": [float(v) for v in shrinks], "hyperparameters": chosen}
 
 
-def _refusal(best: EffectResult, null_chi2: float, gain_null, yardstick: dict | None, settings) -> str | None:
+def _refusal(
+    best: EffectResult, null_chi2: float, gain_null, yardstick: dict | None, settings, null: _Null | None = None
+) -> str | None:
     """Why ``best`` may not be named, or ``None``: the verdict rules beyond the held-out shrink."""
     if best.heldout_shrink < settings.min_shrink:
         return f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} % < {100 * settings.min_shrink:.0f} %"
     if not best.fit_chi2 < null_chi2:
         return f"fits all conditions no better than the robot alone (chi2 {best.fit_chi2:.1f} >= {null_chi2:.1f})"
+    misfit = null.p_value(best.fit_chi2) if null is not None else 1.0
+    if misfit < settings.misfit_alpha:
+        return (
+            f"explains only part of the gap: its fit on all conditions leaves chi2 {best.fit_chi2:.1f} "
+            f"(p = {misfit:.2g} for a robot without a gap)"
+        )
     if gain_null is not None and gain_null.heldout_shrink >= best.heldout_shrink + settings.null_margin:
         return (
             f"the robot's gain alone explains the held-out gap as well ({100 * gain_null.heldout_shrink:.0f} % "
@@ -1026,7 +1038,7 @@ def _verdict(
         return {"effect": "none", "heldout_shrink": 0.0, "reason": reason + ")"}, []
     refused = []
     for best in results:
-        why = _refusal(best, null_chi2, gain_null, yardstick, settings)
+        why = _refusal(best, null_chi2, gain_null, yardstick, settings, gap.null)
         if why is not None:
             refused.append({"effect": best.name, "reason": why})
             continue

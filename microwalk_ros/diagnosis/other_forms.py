@@ -180,15 +180,43 @@ class SqueezeFilm(OtherForm):
 
 
 class StiffeningLegs(OtherForm):
-    """Legs stiffer than the config (a cold lab, a thicker bond): no library effect stiffens."""
+    """Legs stiffened and weighed down by a thicker bond layer.
+
+    The layer stiffens each leg by ``1 + a`` and adds ``b`` of its modal mass: per unit
+    mass, the stiffness goes as ``(1 + a) / (1 + b)`` and the damping and the actuator's
+    force as ``1 / (1 + b)``. The resonances shift up and the legs drive a little less.
+    """
 
     name = "stiffening_legs"
-    expected = UNEXPLAINED
-    ranges = {"stiffness_scale": (1.15, 1.3)}
+    expected = "leg_stiffness"
+    ranges = {"stiffness_added": (0.3, 0.5), "mass_added": (0.05, 0.15)}
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        scale = np.full(exp.robot.n_legs, values["stiffness_scale"])
-        return replace(exp, robot=exp.robot.with_legs(stiffness_scale=scale))
+        n, heavier = exp.robot.n_legs, 1.0 + values["mass_added"]
+        return replace(
+            exp,
+            robot=exp.robot.with_legs(
+                stiffness_scale=np.full(n, (1.0 + values["stiffness_added"]) / heavier),
+                damping_scale=np.full(n, 1.0 / heavier),
+                gain_scale=np.full(n, 1.0 / heavier),
+            ),
+        )
+
+
+class SlipperySurface(OtherForm):
+    """A dusty or lubricated surface: the friction coefficient a fraction of the config's.
+
+    No library effect changes friction alone (adhesion raises it with its pull-off force).
+    """
+
+    name = "slippery_surface"
+    expected = UNEXPLAINED
+    ranges = {"friction_kept": (0.25, 0.5)}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        s = exp.run.surface
+        surf = replace(s, coefficient_of_friction=s.coefficient_of_friction * values["friction_kept"])
+        return replace(exp, run=replace(exp.run, surface=surf))
 
 
 class WeakLeg(OtherForm):
@@ -219,5 +247,6 @@ def forms() -> list[OtherForm | None]:
         SqueezeFilm(),
         StiffeningLegs(),
         WeakLeg(),
+        SlipperySurface(),
         None,
     ]

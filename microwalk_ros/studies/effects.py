@@ -291,6 +291,23 @@ class LegDamping(Effect):
         return replace(exp, robot=exp.robot.with_legs(damping_scale=np.full(exp.robot.n_legs, scale)))
 
 
+class LegStiffness(Effect):
+    """The legs' stiffness drifted from the config's: their resonances shifted together.
+
+    A cold or warm lab, a thicker or thinner bond layer, an aged adhesive: every leg's
+    modes stiffen or soften by one factor, and their frequencies move by its square root.
+    (A soft ground without loss softens the legs alike: from speeds alone the two are one.)
+    """
+
+    name = "leg_stiffness"
+    params = {"scale": (0.6, 1.6, 1.0, "1", "the legs' stiffness over the config's (frequencies shift by its root)")}
+    log_scale = frozenset({"scale"})
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        scale = np.full(exp.robot.n_legs, values["scale"])
+        return replace(exp, robot=exp.robot.with_legs(stiffness_scale=scale))
+
+
 class Combination(Effect):
     """Two (or more) effects at once; parameter ``"effect.param"`` belongs to that effect.
 
@@ -358,6 +375,7 @@ BUILTIN: dict[str, type[Effect]] = {
         UnevenLoading,
         TetherDrag,
         LegDamping,
+        LegStiffness,
     )
 }
 

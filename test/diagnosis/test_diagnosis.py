@@ -76,6 +76,7 @@ def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
         "uneven_loading": "middle_height_change_um=-150",
         "tether_drag": "pull_per_weight=0.035",
         "leg_damping": "scale_at_resonance=3",
+        "leg_stiffness": "scale=1.15",
     }
     for name in BUILTIN:
         effect = parse_effect(f"{name}:{strong[name]}")

@@ -19,6 +19,7 @@ from microwalk_ros.diagnosis.diagnose import (
     _HeldOut,
     _Null,
     _null_distribution,
+    _refusal,
     _spread_redraw,
     _spreads,
     _verdict,
@@ -212,6 +213,19 @@ def test_verdict_refuses_an_effect_worse_than_the_robot_alone_the_gain_or_the_ya
     assert v["effect"] == "unexplained" and "smooth correction" in v["reason"]
     assert verdict([good], yardstick={"heldout_shrink": 0.7, "fold_shrinks": [0.6, 0.6]})["effect"] == "chassis_mode"
     assert verdict([_result("leg_damping", 0.2, 1.0)])["effect"] == "unexplained"
+
+
+def test_an_effect_that_leaves_a_misfit_no_gap_free_robot_makes_is_refused():
+    """An effect that predicts the held-out regions but whose fit on all conditions still
+    leaves a chi-square far outside what a robot without a gap scores explains part of the
+    gap, not the gap: it is refused, and a right one with a small misfit is not."""
+    settings = DiagnosisSettings()
+    null = _Null(2.0, 6.0, 14)  # a scaled chi-square: 2 x chi2(6)
+    partial = _result("leg_damping", 0.8, 100.0)  # 50 scaled: p ~ 5e-9
+    why = _refusal(partial, 500.0, None, None, settings, null)
+    assert why is not None and "part of the gap" in why and "chi2 100.0" in why
+    assert _refusal(_result("leg_damping", 0.8, 30.0), 500.0, None, None, settings, null) is None  # p ~ 0.02
+    assert _refusal(partial, 500.0, None, None, replace(settings, misfit_alpha=0.0), null) is None
 
 
 def test_uneven_loading_spans_the_three_ways_six_feet_can_differ_on_a_rigid_body():
