@@ -292,15 +292,16 @@ class LegDamping(Effect):
 
 
 class LegStiffness(Effect):
-    """The legs' stiffness drifted from the config's: their resonances shifted together.
+    """The legs stiffer than the config's: their resonances shifted up together.
 
-    A cold or warm lab, a thicker or thinner bond layer, an aged adhesive: every leg's
-    modes stiffen or soften by one factor, and their frequencies move by its square root.
-    (A soft ground without loss softens the legs alike: from speeds alone the two are one.)
+    A cold lab, a thicker bond layer, a cured adhesive: every leg's modes stiffen by one
+    factor, and their frequencies rise by its square root. Softer legs are not this effect's:
+    a soft ground without loss softens the legs alike, and from speeds alone the two are one,
+    so a softening is named ``ground_compliance`` (its lossless case).
     """
 
     name = "leg_stiffness"
-    params = {"scale": (0.6, 1.6, 1.0, "1", "the legs' stiffness over the config's (frequencies shift by its root)")}
+    params = {"scale": (1.0, 1.6, 1.0, "1", "the legs' stiffness over the config's (frequencies rise by its root)")}
     log_scale = frozenset({"scale"})
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:

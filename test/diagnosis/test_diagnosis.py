@@ -81,7 +81,13 @@ def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
     for name in BUILTIN:
         effect = parse_effect(f"{name}:{strong[name]}")
         v = simulate(cfg, Condition(120, 35), num, effects=[effect])[0].forward_velocity_mm_s
-        assert abs(v - base) > 0.05 * abs(base), name
+        if name == "leg_stiffness":  # at 120 Hz the speed hardly depends on the resonance; below it, much
+            v, base_v = (
+                simulate(cfg, Condition(100, 30), num, effects=e)[0].forward_velocity_mm_s for e in ([effect], [])
+            )
+        else:
+            base_v = base
+        assert abs(v - base_v) > 0.05 * abs(base_v), name
     with pytest.raises(ValueError, match=r"tether_drag: pull_per_weight = 0.5 outside \[0, 0.06\]"):
         parse_effect("tether_drag:pull_per_weight=0.5")
     with pytest.raises(ValueError, match="unknown effect 'gravity_waves'"):

@@ -221,9 +221,9 @@ def test_an_effect_that_leaves_a_misfit_no_gap_free_robot_makes_is_refused():
     gap, not the gap: it is refused, and a right one with a small misfit is not."""
     settings = DiagnosisSettings()
     null = _Null(2.0, 6.0, 14)  # a scaled chi-square: 2 x chi2(6)
-    partial = _result("leg_damping", 0.8, 100.0)  # 50 scaled: p ~ 5e-9
+    partial = _result("leg_damping", 0.8, 200.0)  # 100 scaled: p ~ 3e-19
     why = _refusal(partial, 500.0, None, None, settings, null)
-    assert why is not None and "part of the gap" in why and "chi2 100.0" in why
+    assert why is not None and "part of the gap" in why and "chi2 200.0" in why
     assert _refusal(_result("leg_damping", 0.8, 30.0), 500.0, None, None, settings, null) is None  # p ~ 0.02
     assert _refusal(partial, 500.0, None, None, replace(settings, misfit_alpha=0.0), null) is None
 
