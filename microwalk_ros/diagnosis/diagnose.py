@@ -26,7 +26,7 @@
    null: no effect is named where the gain alone does better by ``null_margin`` (a tether
    and a weaker robot look alike, so the null cannot be required to lose).
 4. **Pairs.** When the best effect alone still leaves a significant gap (chi-square on
-   all conditions), the best is fitted together with each of the next two (warm-started
+   all conditions), the best is fitted together with each of the next three (warm-started
    from their single fits); a pair enters the ranking only if it shrinks the held-out gap
    clearly more (``pair_margin``) than either alone.
 5. **Verdict.** ``none`` without a significant gap; else the best-ranked effect (or pair)
@@ -105,7 +105,7 @@ class DiagnosisSettings:
     # a pair is named only if it shrinks this much more than either alone: between what a pair
     # fitted to one hidden effect gains and what a hidden pair gains
     pair_margin: float = 0.1
-    pair_partners: int = 2  # the best effect is paired with this many of the next ones
+    pair_partners: int = 3  # the best effect is paired with this many of the next ones (of eight)
     fast_steps: bool = True  # each drive's converged step (RobotConfig.fast_step_s); False: the config's time_step
     # fits run at this multiple of the gap's time step (a coarser step gains little: contact events cost most)
     fit_step_factor: float = 1.0

@@ -220,16 +220,19 @@ class SlipperySurface(OtherForm):
 
 
 class WeakLeg(OtherForm):
-    """One cracked actuator (the middle right leg's) driving at a fraction of its gain."""
+    """One cracked actuator (the rear right leg's) driving at a fraction of its gain.
+
+    A leg that carries the robot: the middle legs hardly touch the ground of the unloaded
+    80 mm robot, and one of theirs this weak slows it by less than its legs' spread.
+    """
 
     name = "weak_leg"
     expected = UNEXPLAINED
     ranges = {"gain_kept": (0.1, 0.35)}
 
     def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        n = exp.robot.n_legs
-        scale = np.ones(n)
-        scale[n - 1 - (n // 2) // 2] = values["gain_kept"]
+        scale = np.ones(exp.robot.n_legs)
+        scale[exp.robot.n_legs // 2] = values["gain_kept"]  # the right rear leg: the right side runs rear to front
         return replace(exp, robot=exp.robot.with_legs(gain_scale=scale))
 
 
