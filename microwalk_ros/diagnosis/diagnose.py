@@ -986,14 +986,14 @@ def _yardstick(mset: MeasurementSet, gap: _Gap, folds: list[_HeldOut]) -> dict:
 
 
 def _refusal(
-    best: EffectResult, null_chi2: float, gain_null, yardstick: dict | None, settings, null: _Null | None = None
+    best: EffectResult, null_chi2: float, gain_null, yardstick: dict | None, settings, null: _Null
 ) -> str | None:
     """Why ``best`` may not be named, or ``None``: the verdict rules beyond the held-out shrink."""
     if best.heldout_shrink < settings.min_shrink:
         return f"shrinks the held-out gap by {100 * best.heldout_shrink:.0f} % < {100 * settings.min_shrink:.0f} %"
     if not best.fit_chi2 < null_chi2:
         return f"fits all conditions no better than the robot alone (chi2 {best.fit_chi2:.1f} >= {null_chi2:.1f})"
-    misfit = null.p_value(best.fit_chi2) if null is not None else 1.0
+    misfit = null.p_value(best.fit_chi2)
     if misfit < settings.misfit_alpha:
         return (
             f"explains only part of the gap: its fit on all conditions leaves chi2 {best.fit_chi2:.1f} "

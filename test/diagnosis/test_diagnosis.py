@@ -78,16 +78,17 @@ def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
         "leg_damping": "scale_at_resonance=3",
         "leg_stiffness": "scale=1.15",
     }
+    # at 120 Hz the speed hardly depends on the legs' resonance; below it, much
+    where = {"leg_stiffness": Condition(100, 30)}
+    bases = {
+        Condition(120, 35): base,
+        Condition(100, 30): simulate(cfg, Condition(100, 30), num)[0].forward_velocity_mm_s,
+    }
     for name in BUILTIN:
         effect = parse_effect(f"{name}:{strong[name]}")
-        v = simulate(cfg, Condition(120, 35), num, effects=[effect])[0].forward_velocity_mm_s
-        if name == "leg_stiffness":  # at 120 Hz the speed hardly depends on the resonance; below it, much
-            v, base_v = (
-                simulate(cfg, Condition(100, 30), num, effects=e)[0].forward_velocity_mm_s for e in ([effect], [])
-            )
-        else:
-            base_v = base
-        assert abs(v - base_v) > 0.05 * abs(base_v), name
+        cond = where.get(name, Condition(120, 35))
+        v = simulate(cfg, cond, num, effects=[effect])[0].forward_velocity_mm_s
+        assert abs(v - bases[cond]) > 0.05 * abs(bases[cond]), name
     with pytest.raises(ValueError, match=r"tether_drag: pull_per_weight = 0.5 outside \[0, 0.06\]"):
         parse_effect("tether_drag:pull_per_weight=0.5")
     with pytest.raises(ValueError, match="unknown effect 'gravity_waves'"):
