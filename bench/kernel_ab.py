@@ -11,7 +11,9 @@ in alternating turns on the same robot and drive; each side's best and median tu
 ratios are printed, and whether the two sides' states and records are identical to the
 bit. A single-file kernel took its arrays as 37 positional arguments: it is called
 through an adapter from today's named structures (``StepModel``, ``Drive``, ``StepData``,
-``Recording``). Both sides compile without numba's cache, in this process.
+``Recording``); a batch kernel that stepped every robot of a batch alike took one step
+count, and is given that of the (uniform) batch here. Both sides compile without numba's
+cache, in this process.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import inspect
 import statistics
 import subprocess
 import sys
@@ -79,7 +82,8 @@ def kernel_at(revision: str, workdir: Path):
     if listing.returncode == 0 and listing.stdout.startswith("tree"):
         names = [n for n in listing.stdout.splitlines()[1:] if n.endswith(".py")]
         sources = {n: show(f"microwalk_ros/core/kernel/{n}").stdout for n in names}
-        return _import_package("kernel_base", sources, workdir)
+        module = _import_package("kernel_base", sources, workdir)
+        return UniformStepsKernel(module) if _uniform_steps(module) else module
     source = show("microwalk_ros/core/kernel.py")
     if source.returncode:
         raise SystemExit(f"kernel_ab: cannot read the kernel at {revision!r}: {source.stderr.strip()}")
@@ -94,6 +98,30 @@ def kernel_at(revision: str, workdir: Path):
             "(contact_response and delassus gained a leading axis); choose a later revision"
         )
     return PositionalKernel(module)
+
+
+def _uniform_steps(module) -> bool:
+    """Whether a kernel's ``advance_batch`` takes one step count for the whole batch."""
+    return inspect.signature(module.advance_batch.py_func).parameters["n_steps"].annotation == "int"
+
+
+def _one(counts: np.ndarray) -> int:
+    if len(set(counts.tolist())) != 1:
+        raise SystemExit("kernel_ab: the base kernel steps a batch alike; give its robots one time step")
+    return int(counts[0])
+
+
+class UniformStepsKernel:
+    """A package kernel whose ``advance_batch`` took one step count and mark for the batch."""
+
+    def __init__(self, module) -> None:
+        self.module = module
+
+    def __getattr__(self, name: str):
+        return getattr(self.module, name)
+
+    def advance_batch(self, n_steps, model, drive, data, marks, mark):
+        return self.module.advance_batch(_one(n_steps), model, drive, data, marks, _one(mark))
 
 
 class PositionalKernel:
@@ -117,11 +145,11 @@ class PositionalKernel:
 
     def advance_batch(self, n_steps, model, drive, data, marks, mark):
         return self.module.advance_batch(
-            n_steps, data.time, data.x, data.v, data.path, model.mode_par, model.mode_leg,
+            _one(n_steps), data.time, data.x, data.v, data.path, model.mode_par, model.mode_leg,
             np.ascontiguousarray(model.jac_t.transpose(0, 2, 1)), model.a_eff_inv, model.body_mass, model.qb_grav,
             model.foot_jz, model.foot_jy, model.clearance, model.contact_response, model.delassus, model.scalars,
             drive.kind, drive.par, drive.table_t, drive.table_v, drive.table_n, data.wave_state, model.dof_map,
-            data.contact_state, data.lam_warm, marks, mark,
+            data.contact_state, data.lam_warm, marks, _one(mark),
         )  # fmt: skip
 
 

@@ -24,15 +24,15 @@ def forward_speeds(
     """Mean forward speed (m/s) of each robot over ``(transient_s, duration_s]``.
 
     ``run`` is one for all or one per robot; all must share leg count, modes and DOF set
-    (array shapes) and the time step.
+    (array shapes). Each robot steps at its own run's time step.
     """
     if len(robots) != len(waves):
         raise ValueError(f"need one drive per robot: {len(robots)} robots, {len(waves)} drives")
     if not 0 <= transient_s < duration_s:
         raise ValueError(f"need 0 <= transient_s < duration_s, got {transient_s} and {duration_s}")
     runs = run if isinstance(run, list) else [run] * len(robots)
-    if len(runs) != len(robots) or len({r.time_step_s for r in runs}) != 1:
-        raise ValueError("need one run per robot, all with the same time step")
+    if len(runs) != len(robots):
+        raise ValueError(f"need one run per robot: {len(robots)} robots, {len(runs)} runs")
     models = [assemble(r, rp) for r, rp in zip(robots, runs, strict=True)]
     packed = [pack(w, m.n_legs) for w, m in zip(waves, models, strict=True)]
     shapes = {(m.n_coordinates, m.n_legs) for m in models}
@@ -52,9 +52,9 @@ def forward_speeds(
 
     n = len(models)
     n_gen, n_legs = models[0].n_coordinates, models[0].n_legs
-    dt = runs[0].time_step_s
-    n_steps = int(round(duration_s / dt))
-    mark = int(round(transient_s / dt))
+    dt = np.array([r.time_step_s for r in runs])
+    n_steps = np.rint(duration_s / dt).astype(np.int64)
+    mark = np.rint(transient_s / dt).astype(np.int64)
     marks = np.zeros(n)
     path = np.zeros((n, 4))
     step_models = [m.step_model for m in models]

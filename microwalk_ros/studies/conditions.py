@@ -91,9 +91,7 @@ def batch_speeds(
     """
     from ..core.batch import forward_speeds
 
-    exps = [experiment(cfg, c, num, r, effects) for c in conditions for r in robots]
-    dt = min(e.run.time_step_s for e in exps)  # one step for the batch: the finest any condition asks for
-    exps = [replace(e, run=replace(e.run, time_step_s=dt)) for e in exps]
+    exps = [experiment(cfg, c, num, r, effects) for c in conditions for r in robots]  # each at its own step
     v = np.full(len(exps), np.nan)
     keys = []
     if cache:

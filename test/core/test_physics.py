@@ -449,6 +449,22 @@ def test_plastic_contact_converges_at_second_order_steps(proto_80mm):
     np.testing.assert_allclose(coarse, fine, rtol=0.01)
 
 
+def test_each_drive_of_a_batch_runs_at_its_own_converged_step(proto_80mm):
+    """A batch of drives whose converged steps differ (100 us at 100 Hz, 69 us at 150 Hz)
+    gives each drive, to the bit, the speed it has when batched alone: the slow drive is
+    not run at the fast one's step."""
+    conds = [Condition(100, 30), Condition(150, 30)]
+    num = Numerics(duration_s=0.6, transient_s=0.2, fast=True)
+    robots = [proto_80mm.params] + variants(proto_80mm, 2, seed=0)
+    steps = [proto_80mm.fast_step_s(c.frequency_hz) for c in conds]
+    assert steps[0] > 1.4 * steps[1]  # the drives ask for different steps
+    together = batch_speeds(proto_80mm, conds, num, robots)
+    alone = np.vstack([batch_speeds(proto_80mm, [c], num, robots) for c in conds])
+    assert np.array_equal(together, alone)
+    at_the_finer = batch_speeds(proto_80mm, conds[:1], replace(num, time_step_s=steps[1]), robots)[0]
+    assert not np.array_equal(together[0], at_the_finer)
+
+
 BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
 BATCH_110HZ_STEP_S = 100e-6  # and for the 110 Hz ones
 BENCH_30MM_STEP_S = 20e-6  # and for the 30 mm robot

@@ -11,12 +11,19 @@ from .step import advance
 
 @nb.njit(cache=True, parallel=True)
 def advance_batch(
-    n_steps: int, model: StepModel, drive: Drive, data: StepData, odometry_marks: np.ndarray, mark_step: int
+    n_steps: np.ndarray,
+    model: StepModel,
+    drive: Drive,
+    data: StepData,
+    odometry_marks: np.ndarray,
+    mark_step: np.ndarray,
 ) -> None:
     """Advance a batch of robots in parallel; every field of ``model``, ``drive``, ``data`` has a leading batch axis.
 
-    ``odometry_marks[b]`` receives the forward odometry of robot ``b`` at step
-    ``mark_step`` (the end of the transient), so the mean speed after it follows.
+    Robot ``b`` takes ``n_steps[b]`` steps of its own model's step (each model holds its
+    propagators over its own step, so robots of one batch may step differently);
+    ``odometry_marks[b]`` receives its forward odometry at step ``mark_step[b]`` (the end
+    of the transient), so the mean speed after it follows.
     """
     n_batch = data.x.shape[0]
     n_legs = model.foot_jz.shape[1]
@@ -59,7 +66,7 @@ def advance_batch(
             np.zeros(1, dtype=np.int64),
         )
         for part in range(2):
-            steps = mark_step if part == 0 else n_steps - mark_step
+            steps = mark_step[bi] if part == 0 else n_steps[bi] - mark_step[bi]
             advance(steps, 0, one_model, one_drive, one_data, nothing)
             if part == 0:
                 odometry_marks[bi] = data.path[bi, P_ODOM]
