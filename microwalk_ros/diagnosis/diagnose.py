@@ -22,9 +22,10 @@
    The real robot is one leg draw whose mean gain is off the nominal; an effect with a
    stall boundary (adhesion) moves with it. The best-fitting effect (chi-square on all
    conditions) is refitted with the robot's overall gain as a nuisance
-   (:class:`~microwalk_ros.studies.effects.RobotGain`), and the gain alone is judged as a
-   null: no effect is named where the gain alone does better by ``null_margin`` (a tether
-   and a weaker robot look alike, so the null cannot be required to lose).
+   (:class:`~microwalk_ros.studies.effects.RobotGain`), and the gain alone, and the legs'
+   mean stiffness alone (:class:`~microwalk_ros.studies.effects.RobotStiffness`), are
+   judged as nulls: no effect is named where one of them does better by ``null_margin`` (a
+   tether and a weaker robot look alike, so a null cannot be required to lose).
 4. **Pairs.** When the best effect alone still leaves a significant gap (chi-square on
    all conditions), the best is fitted together with each of the next three (warm-started
    from their single fits); a pair enters the ranking only if it shrinks the held-out gap
@@ -32,7 +33,7 @@
 5. **Verdict.** ``none`` without a significant gap; else the best-ranked effect (or pair)
    that passes every rule of :func:`_refusal` (held-out shrink >= ``min_shrink``, a fit on
    all conditions better than the robot alone and not itself far outside what a gap-free
-   robot scores (``misfit_alpha``), the robot's gain not ``null_margin`` better, and the
+   robot scores (``misfit_alpha``), no null of the robot's own legs ``null_margin`` better, and the
    yardstick beaten: :func:`_yardstick`, a Gaussian-process discrepancy judged on the same
    regions); ``unexplained`` otherwise, with where the gap lies: nothing is invented.
 
@@ -71,7 +72,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from ..io.config import load_robot
 from ..studies.conditions import batch_speeds, variants
-from ..studies.effects import BUILTIN, Combination, Effect, RobotGain
+from ..studies.effects import BUILTIN, Combination, Effect, RobotGain, RobotStiffness
 from ..studies.executor import DaskExecutor, LocalExecutor
 from ..studies.experiment import Numerics, time_step
 from . import traces
@@ -112,8 +113,8 @@ class DiagnosisSettings:
     fit_average_s: float | None = 0.6  # fits average the speed this long after the transient (None: as the gap)
     max_step_correction: float = 0.5  # RMS numerics correction / spread above which fits use the gap's numerics
     calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
-    gain_sigmas: float = 3.0  # the gain nuisance's bound: this many spreads of the legs' mean gain
-    null_margin: float = 0.05  # no verdict if the gain alone shrinks the held-out gap this much more than the best
+    gain_sigmas: float = 3.0  # the nulls' bounds: this many spreads of the legs' mean gain and stiffness
+    null_margin: float = 0.05  # no verdict if a null alone shrinks the held-out gap this much more than the best
     yardstick_margin: float = 0.0  # a named effect must shrink the held-out gap more than the yardstick by this much
     # no effect is named whose fit on all conditions leaves a chi-square a gap-free robot scores
     # this rarely: it explains part of the gap, not the gap. Far below alpha: the null's far tail
@@ -553,10 +554,10 @@ def _directed_test(results: list[EffectResult], null_chi2: float, inflation: flo
 
     The chi-square of the gap spreads its power over every direction the conditions span;
     an effect predicts one shape of gap, and the fall in chi-square from the null (the
-    nominal robot, or with its overall gain fitted if that fits better: a few Monte Carlo
-    variants span a real robot's gain poorly, and an effect that mimics a gain would
-    otherwise pass for a gap) to the effect's fit on all conditions is at most chi-square
-    with its number of parameters when there is no gap. Bonferroni over the candidates
+    nominal robot, or with its overall gain or its legs' mean stiffness fitted if that fits
+    better: a few Monte Carlo variants span a real robot's mean gain and stiffness poorly,
+    and an effect that mimics one would otherwise pass for a gap) to the effect's fit on all
+    conditions is at most chi-square with its number of parameters when there is no gap. Bonferroni over the candidates
     keeps the family's false-alarm rate at ``alpha``. It finds gaps the leg variants' spread
     hides from the omnibus test (a 0.83 mN tether on 12 conditions: omnibus p = 0.41).
     The falls are divided by the gap's ``inflation``, as its own chi-square is.
@@ -859,34 +860,37 @@ def _call(job: tuple):
 Runner = LocalExecutor | DaskExecutor
 
 
-def _fit_effects(effects: list[Effect], gain: RobotGain | None, data: _Data, runner: Runner, progress):
-    """Steps 2-3a: each effect, and the robot's overall gain alone (the null of the directed
-    test, which a verdict must beat: the real robot is one leg draw), fitted on all conditions
-    and on every held-out region's training half. Returns the candidates and the gain's result
-    (None without a gain)."""
+def _fit_effects(effects: list[Effect], nulls: list[Effect], data: _Data, runner: Runner, progress):
+    """Steps 2-3a: each effect, and each null of the robot's own legs alone (the nulls of the
+    directed test, which a verdict must beat: the real robot is one leg draw), fitted on all
+    conditions and on every held-out region's training half. Returns the candidates and the
+    nulls' results by name."""
     found = _Candidates([], {e.name: e for e in effects}, {}, {})
-    tried = effects + ([gain] if gain is not None else [])
-    gain_null, jobs = None, [(_evaluate, e, data) for e in tried]
+    tried = effects + nulls
+    null_results, jobs = {}, [(_evaluate, e, data) for e in tried]
     for k, (effect, out) in enumerate(zip(tried, runner.imap(_call, jobs), strict=True)):
         if progress:
-            label = "the robot gain alone (nuisance null)" if effect is gain else effect.name
+            label = f"{effect.name} alone (a null of the robot's own legs)" if effect in nulls else effect.name
             progress(f"fitted {k + 1}/{len(tried)}: {label}")
-        if effect is gain:
-            gain_null = out[0]
+        if effect in nulls:
+            null_results[effect.name] = out[0]
         else:
             result, found.fold_bests[effect.name], found.fitted[effect.name] = out
             found.results.append(result)
     found.rank()
-    return found, gain_null
+    return found, null_results
 
 
-def _robot_gain(cfg, settings: DiagnosisSettings) -> RobotGain | None:
-    """The robot's overall gain as a nuisance, bounded by its legs' spread; None where the
-    robot's leg variation gives the gain no room."""
-    bound = settings.gain_sigmas * cfg.variation.gain_rel_std / np.sqrt(cfg.params.n_legs)
-    if not (0.0 < bound < 1.0 and settings.calibrate_top > 0):
-        return None
-    return RobotGain(min(bound, 0.5))
+def _robot_nulls(cfg, settings: DiagnosisSettings) -> list[Effect]:
+    """The robot's own leg draw as nulls: its overall gain and its legs' mean stiffness, each
+    bounded by ``gain_sigmas`` spreads of its legs' mean; none where the variation gives no room.
+    The gain (first, if any) is also the nuisance fitted beside the best effect."""
+    nulls: list[Effect] = []
+    for kind, rel_std in ((RobotGain, cfg.variation.gain_rel_std), (RobotStiffness, cfg.variation.stiffness_rel_std)):
+        bound = settings.gain_sigmas * rel_std / np.sqrt(cfg.params.n_legs)
+        if 0.0 < bound < 1.0 and settings.calibrate_top > 0:
+            nulls.append(kind(min(bound, 0.5)))
+    return nulls
 
 
 def _calibrate(found: _Candidates, gain: RobotGain, data: _Data, settings: DiagnosisSettings, runner: Runner, progress):
@@ -986,7 +990,7 @@ def _yardstick(mset: MeasurementSet, gap: _Gap, folds: list[_HeldOut]) -> dict:
 
 
 def _refusal(
-    best: EffectResult, null_chi2: float, gain_null, yardstick: dict | None, settings, null: _Null
+    best: EffectResult, null_chi2: float, nulls: dict, yardstick: dict | None, settings, null: _Null
 ) -> str | None:
     """Why ``best`` may not be named, or ``None``: the verdict rules beyond the held-out shrink."""
     if best.heldout_shrink < settings.min_shrink:
@@ -999,11 +1003,12 @@ def _refusal(
             f"explains only part of the gap: its fit on all conditions leaves chi2 {best.fit_chi2:.1f} "
             f"(p = {misfit:.2g} for a robot without a gap)"
         )
-    if gain_null is not None and gain_null.heldout_shrink >= best.heldout_shrink + settings.null_margin:
-        return (
-            f"the robot's gain alone explains the held-out gap as well ({100 * gain_null.heldout_shrink:.0f} % "
-            f"against {100 * best.heldout_shrink:.0f} %)"
-        )
+    for name, own in nulls.items():
+        if own.heldout_shrink >= best.heldout_shrink + settings.null_margin:
+            return (
+                f"the robot's own legs ({name} alone) explain the held-out gap as well "
+                f"({100 * own.heldout_shrink:.0f} % against {100 * best.heldout_shrink:.0f} %)"
+            )
     if yardstick is not None and best.fold_shrinks:
         # region by region (the median): pooled, the region with the largest gap alone would decide
         own, smooth = float(np.median(best.fold_shrinks)), float(np.median(yardstick["fold_shrinks"]))
@@ -1021,7 +1026,7 @@ def _verdict(
     directed,
     found: _Candidates,
     gain,
-    gain_null,
+    nulls: dict,
     settings: DiagnosisSettings,
     null_chi2: float = np.inf,
     yardstick: dict | None = None,
@@ -1040,7 +1045,7 @@ def _verdict(
         return {"effect": "none", "heldout_shrink": 0.0, "reason": reason + ")"}, []
     refused = []
     for best in results:
-        why = _refusal(best, null_chi2, gain_null, yardstick, settings, gap.null)
+        why = _refusal(best, null_chi2, nulls, yardstick, settings, gap.null)
         if why is not None:
             refused.append({"effect": best.name, "reason": why})
             continue
@@ -1118,11 +1123,10 @@ def diagnose(
     fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, gap.conds, num, gap.nominal, gap.sigma, settings)
     table = _AmplitudeTable(cfg, gap.conds, fit_num, numerics_correction, cache=settings.cache)
     data = _Data(cfg, mset, fit_num, gap.meas, gap.cov, gap.nominal, folds, settings, numerics_correction, table)
-    gain = _robot_gain(cfg, settings)
-    found, gain_null = _fit_effects(effects, gain, data, runner, progress)
-    null_chi2 = _chi2(gap.meas - gap.nominal, gap.cov)
-    if gain_null is not None:
-        null_chi2 = min(null_chi2, gain_null.fit_chi2)
+    nulls = _robot_nulls(cfg, settings)
+    gain = next((n for n in nulls if isinstance(n, RobotGain)), None)
+    found, null_results = _fit_effects(effects, nulls, data, runner, progress)
+    null_chi2 = min([_chi2(gap.meas - gap.nominal, gap.cov)] + [r.fit_chi2 for r in null_results.values()])
     directed = _directed_test(found.results, null_chi2, gap.inflation)
     significant = gap.p_value < settings.alpha or (directed is not None and directed["p_value"] < settings.alpha)
     if significant and gain is not None:
@@ -1131,7 +1135,9 @@ def diagnose(
         _try_pairs(found, gap, data, settings, runner, progress)
     yardstick = _yardstick(mset, gap, folds) if folds else None
     where = _where(mset, gap.resid)
-    verdict, parts = _verdict(significant, gap, directed, found, gain, gain_null, settings, null_chi2, yardstick, where)
+    verdict, parts = _verdict(
+        significant, gap, directed, found, gain, null_results, settings, null_chi2, yardstick, where
+    )
     corrected = found.fitted[verdict["effect"]] if parts else None
     if progress and (measured_traces or any(r.foot_z_amplitude_um or r.body_z_peak_hz for r in mset.rows)):
         progress("traces and observables")
@@ -1159,7 +1165,7 @@ def diagnose(
         "where_quantity": _where_quantity(gap.meas, gap.sim_mean, observed),
         "heldout_regions": [f.label for f in folds],
         "effects": [asdict(r) for r in found.results],
-        "robot_gain_null": None if gain_null is None else asdict(gain_null),
+        "robot_nulls": {name: asdict(r) for name, r in null_results.items()},
         "yardstick": yardstick,
         "pairs_tried": found.tried,
         "verdict": verdict,

@@ -366,6 +366,27 @@ class RobotGain(Effect):
         return replace(exp, robot=exp.robot.with_legs(gain_scale=scale))
 
 
+class RobotStiffness(Effect):
+    """Not an unmodelled effect: the real robot's legs' mean stiffness over the nominal one.
+
+    The real robot is one leg draw, and its legs' mean stiffness is off the nominal by about
+    ``stiffness_rel_std / sqrt(n_legs)``: their resonances move together, as with
+    ``leg_stiffness``, in either direction. Diagnosis judges it alone as a null (``bound``
+    from the config's variation): a stiffening the robot's own legs make is no effect.
+    """
+
+    name = "robot_stiffness"
+
+    def __init__(self, bound: float = 0.5) -> None:
+        if not 0.0 < bound < 1.0:
+            raise ValueError(f"robot_stiffness bound must be in (0, 1), got {bound}")
+        self.params = {"scale": (1.0 - bound, 1.0 + bound, 1.0, "1", "the legs' mean stiffness over the nominal")}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        scale = np.full(exp.robot.n_legs, values["scale"])
+        return replace(exp, robot=exp.robot.with_legs(stiffness_scale=scale))
+
+
 BUILTIN: dict[str, type[Effect]] = {
     cls.name: cls
     for cls in (

@@ -392,6 +392,25 @@ def test_heldout_judgment_discounts_what_the_robots_own_legs_explain():
     assert np.linalg.norm(fold.left(meas, tether)) < 0.1 * np.linalg.norm(fold.left(meas, nominal))
 
 
+def test_robot_stiffness_null_scales_every_leg_s_stiffness_within_its_bound():
+    """The stiffness null stiffens (or softens) every leg's modes by one factor, checks its
+    bound, and diagnosis bounds it by three spreads of the legs' mean (5 % a leg, six legs)."""
+    from microwalk_ros.diagnosis.diagnose import _robot_nulls
+    from microwalk_ros.studies.effects import RobotGain, RobotStiffness
+
+    cfg, num, cond = load_robot("proto_80mm"), Numerics(duration_s=1.5, transient_s=0.4), Condition(110, 30)
+    null = RobotStiffness(0.06)
+    exp = null.apply(experiment(cfg, cond, num), {"scale": 0.95})
+    assert np.allclose(exp.robot.first_mode_stiffness_per_mass, 0.95 * cfg.params.first_mode_stiffness_per_mass)
+    with pytest.raises(ValueError, match="scale"):
+        null.check({"scale": 1.07})
+    with pytest.raises(ValueError, match="bound"):
+        RobotStiffness(0.0)
+    gain, stiffness = _robot_nulls(cfg, DiagnosisSettings())
+    assert isinstance(gain, RobotGain) and isinstance(stiffness, RobotStiffness)
+    assert stiffness.bounds()[0] == pytest.approx((1 - 0.15 / np.sqrt(6), 1 + 0.15 / np.sqrt(6)))
+
+
 def test_robot_gain_nuisance_scales_every_leg_and_is_found_again_from_its_spec():
     """The gain nuisance diagnosis fits beside an effect: it scales each leg's actuator gain,
     checks its bound, changes the gait (not monotonically: 110 Hz / 30 V slows at +10 %), and
@@ -411,6 +430,37 @@ def test_robot_gain_nuisance_scales_every_leg_and_is_found_again_from_its_spec()
         RobotGain(1.0)
     scaled = simulate(cfg, cond, num, effects=[(gain, {"scale": 1.1})])[0].forward_velocity_mm_s
     assert scaled != pytest.approx(simulate(cfg, cond, num)[0].forward_velocity_mm_s, rel=0.02)
+
+
+@pytest.mark.parametrize(("scale", "named"), [(1.05, "none"), (1.3, "leg_stiffness")])
+def test_legs_stiffer_by_what_a_leg_draw_gives_are_no_effect(tmp_path, scale, named, figure):
+    """Legs 5 % stiffer on average lie within the robot's own leg draw (5 % a leg over six:
+    +-6.1 % at three spreads of their mean): no gap is claimed, not even by the test
+    directed at ``leg_stiffness`` (without the stiffness null its p-value is 0.17 here, and
+    a seed's gap-free robot scored p = 5e-4 and was called unexplained); legs 30 % stiffer
+    are named."""
+    from microwalk_ros.studies.conditions import batch_speeds
+    from microwalk_ros.studies.effects import LegStiffness
+
+    cfg = load_robot("proto_80mm")
+    conds = [Condition(f, a) for f in benchmark.OTHER_FREQUENCIES_HZ for a in benchmark.OTHER_AMPLITUDES_V]
+    num = Numerics(duration_s=2.0, transient_s=0.5)
+    true = batch_speeds(cfg, conds, num, [cfg.params], [(LegStiffness(), {"scale": scale})])[:, 0]
+    std = 0.06 * np.abs(true) + 0.05
+    measured = true + np.random.default_rng(0).standard_normal(len(true)) * std
+    rows = [
+        {"condition": f"c{k:02d}", "frequency_hz": c.frequency_hz, "amplitude_v": c.amplitude_v,
+         "velocity_mm_s": round(float(m), 4), "velocity_std_mm_s": round(float(s) * np.sqrt(5), 4), "n_trials": 5}
+        for k, (c, m, s) in enumerate(zip(conds, measured, std, strict=True))
+    ]  # fmt: skip
+    measurements.write(tmp_path, "proto_80mm", "wood", "legs stiffer by one factor", rows)
+    report = diagnose(measurements.load(tmp_path))
+    gap = report["gap"]
+    figure(f"legs x{scale}: omnibus p, directed p", [gap["p_value"], gap["directed"]["p_value"]])
+    assert report["verdict"]["effect"] == named
+    if named == "none":
+        assert gap["directed"]["p_value"] > 0.5
+        assert report["robot_nulls"]["robot_stiffness"]["params"]["scale"] == pytest.approx(scale, abs=0.015)
 
 
 def test_combination_splits_its_parameters_and_applies_both():

@@ -198,17 +198,18 @@ def test_verdict_refuses_an_effect_worse_than_the_robot_alone_the_gain_or_the_ya
     settings = DiagnosisSettings()
     objects = {n: resolve(n) for n in ("tether_drag", "chassis_mode", "leg_damping")}
 
-    def verdict(results, gain_null=None, yardstick=None):
+    def verdict(results, nulls=None, yardstick=None):
         found = _Candidates(results, objects, {}, {})
-        return _verdict(True, gap, None, found, None, gain_null, settings, 10.0, yardstick, [{"region": "r"}])[0]
+        return _verdict(True, gap, None, found, None, nulls or {}, settings, 10.0, yardstick, [{"region": "r"}])[0]
 
     worse = _result("tether_drag", 0.6, 12.0)  # fits all conditions worse than chi2 10 of the robot alone
     good = _result("chassis_mode", 0.5, 2.0, (0.6, 0.7))
     v = verdict([worse, good])
     assert v["effect"] == "chassis_mode" and "no better than the robot alone" in v["refused"][0]["reason"]
-    assert verdict([good], gain_null=_result("robot_gain", 0.54, 3.0))["effect"] == "chassis_mode"
-    v = verdict([good], gain_null=_result("robot_gain", 0.6, 3.0))
-    assert v["effect"] == "unexplained" and "gain alone" in v["reason"] and v["where"] == ["r"]
+    assert verdict([good], nulls={"robot_gain": _result("robot_gain", 0.54, 3.0)})["effect"] == "chassis_mode"
+    for name in ("robot_gain", "robot_stiffness"):
+        v = verdict([good], nulls={name: _result(name, 0.6, 3.0)})
+        assert v["effect"] == "unexplained" and f"{name} alone" in v["reason"] and v["where"] == ["r"]
     v = verdict([good], yardstick={"heldout_shrink": 0.7, "fold_shrinks": [0.7, 0.7]})
     assert v["effect"] == "unexplained" and "smooth correction" in v["reason"]
     assert verdict([good], yardstick={"heldout_shrink": 0.7, "fold_shrinks": [0.6, 0.6]})["effect"] == "chassis_mode"
@@ -222,10 +223,10 @@ def test_an_effect_that_leaves_a_misfit_no_gap_free_robot_makes_is_refused():
     settings = DiagnosisSettings()
     null = _Null(2.0, 6.0, 14)  # a scaled chi-square: 2 x chi2(6)
     partial = _result("leg_damping", 0.8, 200.0)  # 100 scaled: p ~ 3e-19
-    why = _refusal(partial, 500.0, None, None, settings, null)
+    why = _refusal(partial, 500.0, {}, None, settings, null)
     assert why is not None and "part of the gap" in why and "chi2 200.0" in why
-    assert _refusal(_result("leg_damping", 0.8, 30.0), 500.0, None, None, settings, null) is None  # p ~ 0.02
-    assert _refusal(partial, 500.0, None, None, replace(settings, misfit_alpha=0.0), null) is None
+    assert _refusal(_result("leg_damping", 0.8, 30.0), 500.0, {}, None, settings, null) is None  # p ~ 0.02
+    assert _refusal(partial, 500.0, {}, None, replace(settings, misfit_alpha=0.0), null) is None
 
 
 def test_uneven_loading_spans_the_three_ways_six_feet_can_differ_on_a_rigid_body():
