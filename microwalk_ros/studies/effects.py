@@ -341,50 +341,49 @@ class Combination(Effect):
         return apply_all(exp, self.parts(values))
 
 
-class RobotGain(Effect):
-    """Not an unmodelled effect: the real robot's overall actuator gain over the nominal one.
+class _LegDrawMean(Effect):
+    """Not an unmodelled effect: the real robot's legs' mean of one leg parameter over the
+    nominal, which its leg draw moves by about that parameter's spread over ``sqrt(n_legs)``;
+    ``bound`` (from the config's variation) limits the scale to ``1 +- bound``."""
 
-    The real robot is one leg draw, and its mean gain is off the nominal by about
-    ``gain_rel_std / sqrt(n_legs)``. Effects with a stall boundary (adhesion) move with it,
-    so diagnosis fits it beside the leading effect as a nuisance (``bound`` from the
-    config's variation) and reports it with the corrected model; never a verdict.
-    """
-
-    name = "robot_gain"
+    scaled: str  # the RobotParams.with_legs keyword it scales
+    meaning: str
 
     def __init__(self, bound: float = 0.5) -> None:
         if not 0.0 < bound < 1.0:
-            raise ValueError(f"robot_gain bound must be in (0, 1), got {bound}")
-        self.params = {"scale": (1.0 - bound, 1.0 + bound, 1.0, "1", "overall actuator gain over the nominal")}
+            raise ValueError(f"{self.name} bound must be in (0, 1), got {bound}")
+        self.params = {"scale": (1.0 - bound, 1.0 + bound, 1.0, "1", self.meaning)}
+
+    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
+        scale = np.full(exp.robot.n_legs, values["scale"])
+        return replace(exp, robot=exp.robot.with_legs(**{self.scaled: scale}))
+
+
+class RobotGain(_LegDrawMean):
+    """The real robot's overall actuator gain over the nominal one.
+
+    Effects with a stall boundary (adhesion) move with it, so diagnosis fits it beside the
+    leading effect as a nuisance, judges it alone as a null, and reports it with the
+    corrected model; never a verdict.
+    """
+
+    name = "robot_gain"
+    scaled = "gain_scale"
+    meaning = "overall actuator gain over the nominal"
 
     def amplitude_scale(self, condition: Condition, values: dict[str, float]) -> float | None:
         # the piezo force is gain x voltage: with no offset, a gain scale is an amplitude scale
         return values["scale"] if condition.offset_v == 0.0 else None
 
-    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        scale = np.full(exp.robot.n_legs, values["scale"])
-        return replace(exp, robot=exp.robot.with_legs(gain_scale=scale))
 
-
-class RobotStiffness(Effect):
-    """Not an unmodelled effect: the real robot's legs' mean stiffness over the nominal one.
-
-    The real robot is one leg draw, and its legs' mean stiffness is off the nominal by about
-    ``stiffness_rel_std / sqrt(n_legs)``: their resonances move together, as with
-    ``leg_stiffness``, in either direction. Diagnosis judges it alone as a null (``bound``
-    from the config's variation): a stiffening the robot's own legs make is no effect.
-    """
+class RobotStiffness(_LegDrawMean):
+    """The real robot's legs' mean stiffness over the nominal one: their resonances move
+    together, as with ``leg_stiffness``, in either direction. Diagnosis judges it alone as a
+    null: a stiffening the robot's own legs make is no effect."""
 
     name = "robot_stiffness"
-
-    def __init__(self, bound: float = 0.5) -> None:
-        if not 0.0 < bound < 1.0:
-            raise ValueError(f"robot_stiffness bound must be in (0, 1), got {bound}")
-        self.params = {"scale": (1.0 - bound, 1.0 + bound, 1.0, "1", "the legs' mean stiffness over the nominal")}
-
-    def apply(self, exp: Experiment, values: dict[str, float]) -> Experiment:
-        scale = np.full(exp.robot.n_legs, values["scale"])
-        return replace(exp, robot=exp.robot.with_legs(stiffness_scale=scale))
+    scaled = "stiffness_scale"
+    meaning = "the legs' mean stiffness over the nominal"
 
 
 BUILTIN: dict[str, type[Effect]] = {
