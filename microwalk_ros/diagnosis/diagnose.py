@@ -557,10 +557,11 @@ def _directed_test(results: list[EffectResult], null_chi2: float, inflation: flo
     nominal robot, or with its overall gain or its legs' mean stiffness fitted if that fits
     better: a few Monte Carlo variants span a real robot's mean gain and stiffness poorly,
     and an effect that mimics one would otherwise pass for a gap) to the effect's fit on all
-    conditions is at most chi-square with its number of parameters when there is no gap. Bonferroni over the candidates
-    keeps the family's false-alarm rate at ``alpha``. It finds gaps the leg variants' spread
-    hides from the omnibus test (a 0.83 mN tether on 12 conditions: omnibus p = 0.41).
-    The falls are divided by the gap's ``inflation``, as its own chi-square is.
+    conditions is at most chi-square with its number of parameters when there is no gap.
+    Bonferroni over the candidates keeps the family's false-alarm rate at ``alpha``. It
+    finds gaps the leg variants' spread hides from the omnibus test (a 0.83 mN tether on 12
+    conditions: omnibus p = 0.41). The falls are divided by the gap's ``inflation``, as its
+    own chi-square is.
     """
     tested = [r for r in results if r.n_params]
     if not tested:
@@ -883,8 +884,9 @@ def _fit_effects(effects: list[Effect], nulls: list[Effect], data: _Data, runner
 
 def _robot_nulls(cfg, settings: DiagnosisSettings) -> list[Effect]:
     """The robot's own leg draw as nulls: its overall gain and its legs' mean stiffness, each
-    bounded by ``gain_sigmas`` spreads of its legs' mean; none where the variation gives no room.
-    The gain (first, if any) is also the nuisance fitted beside the best effect."""
+    bounded by ``gain_sigmas`` spreads of its legs' mean; none where the variation gives no room,
+    and none with ``calibrate_top`` 0. The gain (first, if any) is also the nuisance fitted
+    beside the best effect."""
     nulls: list[Effect] = []
     for kind, rel_std in ((RobotGain, cfg.variation.gain_rel_std), (RobotStiffness, cfg.variation.stiffness_rel_std)):
         bound = settings.gain_sigmas * rel_std / np.sqrt(cfg.params.n_legs)
