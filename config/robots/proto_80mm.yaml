@@ -35,7 +35,7 @@ legs:
     bounds:
       value: [1.0, 1.75]
       source: "the PLA frame alone bends at width / thickness = 3.5 / 2.0 = 1.75 times its thickness frequency; the bonded PZT strip (E ~60 GPa against ~3.5 GPa for PLA) stiffens the direction it lies across more (1.64 for a strip flat on the frame's face, by transformed sections); where the misaligned strip sits (Fig. 3) is not stated, down to 1.0 (as stiff forward as vertically)"
-    source: "identified: microwalk identify proto_80mm --param legs.forward_frequency_ratio=1.0:1.75 --train speed_80mm_wood_near_resonance (Fig. 9's ~3 mm/s at 110-140 Hz, data/paper_facts.yaml): 1.391; the training check holds over [1.0, 1.42] of the values tried. Every other paper check is a prediction (microwalk facts)"
+    source: "identified: microwalk identify proto_80mm --param legs.forward_frequency_ratio=1.0:1.75 --train speed_80mm_wood_near_resonance (Fig. 9's ~3 mm/s at 110-140 Hz, data/paper_facts.yaml): 1.391; the training check holds over [1.344, 1.463], edges to within 0.0037 (apart from it, also at 1.0 of the values tried). Every other paper check is a prediction (microwalk facts)"
   foot_clearance:
     value: [0, 150, 0, 0, 150, 0]
     unit: um

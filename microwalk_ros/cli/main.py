@@ -864,7 +864,7 @@ def cmd_facts(args) -> int:
 def cmd_identify(args) -> int:
     import json
 
-    from ..studies.identify import identify
+    from ..studies.identify import describe_interval, identify
 
     if args.out is not None:
         _output_file(args.out)
@@ -881,8 +881,12 @@ def cmd_identify(args) -> int:
     if args.json:
         print(json.dumps(result.as_dict(), indent=1))
         return 0
-    for p, v, h in zip(result.parameters, result.values, result.holding, strict=True):
-        span = f"; the training checks hold over [{h[0]:.4g}, {h[1]:.4g}] of the values tried" if h else ""
+    for p, v, h, a in zip(result.parameters, result.values, result.holding, result.also_holding, strict=True):
+        span = (
+            f"; {describe_interval(p, h, len(result.parameters), a)}"
+            if h
+            else "; the training checks do not all hold at this value"
+        )
         print(f"{p.path} = {v:.4g} (searched [{p.low:g}, {p.high:g}]{span})")
     print(
         f"{result.evaluations} evaluations; the training checks' distance from their ranges' middles "

@@ -10,6 +10,15 @@ The identified config is the original with the parameters' values and sources re
 A parameter is a dotted path to a ``{value, unit, source}`` entry of the robot YAML
 (``legs.forward_frequency_ratio``), searched in that entry's own unit within the bounds
 given (or the entry's own ``bounds``); a list value is set to one number for every entry.
+
+With the value, each parameter's *holding interval* is reported: the connected interval
+around the identified value over which every training check holds, the other parameters
+held at their identified values, its edges located by bisection to within
+:data:`EDGE_TOLERANCE` of the bounds' width (an edge at a bound means the checks hold up
+to it). Tried values on the same line outside it where the checks also hold (a check's
+verdict need not change only once) are reported beside it. It is a set-membership interval
+on the checks' ranges, not a confidence interval: the checks state ranges, not
+measurements with errors.
 """
 
 from __future__ import annotations
@@ -27,6 +36,7 @@ from ..io.config import ConfigError, RobotConfig, load_robot, resolve_robot_path
 from .facts import CALIBRATED, CHECKS, Outcome, evaluate
 
 MAX_PARAMETERS = 3
+EDGE_TOLERANCE = 0.005  # of a parameter's searched width: how closely a holding interval's edges are located
 
 
 @dataclass(frozen=True)
@@ -65,7 +75,8 @@ class Identification:
     train: tuple[str, ...]
     values: np.ndarray  # (parameters,)
     distance: float  # the training checks' summed distance from their ranges' middles at ``values``
-    holding: tuple[tuple[float, float] | None, ...]  # per parameter: the span of tried points where all train hold
+    holding: tuple[tuple[float, float] | None, ...]  # per parameter: its holding interval (None: no value holds)
+    also_holding: tuple[tuple[float, ...], ...]  # per parameter: tried values on its line, outside it, that hold
     evaluations: int
     trained: tuple[Outcome, ...]
     predicted: tuple[Outcome, ...]
@@ -81,8 +92,10 @@ class Identification:
                     "bounds": [p.low, p.high],
                     "value": float(v),
                     "training_checks_hold_over": None if h is None else list(h),
+                    "edges_located_to": EDGE_TOLERANCE * (p.high - p.low),
+                    "also_hold_at": list(a),
                 }
-                for p, v, h in zip(self.parameters, self.values, self.holding, strict=True)
+                for p, v, h, a in zip(self.parameters, self.values, self.holding, self.also_holding, strict=True)
             ],
             "distance": self.distance,
             "evaluations": self.evaluations,
@@ -192,16 +205,24 @@ def identify(
         if found is None:  # (an optimiser reporting a point it did not pass to the distance)
             distance(best)
             found = tried[-1]
-        _, d_best, _, trained = found
+        _, d_best, holds_best, trained = found
         predicted = evaluate(list(predict), robots={name: config(best)}, trained=fitted)
-    holding = []
-    for i in range(len(parameters)):
-        ok = [v[i] for v, _, good, _ in tried if good]
-        holding.append((float(min(ok)), float(max(ok))) if ok else None)
+
+        def holds(values) -> bool:
+            distance(values)
+            return tried[-1][2]
+
+        holding = [
+            _holding_interval(i, best, parameters, tried, holds) if holds_best else None for i in range(len(parameters))
+        ]
+    also = tuple(
+        tuple(sorted({x for x, good in _on_line(tried, best, i) if good and (h is None or not h[0] <= x <= h[1])}))
+        for i, h in enumerate(holding)
+    )
     sources = [
         f"identified: microwalk identify on {', '.join(train)} (data/paper_facts.yaml), searched over "
         f"[{p.low:g}, {p.high:g}]: {best[i]:.4g}"
-        + (f"; the training checks hold over [{h[0]:.4g}, {h[1]:.4g}] of the values tried" if h else "")
+        + (f"; {describe_interval(p, h, len(parameters), also[i])}" if h else "")
         for i, (p, h) in enumerate(zip(parameters, holding, strict=True))
     ]
     text = yaml.safe_dump(_set(data, parameters, best, sources), sort_keys=False, width=120)
@@ -212,11 +233,72 @@ def identify(
         values=best,
         distance=float(d_best),
         holding=tuple(holding),
+        also_holding=also,
         evaluations=len(tried),
         trained=tuple(trained),
         predicted=tuple(predicted),
         config_text=text,
     )
+
+
+def describe_interval(
+    p: Parameter, holding: tuple[float, float], n_parameters: int = 1, also: tuple[float, ...] = ()
+) -> str:
+    """The holding interval in words, as the identified config's source and ``microwalk identify`` give it."""
+    lo, hi = holding
+    at = [" (the bound)" if edge == bound else "" for edge, bound in ((lo, p.low), (hi, p.high))]
+    return (
+        f"the training checks hold over [{lo:.4g}{at[0]}, {hi:.4g}{at[1]}], edges to within "
+        f"{EDGE_TOLERANCE * (p.high - p.low):.2g}"
+        + (", the other parameters at their identified values" if n_parameters > 1 else "")
+        + (f" (apart from it, also at {', '.join(f'{x:.4g}' for x in also)} of the values tried)" if also else "")
+    )
+
+
+def _on_line(tried, best, i) -> list[tuple[float, bool]]:
+    """Parameter ``i``'s value and whether every training check held, at the tried points whose others are ``best``."""
+    others = np.delete(best, i)
+    return [(float(v[i]), good) for v, _, good, _ in tried if np.allclose(np.delete(v, i), others)]
+
+
+def _holding_interval(i, best, parameters, tried, holds) -> tuple[float, float]:
+    """Parameter ``i``'s holding interval around ``best`` (where every training check holds).
+
+    The other parameters stay at ``best``. On each side, the points already tried on that
+    line bracket the nearest value where a check fails (or the bound, tried if it was not);
+    the edge is then bisected to :data:`EDGE_TOLERANCE` of the searched width. ``holds``
+    measures the checks at a point (and records it in ``tried``).
+    """
+    p = parameters[i]
+    tol = EDGE_TOLERANCE * (p.high - p.low)
+
+    def on_line() -> list[tuple[float, bool]]:
+        return _on_line(tried, best, i)
+
+    edges = []
+    for side, bound in ((-1.0, p.low), (1.0, p.high)):
+        inside = float(best[i])
+        failing = [x for x, good in on_line() if not good and side * (x - inside) > 0]
+        if not failing:  # the bound holds if it was tried (it did not fail); else try it
+            at_bound = best.copy()
+            at_bound[i] = bound
+            if any(x == bound for x, _ in on_line()) or holds(at_bound):
+                edges.append(bound)
+                continue
+            failing = [bound]
+        outside = min(failing, key=lambda x: side * (x - inside))
+        between = [x for x, good in on_line() if good and 0 < side * (x - inside) < side * (outside - inside)]
+        if between:
+            inside = max(between, key=lambda x: side * (x - inside))
+        while abs(outside - inside) > tol:
+            mid = best.copy()
+            mid[i] = 0.5 * (inside + outside)
+            if holds(mid):
+                inside = float(mid[i])
+            else:
+                outside = float(mid[i])
+        edges.append(inside)
+    return float(edges[0]), float(edges[1])
 
 
 def _search(distance, parameters: tuple[Parameter, ...], grid: int | None) -> np.ndarray:

@@ -8,7 +8,7 @@ from conftest import REPO
 from microwalk_ros.cli.main import main
 from microwalk_ros.io.config import ConfigError, load_robot
 from microwalk_ros.studies.facts import CALIBRATED, CHECKS, SHIPPED_TRAINED, paper_results
-from microwalk_ros.studies.identify import Parameter, identify
+from microwalk_ros.studies.identify import EDGE_TOLERANCE, Parameter, identify
 
 ROBOT = REPO / "config" / "robots" / "proto_80mm.yaml"
 
@@ -61,13 +61,29 @@ def test_identify_finds_a_stated_ratio_from_a_wrong_start_and_writes_its_provena
     result = identify(start, ["actuator.vertical_over_forward=2:30"], ["yz_motion_ratio_80mm"], predict=[])
     assert result.values[0] == pytest.approx(10.0, rel=0.03)
     assert result.trained[0].holds and result.predicted == ()
+    # the holding interval: its edges are where the check's verdict changes, located to within
+    # the tolerance, and it spans the check's +-5 % (the free ratio follows the configured one)
     lo, hi = result.holding[0]
-    assert lo <= result.values[0] <= hi and hi < 30
+    tol = EDGE_TOLERANCE * (30 - 2)
+    assert lo <= result.values[0] <= hi
+    check = CHECKS["yz_motion_ratio_80mm"]
+    for value, inside in (
+        (lo - 1.5 * tol, False),
+        (lo + 0.5 * tol, True),
+        (hi - 0.5 * tol, True),
+        (hi + 1.5 * tol, False),
+    ):
+        data["actuator"]["vertical_over_forward"]["value"] = float(value)
+        trial = tmp_path / f"trial_{value:.4f}.yaml"
+        trial.write_text(yaml.safe_dump(data, sort_keys=False))
+        assert check.holds(check.measure(load_robot(trial))) == inside, value
+    assert 1.08 < hi / lo < 1.13  # (1.05 / 0.95 = 1.105)
     out = tmp_path / "identified.yaml"
     out.write_text(result.config_text)
     cfg = load_robot(out)
     entry = yaml.safe_load(out.read_text())["actuator"]["vertical_over_forward"]
     assert entry["source"].startswith("identified: microwalk identify on yz_motion_ratio_80mm")
+    assert f"hold over [{lo:.4g}, {hi:.4g}]" in entry["source"]
     assert np.allclose(entry["value"], result.values[0])
     assert cfg.params.name == "proto_80mm"
     # everything else is the original's, source and all
