@@ -31,6 +31,7 @@ FACTS_FILES = (  # a source tree's, or a pip install's (setup.py's data_files)
     Path(sys.prefix) / "share" / "microwalk_ros" / "data" / "paper_facts.yaml",
 )
 SPEED_S = 3.0  # simulated seconds of a speed (the first 0.5 s a transient)
+OUT_OF_REACH_M = 5e-3  # a raised foot's clearance in Fig. 11's four-feet robot: 30x the 80 mm foot's free swing
 
 
 @lru_cache(maxsize=1)
@@ -165,9 +166,31 @@ def _feet_carrying(cfg: RobotConfig) -> np.ndarray:
     return np.array(out)
 
 
+def fig11_robots(cfg: RobotConfig) -> dict[str, RobotConfig]:
+    """Fig. 11's two simulated robots: four feet (the feet the config raises never reach the ground) and six.
+
+    The paper bounds its measured payload curve by these two "under nominal gravity load";
+    the config's own robot, whose raised feet come down under load, lies between them.
+    """
+    raised = cfg.params.foot_clearance_m > 0
+    return {
+        "four feet": replace(cfg, params=replace(cfg.params, foot_clearance_m=np.where(raised, OUT_OF_REACH_M, 0.0))),
+        "six feet": replace(cfg, params=replace(cfg.params, foot_clearance_m=np.zeros(cfg.params.n_legs))),
+    }
+
+
 def _four_and_six(cfg: RobotConfig) -> np.ndarray:
-    six = replace(cfg, params=replace(cfg.params, foot_clearance_m=np.zeros(cfg.params.n_legs)))
-    return np.array([speed(six, Condition(130, 30)), speed(cfg, Condition(130, 30))])
+    robots = fig11_robots(cfg)
+    return np.array([speed(robots[n], Condition(130, 30)) for n in ("six feet", "four feet")])
+
+
+def _payload_speeds(cfg: RobotConfig) -> np.ndarray:
+    """Speeds (mm/s) at mass ratio 1, 1.5, 2 (130 Hz / 30 V, wood)."""
+    return np.array([speed(cfg, Condition(130, 30, payload_ratio=p)) for p in (1.0, 1.5, 2.0)])
+
+
+def _slower_each_time(v) -> bool:
+    return bool(v[0] > v[1] > v[2] > 0)
 
 
 def _variation(cfg: RobotConfig) -> float:
@@ -272,8 +295,18 @@ def _checks() -> list[Check]:
         Check(
             "payload_80mm.slows", "payload_80mm", "proto_80mm",
             "Fig. 11: payload slows the robot (mass ratio 1 > 1.5 > 0; 2 below 1)",
-            lambda cfg: np.array([speed(cfg, Condition(130, 30, payload_ratio=p)) for p in (1.0, 1.5, 2.0)]),
-            lambda v: v[0] > v[1] > 0 and v[2] < v[0],
+            _payload_speeds, lambda v: v[0] > v[1] > 0 and v[2] < v[0],
+        ),
+        Check(
+            "payload_80mm.six_feet", "payload_80mm", "proto_80mm",
+            "Fig. 11's six-feet simulation: payload slows it, and it still walks (mass ratio 1 > 1.5 > 2 > 0)",
+            lambda cfg: _payload_speeds(fig11_robots(cfg)["six feet"]), _slower_each_time,
+        ),
+        Check(
+            "payload_80mm.four_feet", "payload_80mm", "proto_80mm",
+            "Fig. 11's four-feet simulation (the raised feet out of reach): payload slows it, and it still walks "
+            "(mass ratio 1 > 1.5 > 2 > 0)",
+            lambda cfg: _payload_speeds(fig11_robots(cfg)["four feet"]), _slower_each_time,
         ),
         Check(
             "payload_80mm.own_mass", "payload_80mm", "proto_80mm",

@@ -24,7 +24,7 @@ from ..core.simulation import Simulation
 from ..io.config import RobotConfig, load_robot, surface
 from .conditions import batch_speeds, simulate, variants
 from .experiment import Condition, Numerics
-from .facts import Outcome, evaluate, paper_results
+from .facts import Outcome, evaluate, fig11_robots, paper_results
 
 
 @dataclass(frozen=True)
@@ -94,16 +94,17 @@ def _voltage(cfg, robots, num, out) -> Figure:
 def _payload(cfg, robots, num, out) -> Figure:
     plt = _pyplot()
     ratios = np.linspace(1.0, 2.0, 6)
-    six_cfg = replace(cfg, params=replace(cfg.params, foot_clearance_m=np.zeros(cfg.params.n_legs)))
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for label, c in (("four feet (the config's clearances)", cfg), ("six feet", six_cfg)):
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for label, c in (*fig11_robots(cfg).items(), ("the config's robot (raised feet come down under load)", cfg)):
         rs = [c.params] + [replace(r, foot_clearance_m=c.params.foot_clearance_m) for r in robots[1:]]
         mean, sd = _ensemble(c, [Condition(130, 30, payload_ratio=r) for r in ratios], num, rs)
         _errorbars(ax, ratios, mean, sd, f"model, {label}")
     ax.set(xlabel="mass ratio (total / robot)", ylabel="speed (mm/s)", title="Fig. 11: 80 mm robot, 130 Hz, 30 V")
     ax.text(0.02, 0.04, "paper: carries more than its own mass, slower", transform=ax.transAxes, fontsize=7)
-    ax.legend(fontsize=7)
-    return Figure(_save(fig, out, "fig11_payload.png"), "Fig. 11: payload", "four and six loaded feet")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)  # below: the curves cross
+    return Figure(
+        _save(fig, out, "fig11_payload.png"), "Fig. 11: payload", "four and six loaded feet, and the config's robot"
+    )
 
 
 def _ratio(cfg, robots, num, out) -> Figure:

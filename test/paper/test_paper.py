@@ -29,9 +29,12 @@ MISSES = {
     "rebounds once within some stances; legs 1, 4, 6 strike once",
     "restitution_trend": "only the highest CoR slows the model (2.92, 2.98, 2.60 mm/s at CoR 0.2, 0.5, 0.9): "
     "feet come to rest by repeated bounces within each stance whatever the CoR",
-    "payload_80mm.slows": "payload speeds the model up (2.74, 4.38, 4.29 mm/s at mass ratio 1, 1.5, 2): the "
-    "load brings the middle feet (150 um clearance) into contact, and six feet walk faster than four "
-    "(payload_80mm.feet: 4.59 against 2.74 mm/s)",
+    "payload_80mm.slows": "payload speeds the model up (2.75, 4.39, 4.27 mm/s at mass ratio 1, 1.5, 2): it "
+    "follows its four feet (payload_80mm.four_feet), and the load brings the middle feet (150 um clearance) down",
+    "payload_80mm.four_feet": "four feet speed up with payload (2.75, 4.35, 4.06 mm/s at mass ratio 1, 1.5, 2): "
+    "unloaded they strike about once a cycle; from ratio 1.5 on they never leave the ground (contact duty 1.0, "
+    "no impact) and the robot is carried by friction alone under the legs' vibrating normal force (why that "
+    "walks faster than striking is not established); six feet slow (payload_80mm.six_feet)",
     "reverse_motion": "every leg in phase at 60 Hz hops backwards at -0.11 mm/s, not faster than -0.5",
     "reverse_motion.tripod": "no tripod drive of the four walks backwards (0.08, 15.2, 0.09, 3.1 mm/s at "
     "250/1000 Hz, 15/45 V): above the first resonance the forward bending mode (1.39 f1, ~190 Hz) carries the "
