@@ -37,8 +37,11 @@ MISSES = {
     "walks faster than striking is not established); six feet slow (payload_80mm.six_feet)",
     "reverse_motion": "every leg in phase at 60 Hz hops backwards at -0.11 mm/s, not faster than -0.5",
     "reverse_motion.tripod": "no tripod drive of the four walks backwards (0.08, 15.2, 0.09, 3.1 mm/s at "
-    "250/1000 Hz, 15/45 V): above the first resonance the forward bending mode (1.39 f1, ~190 Hz) carries the "
-    "robot forward",
+    "250/1000 Hz, 15/45 V), nor any of 24 from 50 to 800 Hz at 15, 30, 45 V: the free foot's loop runs the "
+    "same way at every frequency (signed area > 0 from 100 to 300 Hz), because one force drives a leg's "
+    "vertical and forward modes with one sign and the vertical one, lower in frequency, always lags the "
+    "forward one (their phase difference stays between -180 and 0 degrees); "
+    "reversing needs a mode whose forward motion has the other sign (torsion, a misaligned second mode)",
 }
 EDGES = {
     "friction_threshold.below": "on the threshold: 1.50 mm/s at CoF 0.05 against half of 3.02 at 0.3",
