@@ -3,15 +3,47 @@
 Each robot keeps its own matrices (leg variation changes the modal propagators), so the
 batch is a parallel loop over robots in compiled code (numba ``prange``), not a matrix
 product; it returns the mean forward speed of each robot after the transient.
+
+A study runs the same robot under many drives (a fit evaluates each effect's robot at
+every condition of a set), so assembled models are kept by content: assembling one costs
+about 2 ms, its key (a digest of the pickled robot and run) some 30 us.
 """
 
 from __future__ import annotations
+
+import hashlib
+import pickle
+import threading
+from collections import OrderedDict
 
 import numpy as np
 
 from . import kernel
 from .actuation import Waveform, pack
-from .robot import RobotParams, RunParams, assemble
+from .robot import Model, RobotParams, RunParams, assemble
+
+MODELS_KEPT = 512  # assembled models kept (a few kB each), the least recently used dropped
+_models: OrderedDict[bytes, Model] = OrderedDict()
+_models_lock = threading.Lock()
+
+
+def assembled(robot: RobotParams, run: RunParams) -> Model:
+    """``assemble(robot, run)``, kept by content: equal robots and runs share one model (read, never written)."""
+    try:
+        key = hashlib.blake2b(pickle.dumps((robot, run), protocol=pickle.HIGHEST_PROTOCOL), digest_size=16).digest()
+    except (pickle.PicklingError, TypeError, AttributeError):  # (a field that does not pickle: not kept)
+        return assemble(robot, run)
+    with _models_lock:
+        model = _models.get(key)
+        if model is not None:
+            _models.move_to_end(key)
+            return model
+    model = assemble(robot, run)
+    with _models_lock:
+        _models[key] = model
+        while len(_models) > MODELS_KEPT:
+            _models.popitem(last=False)
+    return model
 
 
 def forward_speeds(
@@ -33,7 +65,7 @@ def forward_speeds(
     runs = run if isinstance(run, list) else [run] * len(robots)
     if len(runs) != len(robots):
         raise ValueError(f"need one run per robot: {len(robots)} robots, {len(runs)} runs")
-    models = [assemble(r, rp) for r, rp in zip(robots, runs, strict=True)]
+    models = [assembled(r, rp) for r, rp in zip(robots, runs, strict=True)]
     packed = [pack(w, m.n_legs) for w, m in zip(waves, models, strict=True)]
     shapes = {(m.n_coordinates, m.n_legs) for m in models}
     if len(shapes) != 1:

@@ -465,6 +465,30 @@ def test_each_drive_of_a_batch_runs_at_its_own_converged_step(proto_80mm):
     assert not np.array_equal(together[0], at_the_finer)
 
 
+def test_a_batch_reuses_an_assembled_model_only_for_a_robot_and_run_of_equal_content(proto_80mm):
+    """Assembled models are kept by content: an equal copy of a robot is read back with the
+    speed a fresh assembly gives, to the bit; a robot differing in one number (its legs 1 %
+    stiffer) or a run differing in its step is assembled anew, never served a stale model."""
+    from microwalk_ros.core import batch
+
+    robot = proto_80mm.params
+    run = RunParams(surface("wood"), time_step_s=BATCH_130HZ_STEP_S)
+    waves = [tripod(30, 130)]
+    batch._models.clear()
+    first = batch.forward_speeds([robot], run, waves, 0.3, 0.1)
+    assert len(batch._models) == 1
+    copy = replace(robot, first_mode_stiffness_per_mass=robot.first_mode_stiffness_per_mass.copy())
+    assert np.array_equal(batch.forward_speeds([copy], run, waves, 0.3, 0.1), first)
+    assert len(batch._models) == 1  # read back, not assembled again
+    stiffer = replace(robot, first_mode_stiffness_per_mass=1.01 * robot.first_mode_stiffness_per_mass)
+    finer = replace(run, time_step_s=0.5 * BATCH_130HZ_STEP_S)
+    others = [batch.forward_speeds([r], rp, waves, 0.3, 0.1) for r, rp in ((stiffer, run), (robot, finer))]
+    assert len(batch._models) == 3
+    assert not np.array_equal(others[0], first) and not np.array_equal(others[1], first)
+    batch._models.clear()  # the speed of a robot assembled from nothing
+    assert np.array_equal(batch.forward_speeds([copy], run, waves, 0.3, 0.1), first)
+
+
 BATCH_130HZ_STEP_S = 80e-6  # bench/speed.py's step for the 130 Hz cases
 BATCH_110HZ_STEP_S = 100e-6  # and for the 110 Hz ones
 BENCH_30MM_STEP_S = 20e-6  # and for the 30 mm robot
