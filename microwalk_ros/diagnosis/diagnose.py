@@ -1167,7 +1167,9 @@ def diagnose(
         "where_quantity": _where_quantity(gap.meas, gap.sim_mean, observed),
         "heldout_regions": [f.label for f in folds],
         "effects": [asdict(r) for r in found.results],
-        "robot_nulls": {name: asdict(r) for name, r in null_results.items()},
+        "robot_nulls": {
+            n.name: {**asdict(null_results[n.name]), "meaning": n.meaning} for n in nulls if n.name in null_results
+        },
         "yardstick": yardstick,
         "pairs_tried": found.tried,
         "verdict": verdict,

@@ -152,11 +152,11 @@ def markdown(report: dict) -> str:
             f"| {e['name']} | {e['heldout_rmse_before_mm_s']:.3f} -> {e['heldout_rmse_after_mm_s']:.3f} | "
             f"{100 * e['heldout_shrink']:.0f} % | {params} |"
         )
-    own = {"robot_gain": "overall gain", "robot_stiffness": "legs' mean stiffness"}
     for name, null in report.get("robot_nulls", {}).items():
         lines += [
             "",
-            f"The robot's {own.get(name, name)} alone (a leg draw, not an effect): held-out shrink "
+            f"{name}, {null.get('meaning', 'a null')}, alone (the robot's own leg draw, not an effect): "
+            "held-out shrink "
             f"{100 * null['heldout_shrink']:.0f} % at x{null['params']['scale']:.3f}.",
         ]
     if report.get("traces"):

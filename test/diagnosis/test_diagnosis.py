@@ -439,8 +439,9 @@ def test_legs_stiffer_by_what_a_leg_draw_gives_are_no_effect(tmp_path, scale, na
     directed at ``leg_stiffness`` (without the stiffness null its p-value is 0.17 here, and
     a seed's gap-free robot scored p = 5e-4 and was called unexplained); legs 30 % stiffer
     are named."""
+    from microwalk_ros.diagnosis.report import markdown
     from microwalk_ros.studies.conditions import batch_speeds
-    from microwalk_ros.studies.effects import LegStiffness
+    from microwalk_ros.studies.effects import LegStiffness, RobotStiffness
 
     cfg = load_robot("proto_80mm")
     conds = [Condition(f, a) for f in benchmark.OTHER_FREQUENCIES_HZ for a in benchmark.OTHER_AMPLITUDES_V]
@@ -461,6 +462,9 @@ def test_legs_stiffer_by_what_a_leg_draw_gives_are_no_effect(tmp_path, scale, na
     if named == "none":
         assert gap["directed"]["p_value"] > 0.5
         assert report["robot_nulls"]["robot_stiffness"]["params"]["scale"] == pytest.approx(scale, abs=0.015)
+    # the report says what each null is, in the words its class gives
+    assert report["robot_nulls"]["robot_stiffness"]["meaning"] == RobotStiffness.meaning
+    assert f"robot_stiffness, {RobotStiffness.meaning}, alone" in markdown(report)
 
 
 def test_combination_splits_its_parameters_and_applies_both():
