@@ -83,17 +83,7 @@ def generate(
         std = noise_rel * np.abs(true) + 0.05  # the error of each measured mean
         measured = true + rng.standard_normal(len(true)) * std
         name = f"set{i:02d}"
-        rows = [
-            {
-                "condition": f"c{k:02d}",
-                "frequency_hz": c.frequency_hz,
-                "amplitude_v": c.amplitude_v,
-                "velocity_mm_s": round(float(m), 4),
-                "velocity_std_mm_s": round(float(s) * np.sqrt(SAME_FORM_TRIALS), 4),  # the trials' spread
-                "n_trials": SAME_FORM_TRIALS,
-            }
-            for k, (c, m, s) in enumerate(zip(conds, measured, std, strict=True))
-        ]
+        rows = measurements.speed_rows(conds, measured, std * np.sqrt(SAME_FORM_TRIALS), SAME_FORM_TRIALS)
         measurements.write(out / name, robot, "wood", "blind benchmark set (label withheld)", rows)
         answers.append({"set": name, "effect": label, "params": values})
     (out / "answers.json").write_text(json.dumps(answers, indent=2))
@@ -134,17 +124,7 @@ def generate_other_forms(out: Path, n_sets: int, seed: int, robot: str = "proto_
         order = rng.permutation(len(grid))
         visible, withheld = np.sort(order[:OTHER_VISIBLE]), np.sort(order[OTHER_VISIBLE:])
         name = f"set{i:02d}"
-        rows = [
-            {
-                "condition": f"c{k:02d}",
-                "frequency_hz": grid[k].frequency_hz,
-                "amplitude_v": grid[k].amplitude_v,
-                "velocity_mm_s": round(float(mean[k]), 4),
-                "velocity_std_mm_s": round(float(std[k]), 4),
-                "n_trials": n_trials,
-            }
-            for k in visible
-        ]
+        rows = measurements.speed_rows(grid, mean, std, n_trials, visible)
         measurements.write(out / name, robot, "wood", "blind benchmark set (label withheld)", rows)
         answers.append(
             {

@@ -247,6 +247,25 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
     )
 
 
+def speed_rows(conditions, speeds, trials_spread, n_trials: int, indices=None) -> list[dict]:
+    """Rows of :func:`write` for mean speeds (mm/s) with their trials' spread, condition ``k`` named ``cKK``.
+
+    ``conditions`` are :class:`~microwalk_ros.studies.experiment.Condition` objects; ``indices``
+    the ones to write (default all).
+    """
+    return [
+        {
+            "condition": f"c{k:02d}",
+            "frequency_hz": conditions[k].frequency_hz,
+            "amplitude_v": conditions[k].amplitude_v,
+            "velocity_mm_s": round(float(speeds[k]), 4),
+            "velocity_std_mm_s": round(float(trials_spread[k]), 4),
+            "n_trials": n_trials,
+        }
+        for k in (range(len(conditions)) if indices is None else indices)
+    ]
+
+
 def write(path: Path, robot: str, surface: str, description: str, rows: list[dict]) -> None:
     """Write a measurement set (used by the blind benchmark and the paper's own set)."""
     path.mkdir(parents=True, exist_ok=True)

@@ -449,11 +449,7 @@ def test_legs_stiffer_by_what_a_leg_draw_gives_are_no_effect(tmp_path, scale, na
     true = batch_speeds(cfg, conds, num, [cfg.params], [(LegStiffness(), {"scale": scale})])[:, 0]
     std = 0.06 * np.abs(true) + 0.05
     measured = true + np.random.default_rng(0).standard_normal(len(true)) * std
-    rows = [
-        {"condition": f"c{k:02d}", "frequency_hz": c.frequency_hz, "amplitude_v": c.amplitude_v,
-         "velocity_mm_s": round(float(m), 4), "velocity_std_mm_s": round(float(s) * np.sqrt(5), 4), "n_trials": 5}
-        for k, (c, m, s) in enumerate(zip(conds, measured, std, strict=True))
-    ]  # fmt: skip
+    rows = measurements.speed_rows(conds, measured, std * np.sqrt(5), 5)  # five trials' spread
     measurements.write(tmp_path, "proto_80mm", "wood", "legs stiffer by one factor", rows)
     report = diagnose(measurements.load(tmp_path))
     gap = report["gap"]
