@@ -113,6 +113,7 @@ class DiagnosisSettings:
     fit_average_s: float | None = 0.6  # fits average the speed this long after the transient (None: as the gap)
     max_step_correction: float = 0.5  # RMS numerics correction / spread above which fits use the gap's numerics
     calibrate_top: int = 1  # effects (best fit on all conditions first) refitted with the robot's gain as nuisance
+    robot_nulls: bool = True  # judge the robot's own leg draw (its gain, its legs' mean stiffness) as nulls
     gain_sigmas: float = 3.0  # the nulls' bounds: this many spreads of the legs' mean gain and stiffness
     null_margin: float = 0.05  # no verdict if a null alone shrinks the held-out gap this much more than the best
     yardstick_margin: float = 0.0  # a named effect must shrink the held-out gap more than the yardstick by this much
@@ -882,17 +883,17 @@ def _fit_effects(effects: list[Effect], nulls: list[Effect], data: _Data, runner
     return found, null_results
 
 
-def _robot_nulls(cfg, settings: DiagnosisSettings) -> list[Effect]:
-    """The robot's own leg draw as nulls: its overall gain and its legs' mean stiffness, each
-    bounded by ``gain_sigmas`` spreads of its legs' mean; none where the variation gives no room,
-    and none with ``calibrate_top`` 0. The gain (first, if any) is also the nuisance fitted
-    beside the best effect."""
-    nulls: list[Effect] = []
+def _robot_draw(cfg, settings: DiagnosisSettings) -> list[Effect]:
+    """The robot's own leg draw: its overall gain and its legs' mean stiffness, each bounded by
+    ``gain_sigmas`` spreads of its legs' mean; none where the variation gives no room. They are
+    the nulls (``robot_nulls``); the gain is also the nuisance fitted beside the best effects
+    (``calibrate_top``)."""
+    draw: list[Effect] = []
     for kind, rel_std in ((RobotGain, cfg.variation.gain_rel_std), (RobotStiffness, cfg.variation.stiffness_rel_std)):
         bound = settings.gain_sigmas * rel_std / np.sqrt(cfg.params.n_legs)
-        if 0.0 < bound < 1.0 and settings.calibrate_top > 0:
-            nulls.append(kind(min(bound, 0.5)))
-    return nulls
+        if 0.0 < bound < 1.0:
+            draw.append(kind(min(bound, 0.5)))
+    return draw
 
 
 def _calibrate(found: _Candidates, gain: RobotGain, data: _Data, settings: DiagnosisSettings, runner: Runner, progress):
@@ -1125,8 +1126,9 @@ def diagnose(
     fit_num, numerics_correction, fit_numerics = _fit_numerics(cfg, gap.conds, num, gap.nominal, gap.sigma, settings)
     table = _AmplitudeTable(cfg, gap.conds, fit_num, numerics_correction, cache=settings.cache)
     data = _Data(cfg, mset, fit_num, gap.meas, gap.cov, gap.nominal, folds, settings, numerics_correction, table)
-    nulls = _robot_nulls(cfg, settings)
-    gain = next((n for n in nulls if isinstance(n, RobotGain)), None)
+    draw = _robot_draw(cfg, settings)
+    nulls = draw if settings.robot_nulls else []
+    gain = next((n for n in draw if isinstance(n, RobotGain)), None) if settings.calibrate_top > 0 else None
     found, null_results = _fit_effects(effects, nulls, data, runner, progress)
     null_chi2 = min([_chi2(gap.meas - gap.nominal, gap.cov)] + [r.fit_chi2 for r in null_results.values()])
     directed = _directed_test(found.results, null_chi2, gap.inflation)

@@ -395,7 +395,7 @@ def test_heldout_judgment_discounts_what_the_robots_own_legs_explain():
 def test_robot_stiffness_null_scales_every_leg_s_stiffness_within_its_bound():
     """The stiffness null stiffens (or softens) every leg's modes by one factor, checks its
     bound, and diagnosis bounds it by three spreads of the legs' mean (5 % a leg, six legs)."""
-    from microwalk_ros.diagnosis.diagnose import _robot_nulls
+    from microwalk_ros.diagnosis.diagnose import _robot_draw
     from microwalk_ros.studies.effects import RobotGain, RobotStiffness
 
     cfg, num, cond = load_robot("proto_80mm"), Numerics(duration_s=1.5, transient_s=0.4), Condition(110, 30)
@@ -406,7 +406,7 @@ def test_robot_stiffness_null_scales_every_leg_s_stiffness_within_its_bound():
         null.check({"scale": 1.07})
     with pytest.raises(ValueError, match="bound"):
         RobotStiffness(0.0)
-    gain, stiffness = _robot_nulls(cfg, DiagnosisSettings())
+    gain, stiffness = _robot_draw(cfg, DiagnosisSettings())
     assert isinstance(gain, RobotGain) and isinstance(stiffness, RobotStiffness)
     assert stiffness.bounds()[0] == pytest.approx((1 - 0.15 / np.sqrt(6), 1 + 0.15 / np.sqrt(6)))
 
@@ -461,6 +461,11 @@ def test_legs_stiffer_by_what_a_leg_draw_gives_are_no_effect(tmp_path, scale, na
     # the report says what each null is, in the words its class gives
     assert report["robot_nulls"]["robot_stiffness"]["meaning"] == RobotStiffness.meaning
     assert f"robot_stiffness, {RobotStiffness.meaning}, alone" in markdown(report)
+    if named == "none":  # without the nulls the directed test is measured from the nominal robot alone
+        alone = diagnose(measurements.load(tmp_path), settings=DiagnosisSettings(robot_nulls=False))
+        assert alone["robot_nulls"] == {}
+        assert alone["gap"]["directed"]["p_value"] < gap["directed"]["p_value"]
+        figure(f"legs x{scale}, no robot nulls: directed p", alone["gap"]["directed"]["p_value"])
 
 
 def test_combination_splits_its_parameters_and_applies_both():
