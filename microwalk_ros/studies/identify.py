@@ -271,23 +271,20 @@ def _holding_interval(i, best, parameters, tried, holds) -> tuple[float, float]:
     """
     p = parameters[i]
     tol = EDGE_TOLERANCE * (p.high - p.low)
-
-    def on_line() -> list[tuple[float, bool]]:
-        return _on_line(tried, best, i)
-
     edges = []
     for side, bound in ((-1.0, p.low), (1.0, p.high)):
         inside = float(best[i])
-        failing = [x for x, good in on_line() if not good and side * (x - inside) > 0]
+        line = _on_line(tried, best, i)  # the points tried so far (a failing bound tried below adds none between)
+        failing = [x for x, good in line if not good and side * (x - inside) > 0]
         if not failing:  # the bound holds if it was tried (it did not fail); else try it
             at_bound = best.copy()
             at_bound[i] = bound
-            if any(x == bound for x, _ in on_line()) or holds(at_bound):
+            if any(x == bound for x, _ in line) or holds(at_bound):
                 edges.append(bound)
                 continue
             failing = [bound]
         outside = min(failing, key=lambda x: side * (x - inside))
-        between = [x for x, good in on_line() if good and 0 < side * (x - inside) < side * (outside - inside)]
+        between = [x for x, good in line if good and 0 < side * (x - inside) < side * (outside - inside)]
         if between:
             inside = max(between, key=lambda x: side * (x - inside))
         while abs(outside - inside) > tol:
