@@ -36,6 +36,13 @@ legs:
       value: [1.0, 1.75]
       source: "the PLA frame alone bends at width / thickness = 3.5 / 2.0 = 1.75 times its thickness frequency; the bonded PZT strip (E ~60 GPa against ~3.5 GPa for PLA) stiffens the direction it lies across more (1.64 for a strip flat on the frame's face, by transformed sections); where the misaligned strip sits (Fig. 3) is not stated, down to 1.0 (as stiff forward as vertically)"
     source: "identified: microwalk identify proto_80mm --param legs.forward_frequency_ratio=1.0:1.75 --train speed_80mm_wood_near_resonance (Fig. 9's ~3 mm/s at 110-140 Hz, data/paper_facts.yaml): 1.391; the training check holds over [1.344, 1.463], edges to within 0.0037 (apart from it, also at 1.0 of the values tried). Every other paper check is a prediction (microwalk facts)"
+  principal_axis_tilt:  # the legs' principal bending axes turned from the body's y and z (an oblique section)
+    value: 0
+    unit: deg
+    bounds:
+      value: [-5.7, 5.7]
+      source: "derived: Fig. 12's free z/y of 10. At a leg's vertical resonance its vertical modes move the foot forward by tan(tilt) of their rise, a quarter cycle out of phase with the forward modes, which cannot cancel it: the free z/y reaches 10 only for |tilt| < atan(1/10) = 5.7 deg (loading fails beyond, naming the leg)"
+    source: "assumed: the paper does not say where the misaligned strip sits on the leg (Fig. 3), so not how oblique the section is; 0, each mode family along its own axis"
   foot_clearance:
     value: [0, 150, 0, 0, 150, 0]
     unit: um

@@ -820,6 +820,12 @@ def cmd_robot(args) -> int:
     if not np.all(d.mode_axes == 1.0):
         forward, vertical = (", ".join(f"{v:g}" for v in row) for row in d.mode_axes)
         print(f"mode drive relative to the leg's (legs.mode_axes): forward {forward}; vertical {vertical}")
+    if np.any(d.principal_axis_tilt_rad):
+        print(
+            "principal bending axes turned from y and z (legs.principal_axis_tilt): "
+            + ", ".join(f"{v:.3g}" for v in np.degrees(d.principal_axis_tilt_rad))
+            + " deg: each family moves the foot along both axes"
+        )
     print(
         f"z/y: a held leg's free foot, vertical over forward amplitude at its resonance; "
         f"free: a held leg's foot (half peak to peak) at the nominal drive; peak: at the nominal voltage at its own "

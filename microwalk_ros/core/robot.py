@@ -85,6 +85,13 @@ class RobotParams:
     # so width / thickness when it bends vertically through its thickness. None: 1 (a leg as
     # stiff forward as vertically, whose free foot runs on a line)
     forward_frequency_ratio: np.ndarray | None = None
+    # (legs,) rad: how far the leg's principal bending axes are turned from the body's
+    # forward (y) and vertical (z), positive turning the thickness-bending direction forward
+    # (a strip bonded off the section's axes, Fig. 3's misaligned actuator, makes the
+    # section's principal axes oblique). The vertical family then moves the foot along
+    # (sin, cos), the forward family along (cos, -sin): two modes with their own signed y and
+    # z participation. None: 0, each family along its own axis
+    principal_axis_tilt_rad: np.ndarray | None = None
 
     @property
     def n_legs(self) -> int:
@@ -292,6 +299,29 @@ def forward_frequency_ratios(robot: RobotParams) -> np.ndarray:
     return np.array(ratio)
 
 
+def principal_axis_tilts(robot: RobotParams) -> np.ndarray:
+    """(legs,) rad: each leg's principal bending axes turned from the body's y and z (0 when the robot gives none)."""
+    if robot.principal_axis_tilt_rad is None:
+        return np.zeros(robot.n_legs)
+    tilt = np.broadcast_to(np.asarray(robot.principal_axis_tilt_rad, dtype=float), (robot.n_legs,))
+    if not np.all(np.isfinite(tilt) & (np.abs(tilt) < np.pi / 2)):
+        raise ValueError(f"robot {robot.name!r}: principal_axis_tilt_rad must be finite and within +-pi/2, got {tilt}")
+    return np.array(tilt)
+
+
+def family_directions(robot: RobotParams) -> np.ndarray:
+    """(legs, 2 families, 2): the foot's forward (y) and vertical (z) motion per unit modal coordinate.
+
+    Family 0 bends the leg through its width (the forward family), family 1 through its
+    thickness (the vertical one); with the principal axes turned by ``tilt`` they move the
+    foot along ``(cos, -sin)`` and ``(sin, cos)``: orthonormal, so the modes stay uncoupled
+    in the mass matrix.
+    """
+    tilt = principal_axis_tilts(robot)
+    c, s = np.cos(tilt), np.sin(tilt)
+    return np.stack([np.stack([c, -s], axis=1), np.stack([s, c], axis=1)], axis=1)
+
+
 def mode_axis_scales(robot: RobotParams, n_modes: int) -> np.ndarray:
     """(2, n_modes): each mode's forward and vertical actuation relative to the leg's (1: as the leg's).
 
@@ -380,6 +410,7 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     p_mode = shapes.participation_mass_kg
     pulse_ratio = shapes.pulse_mass_kg[0] / shapes.pulse_mass_kg  # Eq. 3, relative to mode 1
     axes = mode_axis_scales(robot, n_modes)
+    directions = family_directions(robot)  # (legs, family, y/z)
 
     # Rigid-body mass matrix in all five coordinates: chassis + payload boxes, legs as
     # point masses at their feet (the same points their modal momentum acts at).
@@ -417,12 +448,15 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
                 mode_par[c, kernel.MP_K] = k_axis[axis][j, i]
                 mode_par[c, kernel.MP_B] = b_axis[axis][j, i]
                 mode_par[c, kernel.MP_GAIN] = gain
-                mode_par[c, kernel.MP_GRAV] = -GRAVITY_M_S2 * p_mode[i] / m_mode[i] if axis == 1 else 0.0
+                dy, dz = directions[j, axis]
+                mode_par[c, kernel.MP_GRAV] = -GRAVITY_M_S2 * p_mode[i] / m_mode[i] * dz
+                mode_par[c, kernel.MP_DIR_Y] = dy
+                mode_par[c, kernel.MP_DIR_Z] = dz
                 mode_par[c, kernel.MP_P_OVER_M] = p_mode[i] / m_mode[i]
                 mode_par[c, kernel.MP_P] = p_mode[i]
                 mode_par[c, kernel.MP_PHI11 : kernel.MP_G2 + 1] = props[axis][j, i]
                 mode_leg[c] = j
-                mode_jac[c] = jf[j] if axis == 0 else jv[j]
+                mode_jac[c] = dy * jf[j] + dz * jv[j]
 
     n = n_body + n_cols
     mass = np.zeros((n, n))
@@ -443,9 +477,10 @@ def assemble(robot: RobotParams, run: RunParams) -> Model:
     for j in range(n_legs):
         contact_rows[2 * j, :n_body] = jv[j]
         contact_rows[2 * j + 1, :n_body] = jf[j]
-        for i in range(n_modes):
-            contact_rows[2 * j, n_body + (2 * j + 1) * n_modes + i] = 1.0
-            contact_rows[2 * j + 1, n_body + (2 * j) * n_modes + i] = 1.0
+        for axis in (0, 1):
+            cols = n_body + (2 * j + axis) * n_modes + np.arange(n_modes)
+            contact_rows[2 * j, cols] = directions[j, axis, 1]
+            contact_rows[2 * j + 1, cols] = directions[j, axis, 0]
     # An impact acts at an instant (M^-1); a resting foot's force is held over the step
     modal_mass = np.diag(mass)[n_body:]
     held_velocity, held_position = held_force_response(

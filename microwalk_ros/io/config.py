@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..core.calibration import calibration_modes, gain_for_free_amplitude, mode_families, with_free_motion_ratio
+from ..core.calibration import calibration_modes, gain_for_free_amplitude, held_foot_columns, with_free_motion_ratio
 from ..core.laminate import Laminate
 from ..core.robot import RobotParams, Surface
 from .units import to_si
@@ -35,7 +35,7 @@ ROBOT_FIELDS = {
         "mass": "total leg_beam foot",
         "chassis": "size",
         "legs": "pairs lateral forward depth first_mode_stiffness first_mode_damping higher_modes foot_clearance "
-        "effective_masses mode_axes forward_frequency_ratio beam",
+        "effective_masses mode_axes forward_frequency_ratio principal_axis_tilt beam",
         "legs.beam": "length width thickness density",
         "legs.higher_modes": "frequency frequency_ratio stiffness damping_ratio damping source",
         "legs.mode_axes": "forward vertical source",
@@ -366,6 +366,8 @@ def _parse_robot(path: Path) -> RobotConfig:
     forward_ratio = legs.quantity(
         "forward_frequency_ratio", minimum=0, exclusive=True, maximum=100, length=n_legs, required=False
     )
+    # the leg's principal bending axes turned from the body's y and z (an oblique section)
+    tilt = legs.quantity("principal_axis_tilt", minimum=-1.4, maximum=1.4, length=n_legs, required=False)
     act = r.child("actuator")
     # the free foot's vertical over forward amplitude (Fig. 12), measured per leg
     ratio = act.quantity("vertical_over_forward", minimum=0, exclusive=True, length=n_legs)
@@ -393,12 +395,19 @@ def _parse_robot(path: Path) -> RobotConfig:
         effective_masses_kg=masses,
         mode_axes=axes,
         forward_frequency_ratio=forward_ratio,
+        principal_axis_tilt_rad=tilt,
     )
     gain, gain_how = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
     # identified: the forward actuation that gives the free ratio (the actuation ratio itself
     # where forward and vertical bend alike)
     params = with_free_motion_ratio(params, ratio)
+    if tilt is not None and np.any(tilt):
+        # turned axes: the forward family moves the foot vertically too, so the gain that
+        # gives the stated vertical amplitude follows the forward actuation (the ratio does
+        # not depend on the gain)
+        gain, gain_how = _actuator_gain(act, params)
+        params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
     layered = "beam" in legs.data
     derivation = (
         f"leg beam {beam * 1e3:.4g} g ({'rho A L over its layers, legs.beam' if layered else 'mass.leg_beam'}); "
@@ -570,7 +579,8 @@ def _actuator_gain(act: _Reader, params: RobotParams) -> tuple[float, str]:
         )
     if ways[0] == "gain":
         return act.quantity("gain", minimum=0, exclusive=True), "given (actuator.gain)"
-    (k, b, relative), _ = mode_families(params, calibration_modes(params))
+    # every mode coordinate's drive along z per unit leg gain (both families, with turned axes)
+    k, b, _, relative = held_foot_columns(params, calibration_modes(params))
     if ways[0] == "calibration":
         cal = act.child("calibration")
         cal.only(*ROBOT_FIELDS["actuator.calibration"])

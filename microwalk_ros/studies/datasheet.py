@@ -16,8 +16,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core import kernel
-from ..core.calibration import free_foot_amplitude, free_motion_ratio, mode_families, resonant_amplitude
-from ..core.robot import GRAVITY_M_S2, RunParams, forward_frequency_ratios, mode_axis_scales, mode_parameters
+from ..core.calibration import free_foot_amplitude, free_motion_ratio, held_foot_columns, resonant_amplitude
+from ..core.robot import (
+    GRAVITY_M_S2,
+    RunParams,
+    family_directions,
+    forward_frequency_ratios,
+    mode_axis_scales,
+    mode_parameters,
+    principal_axis_tilts,
+)
 from ..core.simulation import Simulation
 from ..io.config import RobotConfig, surface
 
@@ -45,6 +53,7 @@ class Datasheet:
     vertical_over_forward: np.ndarray  # (legs,): the free foot's, at each leg's resonance (Fig. 12)
     actuation_vertical_over_forward: np.ndarray  # (legs,): 1 / forward_per_vertical
     mode_axes: np.ndarray  # (2, modes): each mode's forward and vertical drive relative to the leg's
+    principal_axis_tilt_rad: np.ndarray  # (legs,): the leg's bending axes turned from the body's y and z
     free_amplitude_m: np.ndarray  # (legs,): held leg, nominal drive
     resonant_amplitude_m: np.ndarray  # (legs,): held leg, nominal voltage at its own resonance
     resonant_frequency_hz: np.ndarray  # (legs,)
@@ -86,6 +95,7 @@ class Datasheet:
                 "vertical_over_forward": self.vertical_over_forward.tolist(),
                 "actuation_vertical_over_forward": self.actuation_vertical_over_forward.tolist(),
                 "mode_axes_forward_vertical": self.mode_axes.tolist(),
+                "principal_axis_tilt_deg": np.degrees(self.principal_axis_tilt_rad).tolist(),
             },
             "free_foot_amplitude_um": {
                 "nominal_drive": (1e6 * self.free_amplitude_m).tolist(),
@@ -106,19 +116,27 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
     """Derive the data sheet of ``cfg`` with ``n_modes`` modes per leg, resting on ``surface_name``."""
     robot = cfg.params
     _, _, masses = mode_parameters(robot, n_modes)
-    (k, b, relative_gain), _ = mode_families(robot, n_modes)  # the vertical family: the free amplitude is vertical
+    k_all, b_all, _, along_z = held_foot_columns(robot, n_modes)  # the free amplitude is vertical
+    k = k_all[:, :n_modes]  # the vertical family's
     free, peak, peak_hz = [], [], []
     for j in range(robot.n_legs):
-        modal_gain = robot.actuator_gain_m_s2_per_v[j] * relative_gain
-        free.append(free_foot_amplitude(k[j], b[j], modal_gain, cfg.nominal_frequency_hz, cfg.nominal_amplitude_v))
-        amp, freq = resonant_amplitude(k[j], b[j], modal_gain, cfg.nominal_amplitude_v)
+        modal_gain = robot.actuator_gain_m_s2_per_v[j] * along_z[j]
+        free.append(
+            free_foot_amplitude(k_all[j], b_all[j], modal_gain, cfg.nominal_frequency_hz, cfg.nominal_amplitude_v)
+        )
+        amp, freq = resonant_amplitude(k_all[j], b_all[j], modal_gain, cfg.nominal_amplitude_v)
         peak.append(amp)
         peak_hz.append(freq)
     # resting on the ground undriven: how far the ground pushes each foot up against its leg
     run = RunParams(surface(surface_name), n_modes=n_modes, time_step_s=cfg.time_step_s)
     rest = Simulation(robot, run).run(SETTLE_S, sample_rate_hz=2000.0)
     tail = rest.t > rest.t[-1] - 0.05
-    own_hang = -GRAVITY_M_S2 * np.sum(masses.participation_mass_kg / masses.modal_mass_kg / k, axis=1)
+    # each family hangs along its own direction; the foot drops by the vertical parts
+    dz = family_directions(robot)[:, :, 1]  # (legs, forward / vertical family)
+    p_over_m = masses.participation_mass_kg / masses.modal_mass_kg
+    own_hang = -GRAVITY_M_S2 * (
+        np.sum(p_over_m / k, axis=1) * dz[:, 1] ** 2 + np.sum(p_over_m / k_all[:, n_modes:], axis=1) * dz[:, 0] ** 2
+    )
     load = rest.feet[tail, :, kernel.F_Z_REL].mean(axis=0) - own_hang
     return Datasheet(
         name=robot.name,
@@ -128,7 +146,7 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
         leg_mass_kg=robot.leg_mass_kg,
         mode_frequency_hz=np.sqrt(k) / (2 * np.pi),
         forward_mode_frequency_hz=np.sqrt(k) / (2 * np.pi) * forward_frequency_ratios(robot)[:, None],
-        damping_ratio=b / (2 * np.sqrt(k)),
+        damping_ratio=b_all[:, :n_modes] / (2 * np.sqrt(k)),
         higher_modes="beam theory" if robot.higher_mode_stiffness_per_mass is None else "measured",
         modal_mass_kg=masses.modal_mass_kg,
         pulse_mass_kg=masses.pulse_mass_kg,
@@ -138,6 +156,7 @@ def datasheet(cfg: RobotConfig, n_modes: int = 2, surface_name: str = "wood") ->
         vertical_over_forward=free_motion_ratio(robot),
         actuation_vertical_over_forward=1.0 / np.abs(robot.forward_per_vertical),
         mode_axes=mode_axis_scales(robot, n_modes),
+        principal_axis_tilt_rad=principal_axis_tilts(robot),
         free_amplitude_m=np.array(free),
         resonant_amplitude_m=np.array(peak),
         resonant_frequency_hz=np.array(peak_hz),

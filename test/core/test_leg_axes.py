@@ -1,6 +1,8 @@
 """Legs that vibrate in two axes: a forward family of modes at its own frequencies, and
 per-mode drive along each axis. Off, the model is the one-axis one to the bit; on (the
-80 mm robot), the free foot runs on a loop and the physics still holds."""
+80 mm robot), the free foot runs on a loop and the physics still holds. Principal axes
+turned from y and z move each family's foot along its own direction; untilted, the model is
+the aligned one to the bit."""
 
 from dataclasses import fields, replace
 
@@ -63,8 +65,16 @@ def test_a_leg_stiffer_forward_moves_its_free_foot_on_a_loop(proto_80mm, figure)
     assert loop > 0.5 and shipped > 0.5
 
 
-def test_two_axes_keep_forward_momentum_without_friction_and_cannot_walk(proto_80mm):
-    params = _two_axes(proto_80mm)
+# the two-axes robot, and the same with its legs' principal axes turned 20 deg (its actuation as loaded)
+ROBOTS = {
+    "two axes": lambda cfg: _two_axes(cfg),
+    "turned axes": lambda cfg: replace(_two_axes(cfg), principal_axis_tilt_rad=np.full(6, np.radians(20.0))),
+}
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_two_axes_keep_forward_momentum_without_friction_and_cannot_walk(proto_80mm, robot):
+    params = ROBOTS[robot](proto_80mm)
     sim = Simulation(params, RunParams(Surface("ice", 0.59, 0.0)), tripod(30, 120))
     fwd = int(sim.model.scalars[kernel.S_FWD])
     row = sim.model.mass_matrix[fwd]
@@ -75,8 +85,9 @@ def test_two_axes_keep_forward_momentum_without_friction_and_cannot_walk(proto_8
     assert abs(row @ sim.x / row[fwd] - c0) < 1e-6
 
 
-def test_two_axes_an_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm):
-    params = replace(_two_axes(proto_80mm), mode_axes=np.array([[1.0, 3.0], [1.0, 0.2]]))
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_two_axes_an_undriven_robot_comes_to_rest_and_never_gains_energy(proto_80mm, robot):
+    params = replace(ROBOTS[robot](proto_80mm), mode_axes=np.array([[1.0, 3.0], [1.0, 0.2]]))
     sim = Simulation(params, RunParams(Surface("s", 0.59, 0.27), time_step_s=2e-6))
     sim.x[int(sim.model.scalars[kernel.S_VERT])] = 0.3e-3
     energies = [sim.energy_j()]
@@ -151,3 +162,121 @@ def test_a_higher_mode_given_as_a_frequency_ratio_sits_at_that_ratio_on_every_le
     k, _, _ = mode_parameters(load_robot(str(path)).params, 2)
     assert np.allclose(np.sqrt(k[:, 1] / k[:, 0]), 1.75)
     assert np.array_equal(k[:, 0], proto_80mm.params.first_mode_stiffness_per_mass)
+
+
+# Principal bending axes turned from the body's y and z (an oblique section: Fig. 3's
+# misaligned strip): each family moves the foot along its own direction, both axes at once.
+TILT = np.radians(20.0)
+
+
+def _turned(cfg, tilt=TILT):
+    """The 80 mm robot with every leg's principal axes turned by ``tilt`` (its actuation as loaded)."""
+    return replace(cfg.params, principal_axis_tilt_rad=np.full(cfg.params.n_legs, tilt))
+
+
+def _with_tilt(tmp_path, degrees) -> str:
+    """The shipped 80 mm robot YAML with its legs.principal_axis_tilt set to ``degrees`` (a number or text)."""
+    lines = (REPO / "config" / "robots" / "proto_80mm.yaml").read_text().splitlines(keepends=True)
+    at = next(i for i, x in enumerate(lines) if x.startswith("  principal_axis_tilt:"))
+    assert lines[at + 1].strip() == "value: 0"
+    lines[at + 1] = lines[at + 1].replace("0", str(degrees))
+    path = tmp_path / "turned.yaml"
+    path.write_text("".join(lines))
+    return str(path)
+
+
+def test_unturned_principal_axes_are_the_aligned_model_to_the_bit(proto_80mm):
+    run = RunParams(Surface("s", 0.59, 0.27), n_modes=2)
+    base = assemble(proto_80mm.params, run)
+    other = assemble(replace(proto_80mm.params, principal_axis_tilt_rad=np.zeros(6)), run)
+    for f in fields(base):
+        a, b = getattr(base, f.name), getattr(other, f.name)
+        if isinstance(a, np.ndarray):
+            assert np.array_equal(a, b), f.name
+    assert np.array_equal(
+        with_free_motion_ratio(proto_80mm.params, 10.0).forward_per_vertical,
+        with_free_motion_ratio(
+            replace(proto_80mm.params, principal_axis_tilt_rad=np.zeros(6)), 10.0
+        ).forward_per_vertical,
+    )
+
+
+@pytest.mark.parametrize(("axis", "direction"), [(1, (np.sin(TILT), np.cos(TILT))), (0, (np.cos(TILT), -np.sin(TILT)))])
+def test_each_family_moves_the_foot_along_its_turned_direction(proto_80mm, axis, direction):
+    """A kick to one mode coordinate moves the held leg's foot along that family's principal
+    direction: the vertical family forward as it rises, the forward family down as it goes
+    forward (the difference to an unkicked run: the system is linear in the air)."""
+    params = _turned(proto_80mm)
+    run = RunParams(Surface("s", 0.59, 0.27), ground=False, dofs="held")
+    paths = []
+    for kick in (0.0, 0.01):
+        sim = Simulation(params, run)
+        sim.v[sim.model.mode_index(0, axis, 0)] = kick
+        tr = sim.run(0.01, sample_rate_hz=20000.0)
+        paths.append(tr.feet[:, 0, [kernel.F_Y_REL, kernel.F_Z_REL]])
+    moved = paths[1] - paths[0]
+    along = moved @ np.array(direction)
+    across = moved @ np.array([direction[1], -direction[0]])
+    assert np.max(np.abs(along)) > 1e-6  # the kick moved the foot (metres)
+    assert np.max(np.abs(across)) < 1e-9 * np.max(np.abs(along)) + 1e-15
+
+
+def test_turned_axes_calibrate_to_the_stated_free_ratio_and_amplitude_as_simulated(tmp_path, proto_80mm):
+    """Loading a robot with turned axes finds the forward actuation and gain that give the
+    config's free z/y (10) and free vertical amplitude (166 um); a simulated held leg, driven
+    at the frequency the calibration found its resonance at, shows both. (4 deg: the
+    vertical modes alone move the foot forward by tan(tilt) of their rise, and the forward
+    ones, out of phase by about a quarter cycle at the vertical resonance, cannot cancel it,
+    so a free z/y of 10 needs a tilt below about 6 deg.)"""
+    from microwalk_ros.core.calibration import free_vertical_amplitudes, held_foot_columns, resonant_amplitude
+
+    p = load_robot(_with_tilt(tmp_path, 4)).params  # forward 1.39 times stiffer, as shipped
+    assert np.allclose(p.principal_axis_tilt_rad, np.radians(4.0))
+    k, b, _, gz = held_foot_columns(p, 2)
+    _, at_hz = resonant_amplitude(k[0], b[0], p.actuator_gain_m_s2_per_v[0] * gz[0], 30.0)
+    sim = Simulation(p, RunParams(Surface("s", 0.59, 0.27), ground=False, dofs="held"), tripod(30, at_hz))
+    sim.run(0.3)
+    tr = sim.run(10 / at_hz, sample_rate_hz=400 * at_hz)
+    y, z = tr.feet[:, 0, kernel.F_Y_REL], tr.feet[:, 0, kernel.F_Z_REL]
+    assert 0.5 * np.ptp(z) == pytest.approx(free_vertical_amplitudes(p, 30.0)[0], rel=0.01)
+    assert np.mean(free_vertical_amplitudes(p, 30.0)) == pytest.approx(166e-6, rel=1e-6)
+    assert np.ptp(z) / np.ptp(y) == pytest.approx(10.0, rel=0.03)
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("100", "principal_axis_tilt.*outside its bounds"),
+        ("[1, 2]", "6 entries"),
+        (".nan", "principal_axis_tilt"),
+        ("ten", "number"),
+    ],
+)
+def test_a_wrong_principal_axis_tilt_names_the_field(tmp_path, value, message):
+    with pytest.raises(ConfigError, match=message):
+        load_robot(_with_tilt(tmp_path, value))
+
+
+def test_a_free_ratio_turned_axes_cannot_give_is_an_error_naming_the_leg(proto_80mm):
+    with pytest.raises(ValueError, match="leg 1: no forward actuation .* free z/y 10 .* 20 deg"):
+        with_free_motion_ratio(_turned(proto_80mm), 10.0)
+
+
+def test_turned_axes_within_fig12_s_bound_walk_the_tripod_backwards(tmp_path, figure):
+    """Turned 5 deg (the most Fig. 12's free z/y of 10 allows is 5.7), eight leg variants walk
+    the tripod backwards at 130 Hz / 45 V, where the aligned ones walk forward: the forward
+    family, now moving the foot down as it goes forward, turns the foot's loop near its
+    resonance. Judged on the ensembles' means and their standard errors (chaotic runs)."""
+    from microwalk_ros.studies import Condition, Numerics, batch_speeds, variants
+
+    stats = []
+    for cfg in (load_robot(REPO / "config" / "robots" / "proto_80mm.yaml"), load_robot(_with_tilt(tmp_path, -5))):
+        v = batch_speeds(cfg, [Condition(130.0, 45.0)], Numerics(duration_s=3.0, fast=True), variants(cfg, 8, 1))[0]
+        stats.append((v.mean(), v.std(ddof=1) / np.sqrt(len(v))))
+    (aligned, se_a), (turned, se_t) = stats
+    figure(
+        "tripod 130 Hz / 45 V, 8 robots, mm/s: aligned mean and s.e., turned -5 deg mean and s.e.",
+        [aligned, se_a, turned, se_t],
+    )
+    assert turned + 2 * se_t < 0
+    assert aligned - turned > 2 * np.hypot(se_a, se_t)

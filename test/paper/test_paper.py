@@ -41,7 +41,11 @@ MISSES = {
     "same way at every frequency (signed area > 0 from 100 to 300 Hz), because one force drives a leg's "
     "vertical and forward modes with one sign and the vertical one, lower in frequency, always lags the "
     "forward one (their phase difference stays between -180 and 0 degrees); "
-    "reversing needs a mode whose forward motion has the other sign (torsion, a misaligned second mode)",
+    "reversing needs a mode whose forward motion has the other sign. Legs whose principal axes are turned "
+    "(legs.principal_axis_tilt; the forward family then moves the foot down as it goes forward) do reverse: at "
+    "-5 deg, within the 5.7 deg Fig. 12's free z/y of 10 allows, eight robots walk backwards at 130 Hz / 45 V "
+    "(-0.91 mm/s, s.e. 0.23; aligned +0.35), not at this check's 250 or 1000 Hz; the shipped config is aligned, "
+    "as the paper does not say where its misaligned strip sits",
 }
 EDGES = {
     "friction_threshold.below": "on the threshold: 1.50 mm/s at CoF 0.05 against half of 3.02 at 0.3",

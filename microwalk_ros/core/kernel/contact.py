@@ -548,7 +548,9 @@ def _project_positions(n_active, active_list, pull_off, x, v, model, n_modes, co
         worst = 0.0
         for a in range(n_active):
             j = active_list[a]
-            h, _, _, _, _, _, _ = foot_state(x, v, j, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance)
+            h, _, _, _, _, _, _ = foot_state(
+                x, v, j, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance, model.mode_par
+            )
             held = pull_off > 0.0 and contact_state[j] == 1 and lam[2 * j] > -pull_off
             if h < -slop or (held and h > slop):
                 mu = ((-slop if h < 0.0 else slop) - h) / model.delassus[IMPACT, 2 * j, 2 * j]

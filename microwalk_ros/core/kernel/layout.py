@@ -10,7 +10,8 @@ a step uses internally are named the same way, beside the functions that use the
 Coordinates: body DOFs first (a subset of forward, vertical, pitch, roll, yaw; small
 angles, so the mass matrix is constant), then the modes of leg j, axis a (0 = forward y,
 1 = vertical z), mode i at ``n_body + (2 j + a) n_modes + i``: one column of ``mode_par``
-per mode coordinate.
+per mode coordinate. Family a moves the foot along its own direction, the leg's principal
+bending axes (``MP_DIR_Y``, ``MP_DIR_Z``), turned from y and z when the section is oblique.
 """
 
 from __future__ import annotations
@@ -30,7 +31,10 @@ FASTMATH = {"nnan", "ninf", "nsz", "arcp", "contract", "afn"}
 # Rows of StepModel.mode_par (one column per mode coordinate)
 MP_K, MP_B, MP_GAIN, MP_GRAV, MP_P_OVER_M, MP_P = 0, 1, 2, 3, 4, 5
 MP_PHI11, MP_PHI12, MP_PHI21, MP_PHI22, MP_G1, MP_G2 = 6, 7, 8, 9, 10, 11
-N_MODE_PAR = 12
+# the foot's forward (y) and vertical (z) motion per unit of the coordinate: its family's
+# direction, the leg's principal bending axes
+MP_DIR_Y, MP_DIR_Z = 12, 13
+N_MODE_PAR = 14
 
 # Entries of StepModel.scalars
 S_DT, S_G, S_DRAG, S_CR, S_CF, S_VREST, S_SLOP, S_GROUND, S_VERT, S_YAW, S_FWD, S_ADHESION = range(12)

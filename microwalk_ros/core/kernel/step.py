@@ -100,7 +100,7 @@ def _record_sample(r, t, x, v, model, n_modes, drive, data, rec, contact):
         rec.path[r, k] = data.path[k]
     for j in range(model.foot_jz.shape[0]):
         h, yr, zr, vyr, vzr, vy, vz = foot_state(
-            x, v, j, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance
+            x, v, j, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance, model.mode_par
         )
         rec.feet[r, j, F_Y_REL] = yr
         rec.feet[r, j, F_Z_REL] = zr

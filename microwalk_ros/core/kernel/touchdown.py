@@ -75,17 +75,17 @@ def earliest_touchdown(remaining, search, model, n_modes, contact_state, x0, v0,
     per leg).
     """
     n_body = model.a_eff_inv.shape[0]
-    foot_jz, foot_jy, clearance = model.foot_jz, model.foot_jy, model.clearance
+    foot_jz, foot_jy, clearance, mode_par = model.foot_jz, model.foot_jy, model.clearance, model.mode_par
     v_rest = model.scalars[S_VREST]
     first = remaining
     touch = -1
     for j in range(foot_jz.shape[0]):
-        h, _, _, _, _, vy, vz = foot_state(x1, v1, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+        h, _, _, _, _, vy, vz = foot_state(x1, v1, j, n_body, n_modes, foot_jz, foot_jy, clearance, mode_par)
         work.foot_h[j] = h
         work.foot_vy[j] = vy
         work.foot_vz[j] = vz
         if search and contact_state[j] == 0 and h < 0.0:
-            h0, _, _, _, _, _, vz0 = foot_state(x0, v0, j, n_body, n_modes, foot_jz, foot_jy, clearance)
+            h0, _, _, _, _, _, vz0 = foot_state(x0, v0, j, n_body, n_modes, foot_jz, foot_jy, clearance, mode_par)
             if h0 > 0.0 and (vz < -v_rest or vz0 < -v_rest):
                 tc = remaining * hermite_root(h0, vz0 * remaining, h, vz * remaining)
                 if tc < first:
@@ -107,7 +107,9 @@ def locate_touchdown(first, touch, remaining, dt, t, x0, v0, x1, v1, model, n_mo
     lo = 0.0
     hi = remaining
     for _ in range(TOUCHDOWN_ITERATIONS):  # kept in the bracket
-        h, _, _, _, _, _, vz = foot_state(x1, v1, touch, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance)
+        h, _, _, _, _, _, vz = foot_state(
+            x1, v1, touch, n_body, n_modes, model.foot_jz, model.foot_jy, model.clearance, model.mode_par
+        )
         if abs(h) <= TOUCHDOWN_TOLERANCE_M:
             break
         better, lo, hi = bracketed_newton(first, h, vz, lo, hi)
