@@ -12,7 +12,8 @@ ratios are printed, and whether the two sides' states and records are identical 
 bit. A single-file kernel took its arrays as 37 positional arguments: it is called
 through an adapter from today's named structures (``StepModel``, ``Drive``, ``StepData``,
 ``Recording``); a batch kernel that stepped every robot of a batch alike took one step
-count, and is given that of the (uniform) batch here. Both sides compile without numba's
+count, and is given that of the (uniform) batch here; a revision whose ``StepModel`` has
+other fields gets its own built from today's by name. Both sides compile without numba's
 cache, in this process.
 """
 
@@ -83,7 +84,10 @@ def kernel_at(revision: str, workdir: Path):
         names = [n for n in listing.stdout.splitlines()[1:] if n.endswith(".py")]
         sources = {n: show(f"microwalk_ros/core/kernel/{n}").stdout for n in names}
         module = _import_package("kernel_base", sources, workdir)
-        return UniformStepsKernel(module) if _uniform_steps(module) else module
+        uniform = _uniform_steps(module)
+        if module.StepModel._fields != current_kernel.StepModel._fields:
+            module = FieldsByNameKernel(module)
+        return UniformStepsKernel(module) if uniform else module
     source = show("microwalk_ros/core/kernel.py")
     if source.returncode:
         raise SystemExit(f"kernel_ab: cannot read the kernel at {revision!r}: {source.stderr.strip()}")
@@ -109,6 +113,20 @@ def _one(counts: np.ndarray) -> int:
     if len(set(counts.tolist())) != 1:
         raise SystemExit("kernel_ab: the base kernel steps a batch alike; give its robots one time step")
     return int(counts[0])
+
+
+class FieldsByNameKernel:
+    """A package kernel whose ``StepModel`` has other fields than today's: built from today's by name."""
+
+    def __init__(self, module) -> None:
+        self.module = module
+
+    def __getattr__(self, name: str):
+        return getattr(self.module, name)
+
+    def StepModel(self, *fields):  # noqa: N802 - stands in for the class
+        named = dict(zip(current_kernel.StepModel._fields, fields, strict=True))
+        return self.module.StepModel(**{f: named[f] for f in self.module.StepModel._fields})
 
 
 class UniformStepsKernel:
@@ -153,6 +171,12 @@ class PositionalKernel:
         )  # fmt: skip
 
 
+def _in_turn(kernels: dict, turn: int) -> list:
+    """The sides in the order of this turn, alternating, so that the order is not what differs."""
+    sides = list(kernels.items())
+    return sides if turn % 2 == 0 else sides[::-1]
+
+
 def turns(case: tuple, kernels: dict, n_turns: int) -> tuple[dict[str, list[float]], dict[str, list[np.ndarray]]]:
     """Robot-seconds per second of each kernel, turn by turn, and each side's results (to compare to the bit)."""
     name, (frequency_hz, amplitude_v), time_step_s, seconds, n_batch = case
@@ -166,8 +190,8 @@ def turns(case: tuple, kernels: dict, n_turns: int) -> tuple[dict[str, list[floa
         for module in kernels.values():  # compile
             batch_module.kernel = module
             batch_module.forward_speeds(robots[:2], run, waves[:2], 0.01, 0.0)
-        for _ in range(n_turns):
-            for side, module in kernels.items():
+        for turn in range(n_turns):
+            for side, module in _in_turn(kernels, turn):
                 batch_module.kernel = module
                 t0 = time.perf_counter()
                 speeds = batch_module.forward_speeds(robots, run, waves, seconds, 0.0)
@@ -182,8 +206,8 @@ def turns(case: tuple, kernels: dict, n_turns: int) -> tuple[dict[str, list[floa
         sim.step(int(round(0.3 / time_step_s)), every)  # compile, and past the start-up
         sims[side] = sim
     n_steps = int(round(seconds / time_step_s))
-    for _ in range(n_turns):
-        for side, module in kernels.items():
+    for turn in range(n_turns):
+        for side, module in _in_turn(kernels, turn):
             simulation_module.kernel = module
             t0 = time.perf_counter()
             record = sims[side].step(n_steps, every)
