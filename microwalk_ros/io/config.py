@@ -397,17 +397,13 @@ def _parse_robot(path: Path) -> RobotConfig:
         forward_frequency_ratio=forward_ratio,
         principal_axis_tilt_rad=tilt,
     )
+    # identified: the forward actuation that gives the free ratio (the actuation ratio itself
+    # where forward and vertical bend alike). The ratio does not depend on the gain; the
+    # gain, with turned axes, on the forward actuation (its family moves the foot vertically
+    # too): the ratio first, then the gain
+    params = with_free_motion_ratio(params, ratio)
     gain, gain_how = _actuator_gain(act, params)
     params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
-    # identified: the forward actuation that gives the free ratio (the actuation ratio itself
-    # where forward and vertical bend alike)
-    params = with_free_motion_ratio(params, ratio)
-    if tilt is not None and np.any(tilt):
-        # turned axes: the forward family moves the foot vertically too, so the gain that
-        # gives the stated vertical amplitude follows the forward actuation (the ratio does
-        # not depend on the gain)
-        gain, gain_how = _actuator_gain(act, params)
-        params = RobotParams(**{**params.__dict__, "actuator_gain_m_s2_per_v": np.full(n_legs, gain)})
     layered = "beam" in legs.data
     derivation = (
         f"leg beam {beam * 1e3:.4g} g ({'rho A L over its layers, legs.beam' if layered else 'mass.leg_beam'}); "
