@@ -92,22 +92,27 @@ class RobotConfig:
         return max(self.time_step_s, math.floor(dt / scale * (1 + 1e-9)) * scale)
 
 
+@lru_cache(maxsize=1)
 def config_dir() -> Path:
-    """Where the shipped configs are: next to the package in a source tree or installed share."""
+    """Where the shipped configs are: next to the package in a source tree or installed share.
+
+    Found once per process (every robot and surface load asks; a miss is not kept)."""
     candidates = [
         CONFIG_DIR,
         Path(__file__).resolve().parents[2] / "config",  # a source tree
         Path(sys.prefix) / "share" / "microwalk_ros" / "config",  # pip install (setup.py's data_files)
     ]
+    for c in candidates:  # before the ament index, whose lookup is slow
+        if (c / "robots").is_dir():
+            return c
     try:
         from ament_index_python.packages import get_package_share_directory  # optional, ROS installs
 
         candidates.append(Path(get_package_share_directory("microwalk_ros")) / "config")
     except Exception:  # noqa: BLE001 - not installed as a ROS package
         pass
-    for c in candidates:
-        if (c / "robots").is_dir():
-            return c
+    if (candidates[-1] / "robots").is_dir():
+        return candidates[-1]
     raise ConfigError(f"no config directory found (looked in {', '.join(str(c) for c in candidates)})")
 
 
