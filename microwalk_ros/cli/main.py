@@ -415,6 +415,7 @@ def _effects(specs: list[str]) -> list:
 
 
 def cmd_simulate(args) -> int:
+    from ..core.simulation import Trajectory
     from ..io.bag import bag_sampling, step_dividing
     from ..studies.conditions import simulate, variants
 
@@ -431,6 +432,7 @@ def cmd_simulate(args) -> int:
             raise CliError(f"--plot {args.plot}: give a .png, .pdf or .svg file")
         _output_file(args.plot, "--plot")
     every, decimate = bag_sampling(args.sample_rate, num.time_step_s, cond.frequency_hz)
+    Trajectory.check_fits(round(num.duration_s / (every * num.time_step_s)), cfg.params.n_legs)  # before compiling
     _ensure_compiled(args)
     t0 = time.perf_counter()
     summary, traj = simulate(cfg, cond, num, robot, sample_rate_hz=1.0 / (every * num.time_step_s), effects=effects)
@@ -958,6 +960,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
         print(f"microwalk: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:  # an allocation no check foresaw: say so, without a traceback
+        print(f"microwalk: error: out of memory{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("microwalk: interrupted", file=sys.stderr)

@@ -16,6 +16,18 @@ MODELS_KEPT = 8  # time steps whose assembled models a simulation keeps (a live 
 COMPILE_NOTICE = "loading the model's compiled kernels (compiling them takes 1-3 min once after an install)"
 
 
+def available_memory_bytes() -> int | None:
+    """The memory free for a new allocation (Linux's MemAvailable), or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 @dataclass
 class Trajectory:
     """Time series of a run, sampled every ``record_every`` steps.
@@ -37,8 +49,26 @@ class Trajectory:
     voltage: np.ndarray
     events: np.ndarray  # (n, 5): time, leg, normal velocity before, normal, tangential impulse
 
+    @staticmethod
+    def nbytes_for(n_samples: int, n_legs: int) -> int:
+        """The memory a recording of ``n_samples`` samples takes (bytes)."""
+        floats = 1 + 5 + 5 + 4 + n_legs * (kernel.N_FOOT_REC + 2 + 1)
+        return int(n_samples) * (8 * floats + n_legs)
+
+    @classmethod
+    def check_fits(cls, n_samples: int, n_legs: int) -> None:
+        """ValueError, saying how much, if a recording of ``n_samples`` would not fit in the memory free now."""
+        need = cls.nbytes_for(n_samples, n_legs)
+        free = available_memory_bytes()
+        if free is not None and need > free:
+            raise ValueError(
+                f"a recording of {n_samples:.4g} samples needs {need / 2**30:.3g} GiB and {free / 2**30:.3g} GiB "
+                "of memory is free: shorten the run or lower its sample rate"
+            )
+
     @classmethod
     def empty(cls, n_samples: int, n_legs: int) -> Trajectory:
+        cls.check_fits(n_samples, n_legs)
         return cls(
             t=np.zeros(n_samples),
             body_pose=np.zeros((n_samples, 5)),

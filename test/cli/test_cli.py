@@ -47,6 +47,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
             "OrderedDict is not a microwalk_ros.studies.effects.Effect",
         ),
         (["simulate", "--effect", "tether_drag:bogus=1"], "unknown parameter 'bogus'; allowed: pull_per_weight"),
+        (["simulate", "--duration", "1e12"], "GiB of memory is free: shorten the run or lower its sample rate"),
         (["bag", "info", "/nonexistent/bag"], "/nonexistent/bag: no such bag"),
         (["bag", "info", "/"], "/: no .mcap file in the bag directory"),
     ],

@@ -74,3 +74,22 @@ def test_a_run_s_numbers_do_not_depend_on_whether_its_process_compiled_the_kerne
     cached = subprocess.run([sys.executable, "-c", _RUN], env=env, capture_output=True, text=True, timeout=900)
     assert cached.returncode == 0, cached.stderr[-3000:]
     assert fresh.stdout == cached.stdout
+
+
+def test_a_recording_too_large_for_memory_fails_before_it_steps_and_leaves_the_simulation_as_it_was(proto_80mm):
+    from microwalk_ros.core.actuation import tripod
+    from microwalk_ros.core.robot import RunParams
+    from microwalk_ros.core.simulation import Simulation, Trajectory, available_memory_bytes
+    from microwalk_ros.io.config import surface
+
+    sim = Simulation(proto_80mm.params, RunParams(surface("wood"), time_step_s=1e-4), tripod(30.0, 120.0))
+    sim.step(50)
+    before = (sim.t, sim.x.copy(), sim.v.copy(), sim.path.copy())
+    free = available_memory_bytes()
+    assert free is not None and free > 0  # Linux: MemAvailable
+    n = 2 * free // Trajectory.nbytes_for(1, sim.model.n_legs)
+    with pytest.raises(ValueError, match=r"GiB of memory is free: shorten the run or lower its sample rate"):
+        sim.step(int(n), 1)
+    assert sim.t == before[0] and np.array_equal(sim.x, before[1]) and np.array_equal(sim.v, before[2])
+    assert np.array_equal(sim.path, before[3])
+    assert len(sim.step(100, 10).t) == 10  # and it steps on as before
