@@ -71,12 +71,12 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.stats import chi2 as chi2_dist
 
 from ..io.config import load_robot
-from ..studies.conditions import batch_speeds, variants
+from ..studies.conditions import batch_speeds, unresolved, variants
 from ..studies.effects import BUILTIN, Combination, Effect, RobotGain, RobotStiffness
 from ..studies.executor import DaskExecutor, LocalExecutor
 from ..studies.experiment import Numerics, time_step
 from . import traces
-from .measurements import MeasurementSet
+from .measurements import MeasurementError, MeasurementSet
 
 REPORT_FORMAT = "microwalk-diagnosis/1"
 AMPLITUDE_RATIO = 1.15  # the amplitude table's level spacing (speeds between levels interpolated)
@@ -1120,6 +1120,10 @@ def diagnose(
     measured_traces = traces.load_all(mset.rows)  # a bad bag fails now, not after the fits
     effects = effects if effects is not None else [cls() for cls in BUILTIN.values()]
     num = Numerics(duration_s=settings.duration_s, transient_s=settings.transient_s, fast=settings.fast_steps)
+    bad = unresolved(cfg, [r.condition for r in mset.rows], num)  # before anything is simulated
+    if bad:
+        i, why = bad[0]
+        raise MeasurementError(f"{mset.path / 'conditions.csv'}: condition {mset.rows[i].id}: frequency_hz {why}")
     gap = _gap(cfg, mset, num, settings)
     carrying = np.abs(gap.meas) > CARRYING_SIGMAS * gap.sigma
     folds = [_HeldOut.of(label, held, gap.cov) for label, held in _folds(mset, carrying)]

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from ..io.config import load_robot, surface
-from ..studies.conditions import batch_speeds, variants
+from ..studies.conditions import batch_speeds, unresolved, variants
 from ..studies.experiment import Numerics, time_step
-from .measurements import load_conditions
+from .measurements import MeasurementError, load_conditions
 from .report import CorrectedModel, load_model
 
 PREDICT_NUMERICS = Numerics(duration_s=2.0, transient_s=0.5, fast=True)  # each drive's converged step
@@ -65,6 +65,10 @@ def predict(
     surface(where)  # unknown: ConfigError naming the known ones
     cfg = load_robot(model.robot)
     rows, conds = load_conditions(conditions, where)
+    bad = unresolved(cfg, conds, num)
+    if bad:
+        i, why = bad[0]
+        raise MeasurementError(f"{conditions}: row {i + 1}: frequency_hz {why}")
     if before_simulating is not None:
         before_simulating()
     v = batch_speeds(cfg, conds, num, variants(cfg, mc, seed), model.effects)

@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..core.actuation import SquareWave, resolution_error
 from ..core.calibration import with_free_motion_ratio
 from ..core.robot import RobotParams
 from ..core.simulation import Simulation, Trajectory
@@ -13,7 +14,7 @@ from ..core.summary import Summary, summarize
 from ..core.variation import leg_variants
 from ..io.config import RobotConfig
 from .effects import from_config
-from .experiment import Condition, Experiment, Numerics, apply_all, drive, run_params
+from .experiment import Condition, Experiment, Numerics, apply_all, drive, run_params, time_step
 
 
 def experiment(cfg: RobotConfig, cond: Condition, num: Numerics, robot: RobotParams | None = None, effects=()):
@@ -73,6 +74,16 @@ def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
         return [cfg.params]
     v = cfg.variation
     return leg_variants(cfg.params, n, seed, v.stiffness_rel_std, v.damping_rel_std, v.gain_rel_std)
+
+
+def unresolved(cfg: RobotConfig, conditions: list[Condition], num: Numerics) -> list[tuple[int, str]]:
+    """The conditions whose drive the step each runs at cannot resolve: ``(index, why)`` for each."""
+    out = []
+    for i, c in enumerate(conditions):
+        problem = resolution_error(SquareWave, c.frequency_hz, time_step(cfg, c, num))
+        if problem:
+            out.append((i, problem))
+    return out
 
 
 def batch_speeds(

@@ -64,6 +64,23 @@ def test_measurement_set_errors_name_file_line_and_column(tmp_path):
         measurements.load(d)
 
 
+def test_a_condition_whose_drive_no_step_resolves_is_named_before_anything_is_simulated(tmp_path, capsys):
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s\na,110,30,2\nfast,1e9,30,1\n")
+    assert main(["diagnose", str(d), "--out", str(tmp_path / "out")]) == 2  # (was: a run of 2e9 edges a second)
+    err = capsys.readouterr().err.strip()
+    assert "conditions.csv: condition fast: frequency_hz 1e+09 Hz cannot be resolved with time step" in err, err
+    assert not (tmp_path / "out" / "report.json").exists()
+    from microwalk_ros.core.actuation import tripod
+    from microwalk_ros.core.batch import forward_speeds
+    from microwalk_ros.core.robot import RunParams
+    from microwalk_ros.io.config import surface
+
+    cfg = load_robot("proto_80mm")
+    with pytest.raises(ValueError, match="robot 1: frequency 20000 Hz cannot be resolved with time step 0.0001 s"):
+        run = RunParams(surface("wood"), time_step_s=1e-4)
+        forward_speeds([cfg.params] * 2, run, [tripod(30, 100), tripod(30, 20000)], 0.2, 0.1)
+
+
 def test_every_effect_changes_the_model_and_rejects_out_of_bounds_values():
     cfg = load_robot("proto_80mm")
     num = Numerics(duration_s=1.5, transient_s=0.4)
@@ -206,6 +223,11 @@ def test_predict_with_a_corrected_model(tmp_path, capsys):
         ("frequency_hz,amplitude_v,surface\n110,30,ice\n", [], r"line 2: column surface: unknown surface 'ice'"),
         ("frequency_hz,amplitude_v\n110,30\n", ["--surface", "ice"], r"unknown surface 'ice'; known: .*wood"),
         ("frequency_hz,amplitude_v\n110,30\n", ["--mc", "1"], r"--mc must be an integer >= 2, got 1"),
+        (
+            "frequency_hz,amplitude_v\n110,30\n1e9,30\n",
+            [],
+            r"new.csv: row 2: frequency_hz 1e\+09 Hz cannot be resolved",
+        ),
     ],
 )
 def test_predict_rejects_bad_conditions_in_one_line(tmp_path, capsys, table, extra, message):
