@@ -27,7 +27,7 @@ from pathlib import Path
 
 import yaml
 
-from ..core.actuation import GAITS
+from ..core.actuation import GAITS, MAX_VOLTAGE_V
 from ..io.config import ConfigError, absolute_surface
 from ..io.config import surface as known_surface
 from ..studies.experiment import Condition
@@ -35,6 +35,7 @@ from ..studies.experiment import Condition
 FORMAT = "microwalk-measurements/1"
 REQUIRED = ("condition", "frequency_hz", "amplitude_v", "velocity_mm_s")
 CONDITION_REQUIRED = ("frequency_hz", "amplitude_v")  # what a condition to simulate needs
+MAX_SPEED_MM_S = 1e5  # 100 m/s: no legged microrobot walks so fast; a speed beyond it is in another unit
 OPTIONAL = {
     "surface": None,
     "payload_ratio": 1.0,
@@ -199,6 +200,9 @@ def _condition(values: dict, raw: dict, fail, surface: str, base: Path) -> Condi
         raise fail("frequency_hz", f"must be > 0, got {values['frequency_hz']:g}")
     if values["amplitude_v"] < 0:
         raise fail("amplitude_v", f"must be >= 0, got {values['amplitude_v']:g}")
+    if values["amplitude_v"] + abs(values["offset_v"]) > MAX_VOLTAGE_V:
+        peak = values["amplitude_v"] + abs(values["offset_v"])
+        raise fail("amplitude_v", f"amplitude_v + |offset_v| must be <= {MAX_VOLTAGE_V:g} V, got {peak:g} V")
     if values["payload_ratio"] < 1:
         raise fail("payload_ratio", f"must be >= 1 (total over robot mass), got {values['payload_ratio']:g}")
     if not 0 < values["duty"] < 1:
@@ -232,6 +236,9 @@ def _row(table: Path, line: int, raw: dict, surface: str, unknown: list[str], ro
     cond = _condition(values, raw, fail, surface, root)
     if values["velocity_std_mm_s"] is not None and values["velocity_std_mm_s"] < 0:
         raise fail("velocity_std_mm_s", "must be >= 0")
+    for col in ("velocity_mm_s", "velocity_std_mm_s"):
+        if values[col] is not None and abs(values[col]) > MAX_SPEED_MM_S:
+            raise fail(col, f"must be within {MAX_SPEED_MM_S:g} mm/s, got {values[col]:g} (in mm/s?)")
     trace = (raw.get("trace") or "").strip()
     return Row(
         id=cid,

@@ -59,6 +59,14 @@ def test_measurement_set_errors_name_file_line_and_column(tmp_path):
         measurements.load(d)
     d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,gait\na,60,30,-5,in_phase\nb,130,30,3,\n")
     assert [r.condition.gait for r in measurements.load(d).rows] == ["in_phase", "tripod"]
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s\na,130,30,3\nb,130,1e6,3\n")
+    with pytest.raises(MeasurementError, match=r"line 3: column amplitude_v: .* must be <= 1000 V, got 1e\+06 V"):
+        measurements.load(d)
+    d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s\na,130,30,1e300\n")
+    with pytest.raises(
+        MeasurementError, match=r"line 2: column velocity_mm_s: must be within 100000 mm/s, got 1e\+300"
+    ):
+        measurements.load(d)
     d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s,surface\na,130,30,3,metal\nb,130,30,3,ice\n")
     with pytest.raises(MeasurementError, match="line 3: column surface: unknown surface 'ice'; known: .*wood"):
         measurements.load(d)
