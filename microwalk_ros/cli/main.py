@@ -658,8 +658,11 @@ def cmd_diagnose(args) -> int:
     finally:
         if runner is not None:
             runner.close()
-    report.write(rep, args.out)
     v = rep["verdict"]
+    try:
+        report.write(rep, args.out)
+    except OSError as exc:  # the fits took minutes: say what they found
+        raise CliError(f"{exc}; the verdict was {v['effect']} ({v['reason']})") from None
     sig = "significant" if rep["gap"]["significant"] else "not significant"
     directed = rep["gap"]["directed"]
     best = "" if directed is None else f"; best effect {directed['effect']}: p = {directed['p_value']:.3g}"

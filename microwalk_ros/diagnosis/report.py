@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -22,7 +25,23 @@ class CorrectedModel(NamedTuple):
 
 
 def write(report: dict, out: Path) -> None:
+    """The report's files in ``out``, all or none: written apart first, then moved in.
+
+    A write that fails (a full disk) leaves ``out`` as it was and raises OSError naming it.
+    """
     out.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
+    try:
+        _write_files(report, staging)
+        for f in sorted(staging.iterdir()):
+            os.replace(f, out / f.name)
+    except OSError as exc:
+        raise OSError(f"{out}: cannot write the report ({exc.strerror or exc})") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_files(report: dict, out: Path) -> None:
     spectra = [t.get("spectra") for t in report.get("traces", [])]
     slim = dict(report, traces=[{k: v for k, v in t.items() if k != "spectra"} for t in report.get("traces", [])])
     (out / "report.json").write_text(json.dumps(slim, indent=2))  # spectra go to spectra.png

@@ -753,3 +753,25 @@ def test_other_form_benchmark_names_the_mechanisms(other_form_benchmark):
 def test_other_form_benchmark_s_corrected_models_predict_withheld_conditions_better(other_form_benchmark, figure):
     _, res = other_form_benchmark
     assert res["median_withheld_shrink"] > 0.0, res["per_set"]
+
+
+def test_a_report_that_cannot_be_written_leaves_the_directory_as_it_was(tmp_path, monkeypatch):
+    """A full disk while the report is written: the previous report stays whole, nothing half
+    written is left, and the error names the directory."""
+    import errno
+
+    from microwalk_ros.diagnosis import report
+
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "report.json").write_text('{"previous": true}')
+
+    def full_disk(rep, where):
+        (where / "report.json").write_text("{")  # a first file, then the disk is full
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(report, "_write_files", full_disk)
+    with pytest.raises(OSError, match=r"rep: cannot write the report \(No space left on device\)"):
+        report.write({"verdict": {"effect": "none"}}, out)
+    assert sorted(p.name for p in out.iterdir()) == ["report.json"]
+    assert (out / "report.json").read_text() == '{"previous": true}'
