@@ -10,6 +10,7 @@ recorder never deserialises. A bag whose writer died keeps every complete chunk;
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -229,6 +230,7 @@ class BagWriter:
         if self.path.exists() and any(self.path.iterdir()):
             raise BagError(f"{self.path}: bag directory exists and is not empty")
         self.file_name = f"{self.path.name}_0.mcap"
+        created = not self.path.exists()
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             with open(self.path / RESERVE_NAME, "wb") as reserve:
@@ -236,7 +238,12 @@ class BagWriter:
                 reserve.flush()
                 os.fsync(reserve.fileno())
             self._raw = open(self.path / self.file_name, "wb", buffering=0)
-        except OSError as exc:
+        except OSError as exc:  # nothing of the bag left behind: the directory as it was
+            _remove(self.path / RESERVE_NAME)
+            _remove(self.path / self.file_name)
+            if created:
+                with contextlib.suppress(OSError):
+                    self.path.rmdir()
             raise BagError(f"{self.path}: cannot create the bag ({exc.strerror or exc})") from None
         self._fh = _GuardedFile(self._raw)
         self.error: OSError | None = None  # the write error that ended recording, if any

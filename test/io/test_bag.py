@@ -183,6 +183,27 @@ def test_a_full_tmpfs_ends_in_a_closed_readable_bag(tmp_path):
         subprocess.run(["umount", str(mnt)], capture_output=True)
 
 
+def test_a_bag_a_full_disk_cannot_start_leaves_nothing_behind(tmp_path):
+    """On a 600 kiB tmpfs the writer's 1 MiB reserve does not fit: the error says so and
+    neither the reserve nor an empty .mcap stays (needs the permission to mount one)."""
+    import subprocess
+
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mnt)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        with pytest.raises(BagError, match=r"bag: cannot create the bag \(No space left on device\)"):
+            BagWriter(mnt / "bag")
+        assert list(mnt.iterdir()) == []
+        (mnt / "given").mkdir()  # a directory the user made stays, empty
+        with pytest.raises(BagError, match="cannot create the bag"):
+            BagWriter(mnt / "given")
+        assert list(mnt.iterdir()) == [mnt / "given"] and list((mnt / "given").iterdir()) == []
+    finally:
+        subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
 def test_an_existing_file_as_the_bag_is_an_error(tmp_path):
     f = tmp_path / "afile"
     f.write_text("x")
