@@ -11,6 +11,7 @@ from .actuation import SquareWave, Waveform, highest_frequency_hz, pack, resolut
 from .robot import Model, RobotParams, RunParams, assemble
 
 EVENT_CAPACITY = 200_000
+MEMORY_CHECKED_ABOVE_BYTES = 1 << 26  # recordings larger than this are checked against the free memory
 MODELS_KEPT = 8  # time steps whose assembled models a simulation keeps (a live drive's few steps)
 # what every command and node says while :meth:`Simulation.compile` runs
 COMPILE_NOTICE = "loading the model's compiled kernels (compiling them takes 1-3 min once after an install)"
@@ -59,6 +60,8 @@ class Trajectory:
     def check_fits(cls, n_samples: int, n_legs: int) -> None:
         """ValueError, saying how much, if a recording of ``n_samples`` would not fit in the memory free now."""
         need = cls.nbytes_for(n_samples, n_legs)
+        if need <= MEMORY_CHECKED_ABOVE_BYTES:  # a live tick's few samples: no file read per step
+            return
         free = available_memory_bytes()
         if free is not None and need > free:
             raise ValueError(

@@ -30,15 +30,17 @@ def write(report: dict, out: Path) -> None:
     A write that fails (a full disk) leaves ``out`` as it was and raises OSError naming it.
     """
     out.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
+    staging = None
     try:
+        staging = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
         _write_files(report, staging)
         for f in sorted(staging.iterdir()):
             os.replace(f, out / f.name)
     except OSError as exc:
         raise OSError(f"{out}: cannot write the report ({exc.strerror or exc})") from None
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def _write_files(report: dict, out: Path) -> None:
