@@ -239,8 +239,9 @@ class BagWriter:
                 os.fsync(reserve.fileno())
             self._raw = open(self.path / self.file_name, "wb", buffering=0)
         except OSError as exc:  # nothing of the bag left behind: the directory as it was
-            _remove(self.path / RESERVE_NAME)
-            _remove(self.path / self.file_name)
+            for leftover in (self.path / RESERVE_NAME, self.path / self.file_name):
+                with contextlib.suppress(OSError):  # (no such file, or no directory to hold it)
+                    leftover.unlink()
             if created:
                 with contextlib.suppress(OSError):
                     self.path.rmdir()

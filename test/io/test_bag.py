@@ -209,6 +209,8 @@ def test_an_existing_file_as_the_bag_is_an_error(tmp_path):
     f.write_text("x")
     with pytest.raises(BagError, match="is a file"):
         BagWriter(f)
+    with pytest.raises(BagError, match=r"afile/bag: cannot create the bag \(Not a directory\)"):
+        BagWriter(f / "bag")
 
 
 def test_a_split_bag_is_read_whole_in_time_order(bag, tmp_path):
