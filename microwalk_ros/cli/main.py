@@ -492,7 +492,7 @@ def _runner(args):
 
 
 def cmd_sweep(args) -> int:
-    from ..core.actuation import SquareWave, resolution_error
+    from ..studies.conditions import unresolved
     from ..studies.experiment import time_step
     from ..studies.sweep import SweepInterrupted, grid, parse_range, plot, run_sweep, write_csv
 
@@ -503,11 +503,9 @@ def cmd_sweep(args) -> int:
     base, num = _condition(args, cfg)
     num = replace(num, time_step_s=args.dt, fast=True)  # without --dt: each condition's own step
     conds = grid(base, ranges)
+    for _, problem in unresolved(cfg, conds, num)[:1]:
+        raise CliError(f"--vary frequency up to {problem}")
     steps = [time_step(cfg, c, num) for c in conds]
-    for c, dt in zip(conds, steps, strict=True):
-        problem = resolution_error(SquareWave, c.frequency_hz, dt)
-        if problem:
-            raise CliError(f"--vary frequency up to {problem}")
     _output_dir(args.out, "the sweep directory")
     if not args.dt:
         print(

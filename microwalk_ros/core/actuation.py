@@ -182,6 +182,15 @@ def resolution_error(wave: Waveform | type, frequency_hz: float, time_step_s: fl
     )
 
 
+def drive_error(waves: list[Waveform], time_step_s: float) -> str | None:
+    """Why ``time_step_s`` cannot resolve one of a leg set's waveforms, or None if it resolves them all."""
+    for w in waves:
+        problem = resolution_error(w, getattr(w, "frequency_hz", 0.0), time_step_s)
+        if problem:
+            return f"frequency {problem}"
+    return None
+
+
 def level(wave: Waveform, t: float) -> float:
     """A waveform's voltage at ``t``: the kernel's own evaluation (right-continuous at edges)."""
     p = pack([wave], 1)

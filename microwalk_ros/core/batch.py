@@ -19,7 +19,7 @@ from collections import OrderedDict
 import numpy as np
 
 from . import kernel
-from .actuation import Waveform, pack, resolution_error
+from .actuation import Waveform, drive_error, pack
 from .robot import Model, RobotParams, RunParams, assemble
 
 MODELS_KEPT = 512  # assembled models kept (a few kB each), the least recently used dropped
@@ -66,10 +66,9 @@ def forward_speeds(
     if len(runs) != len(robots):
         raise ValueError(f"need one run per robot: {len(robots)} robots, {len(runs)} runs")
     for i, (drive, rp) in enumerate(zip(waves, runs, strict=True)):  # as Simulation.set_waveforms checks
-        for w in drive:
-            problem = resolution_error(w, getattr(w, "frequency_hz", 0.0), rp.time_step_s)
-            if problem:
-                raise ValueError(f"robot {i}: frequency {problem}")
+        problem = drive_error(drive, rp.time_step_s)
+        if problem:
+            raise ValueError(f"robot {i}: {problem}")
     models = [assembled(r, rp) for r, rp in zip(robots, runs, strict=True)]
     packed = [pack(w, m.n_legs) for w, m in zip(waves, models, strict=True)]
     shapes = {(m.n_coordinates, m.n_legs) for m in models}

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import kernel
-from .actuation import SquareWave, Waveform, highest_frequency_hz, pack, resolution_error
+from .actuation import SquareWave, Waveform, drive_error, highest_frequency_hz, pack
 from .robot import Model, RobotParams, RunParams, assemble
 
 EVENT_CAPACITY = 200_000
@@ -152,10 +152,9 @@ class Simulation:
         Raises ``ValueError``, changing nothing, if the step cannot resolve the drive.
         """
         dt = self.dt if time_step_s is None else time_step_s
-        for w in waves:
-            problem = resolution_error(w, getattr(w, "frequency_hz", 0.0), dt)
-            if problem:
-                raise ValueError(f"frequency {problem}")
+        problem = drive_error(waves, dt)
+        if problem:
+            raise ValueError(problem)
         if dt != self.dt:
             self.model = self.model_at(dt)
         self._waves = pack(list(waves), self.model.n_legs)

@@ -108,11 +108,13 @@ def config_dir() -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory  # optional, ROS installs
 
-        candidates.append(Path(get_package_share_directory("microwalk_ros")) / "config")
+        share = Path(get_package_share_directory("microwalk_ros")) / "config"
     except Exception:  # noqa: BLE001 - not installed as a ROS package
-        pass
-    if (candidates[-1] / "robots").is_dir():
-        return candidates[-1]
+        share = None
+    if share is not None:
+        if (share / "robots").is_dir():
+            return share
+        candidates.append(share)
     raise ConfigError(f"no config directory found (looked in {', '.join(str(c) for c in candidates)})")
 
 
