@@ -890,9 +890,10 @@ def cmd_identify(args) -> int:
     if args.json:
         print(json.dumps(result.as_dict(), indent=1))
         return 0
-    for p, v, h, a in zip(result.parameters, result.values, result.holding, result.also_holding, strict=True):
+    rows = (result.parameters, result.values, result.holding, result.also_holding, result.holding_jointly)
+    for p, v, h, a, j in zip(*rows, strict=True):
         span = (
-            f"; {describe_interval(p, h, len(result.parameters), a)}"
+            f"; {describe_interval(p, h, len(result.parameters), a, j)}"
             if h
             else "; the training checks do not all hold at this value"
         )

@@ -16,8 +16,10 @@ around the identified value over which every training check holds, the other par
 held at their identified values, its edges located by bisection to within
 :data:`EDGE_TOLERANCE` of the bounds' width (an edge at a bound means the checks hold up
 to it). Tried values on the same line outside it where the checks also hold (a check's
-verdict need not change only once) are reported beside it. It is a set-membership interval
-on the checks' ranges, not a confidence interval: the checks state ranges, not
+verdict need not change only once) are reported beside it. With several parameters, each
+one's range with the others free is reported too (:func:`_joint_extent`): parameters that
+trade off hold far beyond their intervals at the optimum. Both are set-membership ranges
+on the checks' ranges, not confidence intervals: the checks state ranges, not
 measurements with errors.
 """
 
@@ -77,6 +79,7 @@ class Identification:
     distance: float  # the training checks' summed distance from their ranges' middles at ``values``
     holding: tuple[tuple[float, float] | None, ...]  # per parameter: its holding interval (None: no value holds)
     also_holding: tuple[tuple[float, ...], ...]  # per parameter: tried values on its line, outside it, that hold
+    holding_jointly: tuple[tuple[float, float] | None, ...]  # per parameter: its range, the others free (None: one)
     evaluations: int
     trained: tuple[Outcome, ...]
     predicted: tuple[Outcome, ...]
@@ -94,8 +97,11 @@ class Identification:
                     "training_checks_hold_over": None if h is None else list(h),
                     "edges_located_to": EDGE_TOLERANCE * (p.high - p.low),
                     "also_hold_at": list(a),
+                    "training_checks_hold_over_with_the_others_free": None if j is None else list(j),
                 }
-                for p, v, h, a in zip(self.parameters, self.values, self.holding, self.also_holding, strict=True)
+                for p, v, h, a, j in zip(
+                    self.parameters, self.values, self.holding, self.also_holding, self.holding_jointly, strict=True
+                )
             ],
             "distance": self.distance,
             "evaluations": self.evaluations,
@@ -215,6 +221,10 @@ def identify(
         holding = [
             _holding_interval(i, best, parameters, tried, holds) if holds_best else None for i in range(len(parameters))
         ]
+        jointly = [
+            _joint_extent(i, best, holding, parameters, tried, distance) if holds_best and len(parameters) > 1 else None
+            for i in range(len(parameters))
+        ]
     also = tuple(
         tuple(sorted({x for x, good in _on_line(tried, best, i) if good and (h is None or not h[0] <= x <= h[1])}))
         for i, h in enumerate(holding)
@@ -222,7 +232,7 @@ def identify(
     sources = [
         f"identified: microwalk identify on {', '.join(train)} (data/paper_facts.yaml), searched over "
         f"[{p.low:g}, {p.high:g}]: {best[i]:.4g}"
-        + (f"; {describe_interval(p, h, len(parameters), also[i])}" if h else "")
+        + (f"; {describe_interval(p, h, len(parameters), also[i], jointly[i])}" if h else "")
         for i, (p, h) in enumerate(zip(parameters, holding, strict=True))
     ]
     text = yaml.safe_dump(_set(data, parameters, best, sources), sort_keys=False, width=120)
@@ -234,6 +244,7 @@ def identify(
         distance=float(d_best),
         holding=tuple(holding),
         also_holding=also,
+        holding_jointly=tuple(jointly),
         evaluations=len(tried),
         trained=tuple(trained),
         predicted=tuple(predicted),
@@ -242,16 +253,23 @@ def identify(
 
 
 def describe_interval(
-    p: Parameter, holding: tuple[float, float], n_parameters: int = 1, also: tuple[float, ...] = ()
+    p: Parameter,
+    holding: tuple[float, float],
+    n_parameters: int = 1,
+    also: tuple[float, ...] = (),
+    jointly: tuple[float, float] | None = None,
 ) -> str:
     """The holding interval in words, as the identified config's source and ``microwalk identify`` give it."""
-    lo, hi = holding
-    at = [" (the bound)" if edge == bound else "" for edge, bound in ((lo, p.low), (hi, p.high))]
+
+    def span(lo: float, hi: float) -> str:
+        at = [" (the bound)" if edge == bound else "" for edge, bound in ((lo, p.low), (hi, p.high))]
+        return f"[{lo:.4g}{at[0]}, {hi:.4g}{at[1]}]"
+
     return (
-        f"the training checks hold over [{lo:.4g}{at[0]}, {hi:.4g}{at[1]}], edges to within "
-        f"{EDGE_TOLERANCE * (p.high - p.low):.2g}"
+        f"the training checks hold over {span(*holding)}, edges to within {EDGE_TOLERANCE * (p.high - p.low):.2g}"
         + (", the other parameters at their identified values" if n_parameters > 1 else "")
         + (f" (apart from it, also at {', '.join(f'{x:.4g}' for x in also)} of the values tried)" if also else "")
+        + (f"; with the others free, over at least {span(*jointly)}" if jointly is not None else "")
     )
 
 
@@ -264,38 +282,122 @@ def _on_line(tried, best, i) -> list[tuple[float, bool]]:
 def _holding_interval(i, best, parameters, tried, holds) -> tuple[float, float]:
     """Parameter ``i``'s holding interval around ``best`` (where every training check holds).
 
-    The other parameters stay at ``best``. On each side, the points already tried on that
-    line bracket the nearest value where a check fails (or the bound, tried if it was not);
-    the edge is then bisected to :data:`EDGE_TOLERANCE` of the searched width. ``holds``
-    measures the checks at a point (and records it in ``tried``).
+    The other parameters stay at ``best``; each edge is located by :func:`_edge`.
+    """
+    return _edge(i, best, -1.0, parameters, tried, holds), _edge(i, best, 1.0, parameters, tried, holds)
+
+
+def _edge(i, anchor, side, parameters, tried, holds) -> float:
+    """How far parameter ``i`` goes from the holding point ``anchor`` towards ``side`` with the checks holding.
+
+    The other parameters stay at ``anchor``. The points already tried on that line bracket
+    the nearest value where a check fails (or the bound, tried if it was not); the edge is
+    then bisected to :data:`EDGE_TOLERANCE` of the searched width. ``holds`` measures the
+    checks at a point (and records it in ``tried``).
     """
     p = parameters[i]
+    bound = p.low if side < 0 else p.high
     tol = EDGE_TOLERANCE * (p.high - p.low)
-    edges = []
-    for side, bound in ((-1.0, p.low), (1.0, p.high)):
-        inside = float(best[i])
-        line = _on_line(tried, best, i)  # the points tried so far (a failing bound tried below adds none between)
-        failing = [x for x, good in line if not good and side * (x - inside) > 0]
-        if not failing:  # the bound holds if it was tried (it did not fail); else try it
-            at_bound = best.copy()
-            at_bound[i] = bound
-            if any(x == bound for x, _ in line) or holds(at_bound):
-                edges.append(bound)
-                continue
-            failing = [bound]
-        outside = min(failing, key=lambda x: side * (x - inside))
-        between = [x for x, good in line if good and 0 < side * (x - inside) < side * (outside - inside)]
-        if between:
-            inside = max(between, key=lambda x: side * (x - inside))
-        while abs(outside - inside) > tol:
-            mid = best.copy()
-            mid[i] = 0.5 * (inside + outside)
-            if holds(mid):
-                inside = float(mid[i])
+    inside = float(anchor[i])
+    line = _on_line(tried, anchor, i)  # the points tried so far (a failing bound tried below adds none between)
+    failing = [x for x, good in line if not good and side * (x - inside) > 0]
+    if not failing:  # the bound holds if it was tried (it did not fail); else try it
+        at_bound = np.array(anchor, dtype=float)
+        at_bound[i] = bound
+        if any(x == bound for x, _ in line) or holds(at_bound):
+            return float(bound)
+        failing = [bound]
+    outside = min(failing, key=lambda x: side * (x - inside))
+    between = [x for x, good in line if good and 0 < side * (x - inside) < side * (outside - inside)]
+    if between:
+        inside = max(between, key=lambda x: side * (x - inside))
+    while abs(outside - inside) > tol:
+        mid = np.array(anchor, dtype=float)
+        mid[i] = 0.5 * (inside + outside)
+        if holds(mid):
+            inside = float(mid[i])
+        else:
+            outside = float(mid[i])
+    return float(inside)
+
+
+def _joint_extent(i, best, holding, parameters, tried, distance) -> tuple[float, float]:
+    """How far parameter ``i`` ranges over the points found where every check holds, the others free.
+
+    Parameters that trade off give a holding set stretched along a slanted direction, which
+    the intervals along each parameter's own line (``holding``, the others at ``best``) cut
+    across. A quadratic model of the training distance around ``best``, its curvature along
+    each parameter from the points already tried at those intervals' edges and across each
+    pair from one point more, gives the direction in which ``i`` goes furthest for the same
+    distance; the edge along that ray from ``best`` is bisected on the checks' verdict. The
+    extent is that of every holding point tried, so it contains ``holding[i]``; every edge is
+    a point where the checks hold, so it is an inner estimate of the holding set's extent.
+    ``distance`` measures the training checks at a point (and records it in ``tried``).
+    """
+    d = len(parameters)
+    low = np.array([p.low for p in parameters])
+    high = np.array([p.high for p in parameters])
+    best = np.asarray(best, dtype=float)
+    half = np.array(
+        [max(0.5 * (h[1] - h[0]), EDGE_TOLERANCE * (p.high - p.low)) for p, h in zip(parameters, holding, strict=True)]
+    )
+
+    def at(x) -> float:
+        """The training distance at ``x``: read back if tried, else measured."""
+        hit = next((t for t in tried if np.array_equal(t[0], x)), None)
+        if hit is None:
+            distance(x)
+            hit = tried[-1]
+        return float(hit[1])
+
+    def holds(x) -> bool:
+        distance(x)
+        return bool(tried[-1][2])
+
+    d0 = at(best)
+
+    curvature = np.zeros((d, d))
+    for k in range(d):
+        edges = []
+        for edge in holding[k]:
+            x = best.copy()
+            x[k] = edge
+            z = (edge - best[k]) / half[k]
+            if z != 0.0 and np.isfinite(at(x)):
+                edges.append((at(x) - d0) / z**2)
+        curvature[k, k] = max(float(np.mean(edges)) if edges else 0.0, 0.0)
+    for k in range(d):
+        for m in range(k + 1, d):
+            x = best.copy()
+            x[k] += half[k] / np.sqrt(2)
+            x[m] += half[m] / np.sqrt(2)
+            x = np.clip(x, low, high)
+            zk, zm = (x[k] - best[k]) / half[k], (x[m] - best[m]) / half[m]
+            if zk != 0.0 and zm != 0.0 and np.isfinite(at(x)):
+                rest = at(x) - d0 - curvature[k, k] * zk**2 - curvature[m, m] * zm**2
+                curvature[k, m] = curvature[m, k] = rest / (2 * zk * zm)
+    w, vectors = np.linalg.eigh(curvature)
+    w = np.maximum(w, 1e-9 * max(float(w.max()), 1.0))  # a flat or saddle direction: bounded by the box
+    inverse = (vectors / w) @ vectors.T
+    tol = EDGE_TOLERANCE * (parameters[i].high - parameters[i].low)
+    for side in (-1.0, 1.0):
+        u = side * inverse[:, i] * half  # in the parameters' own units
+        if not np.all(np.isfinite(u)) or u[i] * side <= 0:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(u > 0, (high - best) / u, np.where(u < 0, (low - best) / u, np.inf))
+        t_out = float(np.min(room))  # the ray leaves the bounds there
+        if not np.isfinite(t_out) or holds(best + t_out * u):
+            continue
+        t_in = 0.0
+        while abs(t_out - t_in) * abs(u[i]) > tol:
+            t = 0.5 * (t_in + t_out)
+            if holds(best + t * u):
+                t_in = t
             else:
-                outside = float(mid[i])
-        edges.append(inside)
-    return float(edges[0]), float(edges[1])
+                t_out = t
+    good = [v[i] for v, _, ok, _ in tried if ok]
+    return float(min(good)), float(max(good))
 
 
 def _search(distance, parameters: tuple[Parameter, ...], grid: int | None) -> np.ndarray:

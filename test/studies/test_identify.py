@@ -8,7 +8,14 @@ from conftest import REPO
 from microwalk_ros.cli.main import main
 from microwalk_ros.io.config import ConfigError, load_robot
 from microwalk_ros.studies.facts import CALIBRATED, CHECKS, SHIPPED_TRAINED, paper_results
-from microwalk_ros.studies.identify import EDGE_TOLERANCE, Parameter, identify
+from microwalk_ros.studies.identify import (
+    EDGE_TOLERANCE,
+    Parameter,
+    _holding_interval,
+    _joint_extent,
+    _search,
+    identify,
+)
 
 ROBOT = REPO / "config" / "robots" / "proto_80mm.yaml"
 
@@ -88,6 +95,66 @@ def test_identify_finds_a_stated_ratio_from_a_wrong_start_and_writes_its_provena
     assert cfg.params.name == "proto_80mm"
     # everything else is the original's, source and all
     assert yaml.safe_load(out.read_text())["legs"]["first_mode_stiffness"] == data["legs"]["first_mode_stiffness"]
+
+
+def test_with_correlated_parameters_the_joint_range_reaches_past_the_interval_at_the_optimum():
+    """Two parameters that trade off (a holding set along a thin tilted ellipse): each one's range
+    with the other free is far wider than its interval with the other at the optimum, every
+    reported edge is a point where the checks hold, and it covers most of the true extent."""
+    parameters = (Parameter("a", 0.0, 1.0), Parameter("b", 0.0, 1.0))
+    major, minor = 0.45, 0.04  # the ellipse's half-axes, along and across the diagonal through (0.5, 0.45)
+
+    def form(x) -> float:  # 1 on the ellipse
+        u, w = x[0] - 0.5, x[1] - 0.45
+        return ((u + w) / np.sqrt(2) / major) ** 2 + ((u - w) / np.sqrt(2) / minor) ** 2
+
+    def inside(x) -> bool:
+        return form(x) <= 1.0
+
+    tried = []
+
+    def distance(x) -> float:  # not quadratic: the search's model of it is only a guide
+        x = np.asarray(x, dtype=float)
+        d = form(x) + 0.3 * form(x) ** 2
+        tried.append((x, d, inside(x), []))
+        return d
+
+    def holds(x) -> bool:
+        distance(x)
+        return tried[-1][2]
+
+    best = _search(distance, parameters, None)
+    holding = [_holding_interval(i, best, parameters, tried, holds) for i in range(2)]
+    assert inside(best)
+    true_half = np.sqrt((major**2 + minor**2) / 2)  # the ellipse's extent along either axis
+    for i, centre in enumerate((0.5, 0.45)):
+        lo, hi = holding[i]
+        j_lo, j_hi = _joint_extent(i, best, holding, parameters, tried, distance)
+        assert j_lo <= lo and hi <= j_hi
+        assert hi - lo < 0.2 * (j_hi - j_lo)  # the interval at the optimum alone says little
+        assert centre - true_half <= j_lo and j_hi <= centre + true_half  # an inner estimate
+        assert j_hi - j_lo > 0.8 * 2 * true_half
+        assert any(ok and v[i] == j_lo for v, _, ok, _ in tried) and any(ok and v[i] == j_hi for v, _, ok, _ in tried)
+
+
+def test_identify_of_two_parameters_reports_each_range_with_the_other_free(tmp_path):
+    """The free z/y depends on the vertical actuation, not on the forward bending ratio (each leg's
+    forward actuation is set from the ratio at load): the ratio holds over its whole bounds, and each
+    range with the other free contains its interval at the optimum."""
+    result = identify(
+        "proto_80mm", ["actuator.vertical_over_forward=5:20", "legs.forward_frequency_ratio"],
+        ["yz_motion_ratio_80mm"], predict=[], grid=3,
+    )  # fmt: skip
+    (lo, hi), ratio = result.holding
+    assert lo < 10.0 < hi and ratio == (1.0, 1.75)
+    for h, j in zip(result.holding, result.holding_jointly, strict=True):
+        assert j[0] <= h[0] and h[1] <= j[1]
+    assert result.holding_jointly[1] == (1.0, 1.75)
+    entry = yaml.safe_load(result.config_text)["actuator"]["vertical_over_forward"]
+    assert "the other parameters at their identified values; with the others free, over at least" in entry["source"]
+    assert result.as_dict()["parameters"][0]["training_checks_hold_over_with_the_others_free"] == list(
+        result.holding_jointly[0]
+    )
 
 
 def test_cli_identify_reports_training_and_held_out_checks(tmp_path, capsys):
