@@ -91,6 +91,16 @@ def _positive(name: str):
     return _number(name, strict=True)
 
 
+def _time_step(text: str) -> float:
+    """argparse type of ``--dt``: a step the model takes (:data:`~microwalk_ros.core.robot.MIN_TIME_STEP_S` up)."""
+    from ..core.robot import MAX_TIME_STEP_S, MIN_TIME_STEP_S
+
+    value = _positive("--dt")(text)
+    if not MIN_TIME_STEP_S <= value <= MAX_TIME_STEP_S:
+        raise argparse.ArgumentTypeError(f"--dt must be within {MIN_TIME_STEP_S:g}-{MAX_TIME_STEP_S:g} s, got {text}")
+    return value
+
+
 def _nonnegative(name: str):
     return _number(name, strict=False)
 
@@ -112,7 +122,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--dt",
-        type=_positive("--dt"),
+        type=_time_step,
         default=None,
         help="time step (s); default: the longest the robot config says is converged for each drive",
     )

@@ -141,6 +141,10 @@ class ContactSettings:
                 raise ValueError(f"contact {name} must be >= 0, got {getattr(self, name)}")
 
 
+MIN_TIME_STEP_S = 1e-8  # a hundredth of the 1 us step every converged step is measured against
+MAX_TIME_STEP_S = 1e-2  # a hundred steps a second: no drive the model resolves is slower
+
+
 @dataclass(frozen=True)
 class RunParams:
     """What is simulated: the environment and the numerics."""
@@ -160,8 +164,10 @@ class RunParams:
             raise ValueError(f"dofs must be one of {sorted(DOF_SETS)}, got {self.dofs!r}")
         if self.n_modes < 1:
             raise ValueError(f"n_modes must be >= 1, got {self.n_modes}")
-        if not self.time_step_s > 0:
-            raise ValueError(f"time_step_s must be > 0, got {self.time_step_s}")
+        if not MIN_TIME_STEP_S <= self.time_step_s <= MAX_TIME_STEP_S:
+            raise ValueError(
+                f"time_step_s must be within {MIN_TIME_STEP_S:g}-{MAX_TIME_STEP_S:g} s, got {self.time_step_s:g}"
+            )
         if self.payload_mass_kg < 0:
             raise ValueError(f"payload_mass_kg must be >= 0, got {self.payload_mass_kg}")
 

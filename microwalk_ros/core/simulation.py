@@ -169,10 +169,8 @@ class Simulation:
         :meth:`set_waveforms` can change the step mid-run. Assembling takes
         10-40 ms; callers with a real-time thread call this first, outside their lock.
         """
-        if not time_step_s > 0:
-            raise ValueError(f"time step must be > 0 s, got {time_step_s}")
         model = self._models.get(time_step_s)
-        if model is None:
+        if model is None:  # (RunParams checks the step)
             model = assemble(self.model.robot, replace(self.model.run, time_step_s=time_step_s))
             if len(self._models) >= MODELS_KEPT:  # the oldest but the one built first (the reference step)
                 self._models.pop(list(self._models)[1])

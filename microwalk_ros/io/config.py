@@ -18,7 +18,7 @@ import yaml
 
 from ..core.calibration import calibration_modes, gain_for_free_amplitude, held_foot_columns, with_free_motion_ratio
 from ..core.laminate import Laminate
-from ..core.robot import RobotParams, Surface
+from ..core.robot import MIN_TIME_STEP_S, RobotParams, Surface
 from .units import to_si
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
@@ -293,14 +293,21 @@ def _load_yaml(path: Path) -> dict:
 
 
 def resolve_robot_path(name_or_path: str | Path) -> Path:
+    """A robot config's file: the path given, or the shipped config of that name."""
+    text = str(name_or_path)
+    if not text.strip():
+        raise ConfigError(f"robot: a config name ({', '.join(robot_names())}) or a robot YAML's path, got {text!r}")
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        return p
-    candidate = config_dir() / "robots" / f"{name_or_path}.yaml"
-    if not candidate.exists():
-        raise ConfigError(
-            f"unknown robot {str(name_or_path)!r}; known: {', '.join(robot_names())}, or a path to a robot YAML"
-        )
+    candidate = config_dir() / "robots" / f"{text}.yaml"
+    try:
+        if p.suffix in (".yaml", ".yml") or p.exists():
+            return p
+        found = candidate.exists()
+    except OSError:  # a name too long for a path
+        found = False
+    if not found:
+        shown = repr(text) if len(text) <= 80 else f"{text[:60]!r}... ({len(text)} characters)"
+        raise ConfigError(f"unknown robot {shown}; known: {', '.join(robot_names())}, or a path to a robot YAML")
     return candidate
 
 
@@ -441,7 +448,7 @@ def _parse_robot(path: Path) -> RobotConfig:
                 raise ConfigError(f"{path}: effects[{i}].params: must map parameter names to numbers")
             effects.append({"name": item["name"], "params": {k: float(v) for k, v in params.items()}})
     drive = r.child("nominal_drive")
-    time_step = r.quantity("time_step", minimum=0, exclusive=True, maximum=1e-3)
+    time_step = r.quantity("time_step", minimum=MIN_TIME_STEP_S, maximum=1e-3)
     fast_step, fast_per_period = None, None
     fast = r.child("fast_time_step", required=False)
     if fast is not None:

@@ -54,6 +54,7 @@ DRIVE_TOPICS = {
 # A VM can withhold the CPU from a real-time thread for 100-220 ms, a lag caught up in
 # about lag / (1 - c) of back-to-back ticks (c, the tick's share of its period).
 MAX_LAG_S = 0.25
+MAX_SLEEP_S = 0.05  # the longest the tick thread sleeps without looking at its parameters and a stop
 CATCH_UP_TICKS = 10  # a late tick advances at most this many periods, so none holds the loop for long
 COMMAND_QOS = messages.Qos(reliability="reliable", durability="volatile", depth=10)  # accepts latched publishers too
 
@@ -78,7 +79,7 @@ PARAMETERS = {
     "time_step": (
         0.0,
         "model time step in s; 0 = the longest converged step for the drive in force (it follows the drive, "
-        "dividing the publish period; voltage tables run at the robot config's time_step)",
+        "dividing the publish period; voltage tables run at the robot config's time_step); else at least 1e-8 s",
         (0.0, 1e-3),
     ),
     "seed": (-1, "Monte Carlo leg variant seed; -1 = nominal legs", (-1, 2**31 - 1)),
@@ -608,6 +609,9 @@ class SimulatorNode(Node):
             self._rebuild_requested = False
         self._restart_clock = True
 
+    def _rtf(self) -> float:
+        return float(self.get_parameter("real_time_factor").value)
+
     def _run_loop(self) -> None:
         self._prioritise()
         clock = TickClock(CATCH_UP_TICKS, MAX_LAG_S)
@@ -618,7 +622,7 @@ class SimulatorNode(Node):
             if self._rebuild_requested:
                 self._take_pending()
             rate = float(self.get_parameter("publish_rate").value)
-            rtf = float(self.get_parameter("real_time_factor").value)
+            rtf = self._rtf()
             period = 1.0 / rate
             if (rate, rtf) != clock_key:  # new deadlines from here on: simulated time stays continuous
                 clock_key = (rate, rtf)
@@ -645,12 +649,18 @@ class SimulatorNode(Node):
                     raise
                 break
             now = time.monotonic()
-            pause = clock.ticked(now, self.sim.t, period, rtf)
-            if pause > 0:
-                time.sleep(pause)
-            if now >= next_diag and self.context.ok():
-                self._diagnostics(clock.figures(now, self.sim.t, rtf))
-                next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
+            next_tick = now + clock.ticked(now, self.sim.t, period, rtf)
+            while True:  # to the next tick, in slices: a slow motion's long wait still sees changes and a stop
+                if now >= next_diag and self.context.ok():
+                    self._diagnostics(clock.figures(now, self.sim.t, rtf))
+                    next_diag = now + 1.0 / float(self.get_parameter("diagnostics_rate").value)
+                left = next_tick - now
+                if left <= 0 or not self._running or self._paused or self._rebuild_requested:
+                    break
+                if left > MAX_SLEEP_S and (float(self.get_parameter("publish_rate").value), self._rtf()) != clock_key:
+                    break  # new deadlines at the loop's top
+                time.sleep(max(min(left, next_diag - now, MAX_SLEEP_S), 0.0))
+                now = time.monotonic()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,9 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     [
         (["simulate", "--robot", "no_such_robot"], "unknown robot 'no_such_robot'"),
         (["simulate", "--duration", "-1"], "--duration must be a finite number > 0"),
+        (["simulate", "--dt", "1e-300"], "--dt must be within 1e-08-0.01 s, got 1e-300"),
+        (["simulate", "--robot", ""], "robot: a config name (mm_scale, proto_30mm, proto_80mm) or a robot YAML"),
+        (["simulate", "--robot", "r" * 5000], "unknown robot 'rrrr"),
         (["simulate", "--frequency", "20000"], "cannot be resolved with time step"),
         (["simulate", "--surface", "ice"], "unknown surface 'ice'; known: metal, wood"),
         (["simulate", "--plot", "run.txt"], "--plot run.txt: give a .png, .pdf or .svg file"),

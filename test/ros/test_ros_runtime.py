@@ -208,6 +208,32 @@ def test_a_step_too_long_for_the_robot_s_own_drive_is_rejected_naming_the_field(
     assert sim.sim.t > t and sim._thread.is_alive()
 
 
+def test_extreme_slow_motion_waits_for_a_change_and_a_step_too_short_is_rejected(running):
+    """A real-time factor of 1e-300 puts the next tick ages away: the tick thread waits in slices,
+    so it keeps reporting, takes the next change at once and stops when asked; a step the model
+    cannot take is a rejection naming the field, not a crash of the tick thread."""
+    sim, spin, diags = running
+    assert _set(sim, "real_time_factor", 1e-300).successful
+    spin(0.3)
+    t_slow, n = sim.sim.t, len(diags)
+    spin(2.5)
+    assert sim.sim.t - t_slow < 0.002 and sim._thread.is_alive()
+    assert len(diags) >= n + 2 and float(diags[-1]["target_rtf"]) == 1e-300, "no diagnostics in slow motion"
+    assert _set(sim, "real_time_factor", 1.0).successful
+    sim_s, wall_s = _advance_over(sim, spin, 1.0)
+    assert sim_s / wall_s == pytest.approx(1.0, rel=0.3), "the change back was not taken"
+    res = _set(sim, "time_step", 1e-300)
+    assert not res.successful and res.reason.startswith("time_step must be 0") and "1e-08" in res.reason
+    t = sim.sim.t
+    spin(0.3)
+    assert sim.sim.t > t and sim._thread.is_alive()
+    assert _set(sim, "real_time_factor", 1e-300).successful
+    spin(0.3)
+    started = time.monotonic()
+    sim.stop()
+    assert time.monotonic() - started < 3.0 and not sim._thread.is_alive(), "a slow-motion wait held the stop"
+
+
 def test_diagnostics_go_on_while_paused_and_say_so(running):
     sim, spin, diags = running
     sim.pause(True)
