@@ -502,9 +502,9 @@ def _runner(args):
 
 
 def cmd_sweep(args) -> int:
-    from ..studies.conditions import unresolved
+    from ..studies.conditions import refused, unresolved
     from ..studies.experiment import time_step
-    from ..studies.sweep import SweepInterrupted, grid, parse_range, plot, run_sweep, write_csv
+    from ..studies.sweep import SweepInterrupted, grid, parse_range, plot, point, run_sweep, write_csv
 
     cfg = _load(args)
     ranges = [parse_range(v) for v in args.vary]
@@ -515,6 +515,8 @@ def cmd_sweep(args) -> int:
     conds = grid(base, ranges)
     for _, problem in unresolved(cfg, conds, num)[:1]:
         raise CliError(f"--vary frequency up to {problem}")
+    for i, problem in refused(cfg, conds, num, _effects(args.effect))[:1]:
+        raise CliError(f"--vary: {point(conds[i], [n for n, _ in ranges])}: {problem}")
     steps = [time_step(cfg, c, num) for c in conds]
     _output_dir(args.out, "the sweep directory")
     if not args.dt:
@@ -570,7 +572,12 @@ def cmd_sensitivity(args) -> int:
         raise CliError(f"--samples must be a power of 2, got {args.samples}")
     if "frequency" in ranges:
         args.frequency = ranges["frequency"][1]  # checked, and stepped, at the fastest drive
-    base, num = _condition(args, cfg)
+    try:
+        base, num = _condition(args, cfg)
+    except CliError as exc:
+        if "frequency" in ranges and str(exc).startswith("--frequency"):
+            raise CliError("--param frequency up to" + str(exc).removeprefix("--frequency")) from None
+        raise
     num = replace(num, time_step_s=args.dt or (num.time_step_s if "frequency" in ranges else None), fast=True)
     _output_dir(args.out, "the sensitivity directory")
     _ensure_compiled(args)

@@ -12,7 +12,7 @@ from ..core.robot import RobotParams
 from ..core.simulation import Simulation, Trajectory
 from ..core.summary import Summary, summarize
 from ..core.variation import leg_variants
-from ..io.config import RobotConfig
+from ..io.config import ConfigError, RobotConfig
 from .effects import from_config
 from .experiment import Condition, Experiment, Numerics, apply_all, drive, run_params, time_step
 
@@ -74,6 +74,20 @@ def variants(cfg: RobotConfig, n: int, seed: int) -> list[RobotParams]:
         return [cfg.params]
     v = cfg.variation
     return leg_variants(cfg.params, n, seed, v.stiffness_rel_std, v.damping_rel_std, v.gain_rel_std)
+
+
+def refused(cfg: RobotConfig, conditions: list[Condition], num: Numerics, effects=()) -> list[tuple[int, str]]:
+    """The conditions the model refuses to run (a drive, surface or effect it rejects): ``(index, why)``.
+
+    What a run would fail with in its worker, found before any is started (0.1 ms a condition).
+    """
+    out = []
+    for i, c in enumerate(conditions):
+        try:
+            drive(c, experiment(cfg, c, num, None, effects).robot.n_legs)
+        except (ValueError, ConfigError) as exc:
+            out.append((i, str(exc)))
+    return out
 
 
 def unresolved(cfg: RobotConfig, conditions: list[Condition], num: Numerics) -> list[tuple[int, str]]:

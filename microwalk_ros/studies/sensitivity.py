@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.actuation import MAX_VOLTAGE_V
 from ..core.robot import RobotParams
 from ..io.config import RobotConfig
 from .executor import DaskExecutor, LocalExecutor
@@ -53,6 +54,13 @@ DEFAULT_RANGES = {
     "cof": (0.1, 0.6),
     "cor": (0.3, 0.9),
 }
+MAX_SCALE = 100.0  # a scale of the robot's own values beyond this is another robot, not a sensitivity
+# (air drag: 1 kg/m is 7700 times the 30 mm robot's c_d, enough to hold any of these robots still)
+CEILINGS = {
+    "amplitude": MAX_VOLTAGE_V,
+    "payload_ratio": 100.0,
+    "drag": 1.0,
+}  # (a frequency is checked against the step)
 _CONDITION_FIELD = {
     "cof": "cof",
     "cor": "cor",
@@ -74,9 +82,14 @@ def parse_parameter(spec: str) -> tuple[str, tuple[float, float]]:
         raise ValueError(f"--param {spec!r}: expected {name}=LOW:HIGH") from None
     if not (math.isfinite(low) and math.isfinite(high) and high > low):
         raise ValueError(f"--param {spec!r}: LOW and HIGH must be finite with HIGH > LOW")
-    floor, strict = {"frequency": (0.0, True), "payload_ratio": (1.0, False)}.get(name, (0.0, False))
+    floor, strict = {"frequency": (0.0, True), "payload_ratio": (1.0, False), "stiffness": (0.0, True)}.get(
+        name, (0.0, False)
+    )
     if low < floor or (strict and low == floor):
         raise ValueError(f"--param {spec!r}: {name} must be {'>' if strict else '>='} {floor:g}")
+    ceiling = CEILINGS.get(name, MAX_SCALE if PARAMETERS[name].unit == "1" and PARAMETERS[name].on == "robot" else None)
+    if ceiling is not None and high > ceiling:
+        raise ValueError(f"--param {spec!r}: {name} must be <= {ceiling:g} ({PARAMETERS[name].meaning})")
     if name == "cor" and high > 1.0:
         raise ValueError(f"--param {spec!r}: a coefficient of restitution lies in [0, 1]")
     return name, (low, high)

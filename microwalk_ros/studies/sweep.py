@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
@@ -38,6 +39,8 @@ SCALAR_SUMMARIES = (
     "max_penetration_um",
 )
 LEG_SUMMARIES = ("foot_z_amplitude_um", "contact_duty", "impacts_per_cycle")
+MAX_VALUES = 100_000  # values of one swept variable (a range's step too small is named, not allocated)
+MAX_CONDITIONS = 1_000_000  # conditions of one sweep: days of simulation, but checked in seconds
 
 
 def parse_range(spec: str) -> tuple[str, np.ndarray | list[str]]:
@@ -64,14 +67,22 @@ def parse_range(spec: str) -> tuple[str, np.ndarray | list[str]]:
     try:
         if ":" in rng:
             start, stop, step = (float(p) for p in rng.split(":"))
-            if step <= 0 or stop < start:
+            if not (step > 0 and stop >= start and np.isfinite([start, stop, step]).all()):
                 raise ValueError
+            count = math.floor((stop - start) / step + 0.5) + 1
+            if count > MAX_VALUES:
+                raise ValueError(f"--vary {spec!r}: {count:.3g} values; a sweep takes at most {MAX_VALUES} a variable")
             values = np.arange(start, stop + 0.5 * step, step)
         else:
             values = np.array([float(p) for p in rng.split(",")])
-    except ValueError:
+            if not np.isfinite(values).all():
+                raise ValueError
+    except ValueError as exc:
+        if str(exc).startswith("--vary"):
+            raise
         raise ValueError(
-            f"--vary {spec!r}: range must be START:STOP:STEP with STEP > 0 and STOP >= START, or a comma list"
+            f"--vary {spec!r}: range must be START:STOP:STEP with STEP > 0 and STOP >= START, or a comma list, "
+            "of finite numbers"
         ) from None
     return name, values
 
@@ -86,11 +97,20 @@ def grid(base: Condition, ranges: list[tuple[str, np.ndarray]]) -> list[Conditio
     names = [n for n, _ in ranges]
     if len(set(names)) != len(names):
         raise ValueError(f"--vary names a variable twice: {names}")
+    total = math.prod(len(vals) for _, vals in ranges)
+    if total > MAX_CONDITIONS:
+        raise ValueError(f"--vary makes {total:.3g} conditions; a sweep takes at most {MAX_CONDITIONS}")
     out = []
     for combo in itertools.product(*[vals for _, vals in ranges]):
         values = {_FIELD[n]: v if n in CATEGORICAL else float(v) for n, v in zip(names, combo, strict=True)}
         out.append(replace(base, **values))
     return out
+
+
+def point(cond: Condition, names: list[str]) -> str:
+    """Where ``cond`` lies on a sweep over ``names``: ``amplitude=45, surface=wood``."""
+    values = [getattr(cond, _FIELD[n]) for n in names]
+    return ", ".join(f"{n}={v if isinstance(v, str) else format(v, 'g')}" for n, v in zip(names, values, strict=True))
 
 
 def _one(job):

@@ -44,6 +44,23 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["sweep", "--vary", "gait=tripod,crawl", "--out", "/tmp/x"], "unknown gait 'crawl'; allowed: tripod"),
         (["sweep", "--vary", "vertical_over_forward=0,10", "--out", "/tmp/x"], "vertical_over_forward must be > 0"),
         (["sweep", "--vary", "surface=wood,ice", "--out", "/tmp/x"], "unknown surface 'ice'; known: metal, wood"),
+        (["sweep", "--vary", "frequency=100:1e9:1e-3", "--out", "/tmp/x"], "1e+12 values; a sweep takes at most"),
+        (
+            ["sweep", "--vary", "frequency=100:200:0.01", "--vary", "amplitude=1:100:0.01", "--out", "/tmp/x"],
+            "--vary makes 9.9e+07 conditions",
+        ),
+        (["sweep", "--vary", "amplitude=10,inf", "--out", "/tmp/x"], "of finite numbers"),
+        (  # refused before any run starts, naming where in the sweep
+            ["sweep", "--vary", "amplitude=10,2000", "--vary", "frequency=100,120", "--out", "/tmp/x"],
+            "--vary: amplitude=2000, frequency=100: |amplitude_v| + |offset_v| must be <= 1000.0 V",
+        ),
+        (["sweep", "--vary", "cof=0.3,-1", "--out", "/tmp/x"], "--vary: cof=-1: surface 'wood': coefficient_of_fr"),
+        (["sensitivity", "--param", "gain=0:1e300", "--out", "/tmp/x"], "gain must be <= 100 (every leg's actuator"),
+        (["sensitivity", "--param", "stiffness=0:1", "--out", "/tmp/x"], "stiffness must be > 0"),
+        (
+            ["sensitivity", "--param", "frequency=100:1e9", "--out", "/tmp/x"],
+            "--param frequency up to 1e+09 Hz cannot be resolved",
+        ),
         (["simulate", "--effect", "os:path"], "effect 'os:path': path is not a microwalk_ros.studies.effects.Effect"),
         (
             ["simulate", "--effect", "collections:OrderedDict"],
