@@ -46,6 +46,8 @@ PARAMETERS = {
 # tripod, near the simulator's highest frequency) hold real time on two cores, and a
 # configuration past this bound is a mistake (use square, whose edges the simulator places)
 MAX_SEGMENT_POINTS_PER_S = 200_000.0
+MAX_LEGS = 1000  # a command for more is a typo (mm_scale, the largest shipped robot, has 30)
+REPUBLISH_PERIOD_S = (1e-3, 3600.0)  # a timer faster than the simulator's 1 kHz ticks only spins
 DRIVE_NAMES = ("amplitude", "offset", "frequency", "duty", "phases")
 
 
@@ -60,7 +62,8 @@ class DriverNode(Node):
         for name, (default, text) in PARAMETERS.items():
             declare(self, name, default, ParameterDescriptor(description=text))
         self._check(self._values())
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_on_set_parameters_callback(self._on_parameters)  # validates
+        self.add_post_set_parameters_callback(self._after_parameters)  # applies
         self.square_pub = self.create_publisher(Float64MultiArray, "/microwalk/drive/square", qos_profile(LATCHED))
         self.segments_pub = self.create_publisher(JointTrajectory, "/microwalk/drive/segments", 10)
         self.sweep_start: float | None = None
@@ -83,8 +86,8 @@ class DriverNode(Node):
             raise ValueError(f"output must be 'square' or 'segments', got {v['output']!r}")
         if v["sweep_variable"] not in ("frequency", "amplitude"):
             raise ValueError(f"sweep_variable must be 'frequency' or 'amplitude', got {v['sweep_variable']!r}")
-        if not (isinstance(v["legs"], int) and v["legs"] >= 2 and v["legs"] % 2 == 0):
-            raise ValueError(f"legs must be an even number >= 2, got {v['legs']!r}")
+        if not (isinstance(v["legs"], int) and 2 <= v["legs"] <= MAX_LEGS and v["legs"] % 2 == 0):
+            raise ValueError(f"legs must be an even number from 2 to {MAX_LEGS}, got {v['legs']!r}")
         for name in ("dwell", "lookahead", "republish_period", "max_voltage", "time_step"):
             if not math.isfinite(float(v[name])):
                 raise ValueError(f"{name} must be finite")
@@ -92,6 +95,15 @@ class DriverNode(Node):
             raise ValueError("dwell, lookahead and republish_period must be > 0 s")
         if v["max_voltage"] < 0 or v["time_step"] < 0:
             raise ValueError("max_voltage and time_step must be >= 0")
+        lo, hi = REPUBLISH_PERIOD_S
+        if not lo <= v["republish_period"] <= hi:
+            raise ValueError(f"republish_period must be within {lo:g}-{hi:g} s, got {v['republish_period']:g}")
+        horizon = Limits().horizon_s
+        if v["output"] == "segments" and v["lookahead"] > horizon:
+            raise ValueError(
+                f"lookahead must be <= {horizon:g} s: the simulator refuses segments further ahead, got "
+                f"{v['lookahead']:g}"
+            )
         if v["output"] == "segments" and v["lookahead"] <= v["republish_period"]:
             raise ValueError("lookahead must exceed republish_period, or edges would be missed")
         phases = list(v["phases"])
@@ -136,6 +148,12 @@ class DriverNode(Node):
         if any(p.name in ("mode", "sweep_values", "sweep_variable", "dwell") for p in params):
             self.sweep_start = None
         return SetParametersResult(successful=True)
+
+    def _after_parameters(self, params: list[Parameter]) -> None:
+        """Apply an accepted change: a new republish period restarts the timer at it."""
+        for p in params:
+            if p.name == "republish_period":
+                self.timer.timer_period_ns = int(round(float(p.value) * 1e9))
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -271,6 +271,41 @@ def test_the_driver_refuses_what_the_simulator_would_reject(context, name, value
         DriverNode(context=context, **{name: value})
 
 
+def test_a_new_republish_period_is_taken_and_senseless_driver_settings_are_refused(context):
+    """The driver's timer follows its republish_period (it kept the one it started with);
+    a period that only spins, a look-ahead the simulator refuses and a typo'd leg count are
+    refused naming the parameter."""
+    from microwalk_ros.ros.driver_node import DriverNode
+
+    drv = DriverNode(context=context, use_sim_time=False, republish_period=0.05)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(drv)
+
+    def published_over(seconds: float) -> int:
+        n0, t_end = drv.published, time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.01)
+        return drv.published - n0
+
+    try:
+        fast = published_over(1.0)
+        assert drv.set_parameters([Parameter("republish_period", value=0.25)])[0].successful
+        published_over(0.3)
+        slow = published_over(1.0)
+        assert fast >= 12 and slow <= 6, (fast, slow)
+        for name, value, reason in (
+            ("republish_period", 1e-300, "republish_period must be within 0.001-3600 s"),
+            ("legs", 10**6, "legs must be an even number from 2 to 1000"),
+        ):
+            res = drv.set_parameters([Parameter(name, value=value)])[0]
+            assert not res.successful and reason in res.reason, res.reason
+        res = drv.set_parameters_atomically([Parameter("output", value="segments"), Parameter("lookahead", value=60.0)])
+        assert not res.successful and "lookahead must be <= 10 s" in res.reason
+    finally:
+        ex.remove_node(drv)
+        drv.destroy_node()
+
+
 def test_segments_the_simulator_could_not_absorb_are_refused_with_the_alternative(context):
     from microwalk_ros.ros.driver_node import DriverNode
 
