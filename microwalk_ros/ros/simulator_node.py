@@ -108,7 +108,7 @@ PARAMETERS = {
         (0, 99),
     ),
 }
-READ_ONLY = ("thread_priority",)
+READ_ONLY = ("thread_priority", "start_paused")  # read at start (pause and resume with ~/pause)
 RATES = ("publish_rate", "clock_rate", "pose_rate", "foot_twist_rate", "marker_rate")  # publish_rate first
 STRUCTURAL = SimulationSettings.names()  # changing any rebuilds the simulation
 

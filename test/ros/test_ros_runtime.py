@@ -208,10 +208,11 @@ def test_a_step_too_long_for_the_robot_s_own_drive_is_rejected_naming_the_field(
     assert sim.sim.t > t and sim._thread.is_alive()
 
 
-def test_extreme_slow_motion_waits_for_a_change_and_a_step_too_short_is_rejected(running):
+def test_extreme_slow_motion_waits_for_a_change_and_what_cannot_be_taken_is_rejected(running):
     """A real-time factor of 1e-300 puts the next tick ages away: the tick thread waits in slices,
     so it keeps reporting, takes the next change at once and stops when asked; a step the model
-    cannot take is a rejection naming the field, not a crash of the tick thread."""
+    cannot take is a rejection naming the field, not a crash of the tick thread, and a setting
+    read only at start is refused rather than accepted and ignored."""
     sim, spin, diags = running
     assert _set(sim, "real_time_factor", 1e-300).successful
     spin(0.3)
@@ -222,6 +223,8 @@ def test_extreme_slow_motion_waits_for_a_change_and_a_step_too_short_is_rejected
     assert _set(sim, "real_time_factor", 1.0).successful
     sim_s, wall_s = _advance_over(sim, spin, 1.0)
     assert sim_s / wall_s == pytest.approx(1.0, rel=0.3), "the change back was not taken"
+    res = _set(sim, "start_paused", True)  # read at start: ~/pause pauses a running node
+    assert not res.successful and "read-only" in res.reason and not sim._paused
     res = _set(sim, "time_step", 1e-300)
     assert not res.successful and res.reason.startswith("time_step must be 0") and "1e-08" in res.reason
     t = sim.sim.t
