@@ -21,7 +21,7 @@ from std_srvs.srv import SetBool
 
 from ..io.bag import BagError, metadata_disagreements, offered_qos, read_messages
 from . import messages
-from .runtime import declare, ending_on_shutdown, qos_profile, report, ros_main
+from .runtime import declare, ending_on_shutdown, qos_profile, read_at_start, report, ros_main
 
 
 class PlayerNode(Node):
@@ -31,7 +31,7 @@ class PlayerNode(Node):
             context=context,
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
         )
-        for name, default, text in (
+        settings = (
             ("bag", "", "bag directory or .mcap file"),
             ("rate", 1.0, "playback rate (> 0)"),
             ("loop", False, "start again at the end"),
@@ -41,8 +41,10 @@ class PlayerNode(Node):
             ("clock_rate", 100.0, "/clock rate (Hz) when clock is true"),
             ("wait_for_subscribers", 0, "before playing, wait until every played topic has this many subscribers"),
             ("wait_timeout", 30.0, "longest wait for subscribers (s)"),
-        ):
+        )
+        for name, default, text in settings:
             declare(self, name, default, ParameterDescriptor(description=text))
+        read_at_start(self, [name for name, _, _ in settings])
         self.rate = float(self.get_parameter("rate").value)
         if not self.rate > 0:
             raise ValueError(f"rate must be > 0, got {self.rate}")

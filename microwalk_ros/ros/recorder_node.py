@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from ..io.bag import BagError, BagWriter, Qos
 from . import messages
-from .runtime import declare, ending_on_shutdown, qos_profile, report, ros_main
+from .runtime import declare, ending_on_shutdown, qos_profile, read_at_start, report, ros_main
 
 TAKE_PERIOD_S = 0.005  # how often the taker drains the subscriptions
 RECEIVE_DEPTH = 1000  # the readers' history: what may arrive between two takes
@@ -70,6 +70,7 @@ class RecorderNode(Node):
         self.declare_parameter("output", f"microwalk_{stamp}", ParameterDescriptor(description="bag directory"))
         self.declare_parameter("chunk_size", 256 * 1024, ParameterDescriptor(description="MCAP chunk size (bytes)"))
         self.declare_parameter("discovery_period", 0.5, ParameterDescriptor(description="topic discovery period (s)"))
+        read_at_start(self, ("topics", "output", "chunk_size", "discovery_period"))
         self.topics = [t for t in self.get_parameter("topics").value if t]
         if not self.topics:
             raise ValueError("topics must name at least one topic (default: the simulator's, the driver's and /clock)")

@@ -32,6 +32,22 @@ def local_dds_defaults() -> None:
     os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 
+def read_at_start(node, names) -> None:
+    """Refuse run-time changes of parameters ``node`` reads once, at start: accepted, they would be ignored."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    fixed = set(names)
+
+    def check(params) -> SetParametersResult:
+        hit = [p.name for p in params if p.name in fixed]
+        if hit:
+            reason = f"{', '.join(hit)}: read when the node starts; restart it with the new value"
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)
+
+
 def declare(node, name: str, default, descriptor) -> None:
     """Declare a parameter; a list one given as ``-p name:=[]`` becomes an empty list of its type.
 

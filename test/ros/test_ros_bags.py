@@ -54,3 +54,22 @@ def test_the_player_never_publishes_two_clocks(recorded, context):
         player.destroy_node()
     with pytest.raises(ValueError, match="would mix"):
         PlayerNode(context=context, bag=str(recorded), clock=True, topics=["/clock"])
+
+
+def test_settings_read_at_start_are_refused_at_run_time_not_ignored(recorded, context, tmp_path):
+    """``ros2 param set /microwalk_player rate 2`` was accepted and changed nothing."""
+    from rclpy.parameter import Parameter
+
+    from microwalk_ros.ros.recorder_node import RecorderNode
+
+    player = PlayerNode(context=context, bag=str(recorded))
+    recorder = RecorderNode(context=context, output=str(tmp_path / "rec"), topics=["/other"])
+    try:
+        for node, name, value in ((player, "rate", 2.0), (player, "loop", True), (recorder, "output", "elsewhere")):
+            res = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not res.successful and f"{name}: read when the node starts" in res.reason, res.reason
+        assert player.rate == 1.0 and player.get_parameter("rate").value == 1.0
+    finally:
+        player.destroy_node()
+        recorder.stop()
+        recorder.destroy_node()
