@@ -44,16 +44,20 @@ def _number(name: str, strict: bool):
     return conv
 
 
-def _integer(name: str, minimum: int):
-    """argparse type: an integer >= ``minimum``, with a message naming the option."""
+MAX_VARIANTS = 10_000  # Monte Carlo leg variants: the mean's error is 1 % of the spread; more is a typo
+
+
+def _integer(name: str, minimum: int, maximum: int | None = None):
+    """argparse type: an integer >= ``minimum`` (and <= ``maximum``), with a message naming the option."""
+    allowed = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
 
     def conv(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {minimum}, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {minimum}, got {value}")
+            raise argparse.ArgumentTypeError(f"{name} must be an integer {allowed}, got {text!r}") from None
+        if value < minimum or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"{name} must be an integer {allowed}, got {value}")
         return value
 
     return conv
@@ -126,7 +130,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="time step (s); default: the longest the robot config says is converged for each drive",
     )
-    p.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
+    p.add_argument("--modes", type=_integer("--modes", 1, 8), default=2, help="vibration modes per leg (1-8)")
     p.add_argument(
         "--dofs",
         choices=("5dof", "3dof", "vertical", "held"),
@@ -203,10 +207,15 @@ def _add_sweep(sub) -> None:
         help="NAME=START:STOP:STEP or NAME=V1,V2 (frequency, amplitude, payload_ratio, offset, duty, cof, cor)",
     )
     sw.add_argument(
-        "--mc", type=_integer("--mc", 0), default=10, help="Monte Carlo leg variants per condition (0: nominal only)"
+        "--mc",
+        type=_integer("--mc", 0, MAX_VARIANTS),
+        default=10,
+        help="Monte Carlo leg variants per condition (0: nominal only)",
     )
     sw.add_argument("--seed", type=_integer("--seed", 0), default=0)
-    sw.add_argument("--workers", type=_integer("--workers", 1), default=None, help="processes (default: all cores)")
+    sw.add_argument(
+        "--workers", type=_integer("--workers", 1, 1024), default=None, help="processes (default: all cores)"
+    )
     sw.add_argument(
         "--scheduler",
         default=None,
@@ -234,10 +243,15 @@ def _add_sensitivity(sub) -> None:
         "damping=0.8:1.2, gain=0.8:1.2, cof=0.1:0.6, cor=0.3:0.9",
     )
     se.add_argument(
-        "--samples", type=_integer("--samples", 2), default=64, help="base samples N, a power of 2 (N (D + 2) runs)"
+        "--samples",
+        type=_integer("--samples", 2, 2**20),
+        default=64,
+        help="base samples N, a power of 2 (N (D + 2) runs)",
     )
     se.add_argument("--seed", type=_integer("--seed", 0), default=0)
-    se.add_argument("--workers", type=_integer("--workers", 1), default=None, help="processes (default: all cores)")
+    se.add_argument(
+        "--workers", type=_integer("--workers", 1, 1024), default=None, help="processes (default: all cores)"
+    )
     se.add_argument("--scheduler", default=None, metavar="ADDRESS", help="as for sweep: a Dask scheduler")
     se.add_argument("--out", type=Path, required=True, help="directory for sensitivity.csv, samples.csv, the plot")
     se.add_argument(
@@ -260,7 +274,7 @@ def _add_diagnose(sub) -> None:
     )
     dg.add_argument(
         "--mc",
-        type=_integer("--mc", 2),
+        type=_integer("--mc", 2, MAX_VARIANTS),
         default=None,
         help="Monte Carlo leg variants for the gap (>= 2; default: 12, 24, then 48 until its chi-square settles)",
     )
@@ -285,7 +299,9 @@ def _add_predict(sub) -> None:
     pr.add_argument("--model", required=True, help="model.yaml from diagnose, or a robot config name/path")
     pr.add_argument("--conditions", type=Path, required=True, help="CSV with frequency_hz, amplitude_v, ... columns")
     pr.add_argument("--out", type=Path, required=True, help="CSV with predicted mean and spread")
-    pr.add_argument("--mc", type=_integer("--mc", 2), default=8, help="Monte Carlo leg variants per condition (>= 2)")
+    pr.add_argument(
+        "--mc", type=_integer("--mc", 2, MAX_VARIANTS), default=8, help="Monte Carlo leg variants per condition (>= 2)"
+    )
     pr.add_argument(
         "--surface", default=None, help="surface for rows naming none (default: the model's, from its set; else wood)"
     )
@@ -296,7 +312,7 @@ def _add_benchmark(sub) -> None:
     bm = sub.add_parser("diagnose-benchmark", help="blind benchmark of diagnose on sets with hidden effects")
     bm.add_argument(
         "--sets",
-        type=_integer("--sets", 1),
+        type=_integer("--sets", 1, 10_000),
         default=21,
         help="measurement sets (cycling through the effects, then none)",
     )
@@ -322,7 +338,7 @@ def _add_benchmark(sub) -> None:
 def _add_robot(sub) -> None:
     rb = sub.add_parser("robot", help="the data sheet of a robot: what the model derives from its config")
     rb.add_argument("robot", help="a config name (proto_80mm, ...) or the path of a robot YAML")
-    rb.add_argument("--modes", type=_integer("--modes", 1), default=2, help="vibration modes per leg (>= 1)")
+    rb.add_argument("--modes", type=_integer("--modes", 1, 8), default=2, help="vibration modes per leg (1-8)")
     rb.add_argument("--surface", default="wood", help=SURFACE_HELP + "; the robot rests on it")
     rb.add_argument("--json", action="store_true", help="print the data sheet as JSON")
 
@@ -351,7 +367,7 @@ def _add_identify(sub) -> None:
     idf.add_argument(
         "--predict", action="append", default=None, help="only these held-out checks (default: all of the robot's)"
     )
-    idf.add_argument("--grid", type=_integer("--grid", 2), default=None, help="grid points per parameter")
+    idf.add_argument("--grid", type=_integer("--grid", 2, 100), default=None, help="grid points per parameter")
     idf.add_argument("--out", type=Path, default=None, help="write the identified robot YAML here")
     idf.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -359,9 +375,13 @@ def _add_identify(sub) -> None:
 def _add_figures(sub) -> None:
     fg = sub.add_parser("figures", help="the paper's simulation figures and a page with every check (index.html)")
     fg.add_argument("--out", type=Path, required=True, help="directory for the images and index.html")
-    fg.add_argument("--mc", type=_integer("--mc", 0), default=9, help="Monte Carlo leg variants (the paper: ten runs)")
-    fg.add_argument("--seed", type=int, default=0, help="seed of the leg variants")
-    fg.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (0.5 s is a transient)")
+    fg.add_argument(
+        "--mc", type=_integer("--mc", 0, MAX_VARIANTS), default=9, help="Monte Carlo leg variants (the paper: ten runs)"
+    )
+    fg.add_argument("--seed", type=_integer("--seed", 0), default=0, help="seed of the leg variants")
+    fg.add_argument(
+        "--duration", type=_positive("--duration"), default=3.0, help="simulated seconds per run (0.5 s is a transient)"
+    )
     fg.add_argument("--no-checks", action="store_true", help="leave the table of the paper's checks out")
 
 

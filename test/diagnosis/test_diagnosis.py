@@ -230,7 +230,7 @@ def test_predict_with_a_corrected_model(tmp_path, capsys):
         ("frequency_hz,amplitude_v,gait\n110,30, \n110,30,trot\n", [], r"line 3: column gait: unknown gait 'trot'"),
         ("frequency_hz,amplitude_v,surface\n110,30,ice\n", [], r"line 2: column surface: unknown surface 'ice'"),
         ("frequency_hz,amplitude_v\n110,30\n", ["--surface", "ice"], r"unknown surface 'ice'; known: .*wood"),
-        ("frequency_hz,amplitude_v\n110,30\n", ["--mc", "1"], r"--mc must be an integer >= 2, got 1"),
+        ("frequency_hz,amplitude_v\n110,30\n", ["--mc", "1"], r"--mc must be an integer from 2 to 10000, got 1"),
         (
             "frequency_hz,amplitude_v\n110,30\n1e9,30\n",
             [],

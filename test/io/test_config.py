@@ -339,7 +339,7 @@ def test_the_data_sheet_of_a_robot_of_ones_own_names_its_measured_modes(tmp_path
     out = capsys.readouterr().out
     assert "higher modes from measured" in out and "    800 " in out
     assert main(["robot", str(path), "--modes", "0"]) == 2
-    assert "--modes must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert "--modes must be an integer from 1 to 8, got 0" in capsys.readouterr().err
 
 
 def test_the_data_sheet_says_how_masses_gain_and_forward_actuation_were_derived(capsys):
