@@ -7,6 +7,7 @@ is allowed, and exit code 2; never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -63,14 +64,26 @@ def _integer(name: str, minimum: int, maximum: int | None = None):
     return conv
 
 
+_CREATED: list[Path] = []  # the directories ``_output_dir`` made, the deepest last: removed if a run leaves them empty
+
+
 def _output_dir(path: Path, what: str, empty: bool = False) -> None:
     """Create ``--out`` before any work is done, so that a bad one costs no run."""
     if empty and path.is_dir() and any(path.iterdir()):
         raise CliError(f"--out {path}: {what} exists and is not empty")
+    missing = [p for p in (path, *path.parents) if not p.exists()][::-1]
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise CliError(f"--out {path}: cannot create {what} ({exc.strerror or exc})") from None
+    _CREATED.extend(missing)
+
+
+def _remove_empty_created() -> None:
+    """After a failed or interrupted run: the output directories it made and left empty go again."""
+    while _CREATED:
+        with contextlib.suppress(OSError):  # not empty, or gone: leave it
+            _CREATED.pop().rmdir()
 
 
 def _output_file(path: Path, option: str = "--out") -> None:
@@ -998,15 +1011,19 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
         return 0
     except (CliError, ConfigError, BagError, MeasurementError, ValueError, OSError) as exc:
+        _remove_empty_created()
         print(f"microwalk: error: {exc}", file=sys.stderr)
         return 2
     except MemoryError as exc:  # an allocation no check foresaw: say so, without a traceback
+        _remove_empty_created()
         print(f"microwalk: error: out of memory{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        _remove_empty_created()
         print("microwalk: interrupted", file=sys.stderr)
         return 130
     finally:
+        _CREATED.clear()
         warnings.showwarning = shown
 
 

@@ -74,10 +74,13 @@ def test_measurement_set_errors_name_file_line_and_column(tmp_path):
 
 def test_a_condition_whose_drive_no_step_resolves_is_named_before_anything_is_simulated(tmp_path, capsys):
     d = _set(tmp_path, "condition,frequency_hz,amplitude_v,velocity_mm_s\na,110,30,2\nfast,1e9,30,1\n")
-    assert main(["diagnose", str(d), "--out", str(tmp_path / "out")]) == 2  # (was: a run of 2e9 edges a second)
-    err = capsys.readouterr().err.strip()
-    assert "conditions.csv: condition fast: frequency_hz 1e+09 Hz cannot be resolved with time step" in err, err
-    assert not (tmp_path / "out" / "report.json").exists()
+    (tmp_path / "kept").mkdir()
+    for out in (tmp_path / "new" / "report", tmp_path / "kept"):
+        assert main(["diagnose", str(d), "--out", str(out)]) == 2  # (was: a run of 2e9 edges a second)
+        err = capsys.readouterr().err.strip()
+        assert "conditions.csv: condition fast: frequency_hz 1e+09 Hz cannot be resolved with time step" in err, err
+    assert not (tmp_path / "new").exists(), "the failed run left the directories it made"
+    assert (tmp_path / "kept").is_dir(), "a directory that was there before is the user's"
     from microwalk_ros.core.actuation import tripod
     from microwalk_ros.core.batch import forward_speeds
     from microwalk_ros.core.robot import RunParams
