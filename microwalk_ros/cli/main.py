@@ -109,12 +109,13 @@ def _positive(name: str):
 
 
 def _time_step(text: str) -> float:
-    """argparse type of ``--dt``: a step the model takes (:data:`~microwalk_ros.core.robot.MIN_TIME_STEP_S` up)."""
-    from ..core.robot import MAX_TIME_STEP_S, MIN_TIME_STEP_S
+    """argparse type of ``--dt``: a step the model takes (:func:`~microwalk_ros.core.robot.time_step_error`)."""
+    from ..core.robot import time_step_error
 
     value = _positive("--dt")(text)
-    if not MIN_TIME_STEP_S <= value <= MAX_TIME_STEP_S:
-        raise argparse.ArgumentTypeError(f"--dt must be within {MIN_TIME_STEP_S:g}-{MAX_TIME_STEP_S:g} s, got {text}")
+    problem = time_step_error(value)
+    if problem:
+        raise argparse.ArgumentTypeError(f"--dt {problem}")
     return value
 
 
@@ -428,7 +429,7 @@ def _load(args):
     return cfg
 
 
-def _condition(args, cfg):
+def _condition(args, cfg, frequency_option: str = "--frequency"):
     from ..core.actuation import GAITS, SquareWave, resolution_error
     from ..studies.experiment import Condition, Numerics
 
@@ -441,7 +442,7 @@ def _condition(args, cfg):
     dt = args.dt or cfg.fast_step_s(freq)
     problem = resolution_error(SquareWave, freq, dt)
     if problem:
-        raise CliError(f"--frequency {problem}; lower --dt")
+        raise CliError(f"{frequency_option} {problem}; lower --dt")
     try:  # the simulator node's own check of a drive, so both accept the same
         check_square(amp, args.offset, freq, args.duty, 0.0, Limits(DEFAULT_MAX_VOLTAGE_V, dt), "cli", DRIVE_OPTIONS)
     except CommandError as exc:
@@ -548,7 +549,8 @@ def cmd_sweep(args) -> int:
     conds = grid(base, ranges)
     for _, problem in unresolved(cfg, conds, num)[:1]:
         raise CliError(f"--vary frequency up to {problem}")
-    for i, problem in refused(cfg, conds, num, _effects(args.effect))[:1]:
+    effects = _effects(args.effect)
+    for i, problem in refused(cfg, conds, num, effects)[:1]:
         raise CliError(f"--vary: {point(conds[i], [n for n, _ in ranges])}: {problem}")
     steps = [time_step(cfg, c, num) for c in conds]
     _output_dir(args.out, "the sweep directory")
@@ -568,7 +570,7 @@ def cmd_sweep(args) -> int:
             args.mc,
             args.seed,
             progress=True,
-            effects=_effects(args.effect),
+            effects=effects,
             runner=runner,
             cache=not args.no_cache,
         )
@@ -605,12 +607,7 @@ def cmd_sensitivity(args) -> int:
         raise CliError(f"--samples must be a power of 2, got {args.samples}")
     if "frequency" in ranges:
         args.frequency = ranges["frequency"][1]  # checked, and stepped, at the fastest drive
-    try:
-        base, num = _condition(args, cfg)
-    except CliError as exc:
-        if "frequency" in ranges and str(exc).startswith("--frequency"):
-            raise CliError("--param frequency up to" + str(exc).removeprefix("--frequency")) from None
-        raise
+    base, num = _condition(args, cfg, "--param frequency up to" if "frequency" in ranges else "--frequency")
     num = replace(num, time_step_s=args.dt or (num.time_step_s if "frequency" in ranges else None), fast=True)
     _output_dir(args.out, "the sensitivity directory")
     _ensure_compiled(args)

@@ -145,6 +145,13 @@ MIN_TIME_STEP_S = 1e-8  # a hundredth of the 1 us step every converged step is m
 MAX_TIME_STEP_S = 1e-2  # a hundred steps a second: no drive the model resolves is slower
 
 
+def time_step_error(time_step_s: float) -> str | None:
+    """Why the model cannot take steps of ``time_step_s``, or None: callers put their field's name before it."""
+    if MIN_TIME_STEP_S <= time_step_s <= MAX_TIME_STEP_S:
+        return None
+    return f"must be within {MIN_TIME_STEP_S:g}-{MAX_TIME_STEP_S:g} s, got {time_step_s:g}"
+
+
 @dataclass(frozen=True)
 class RunParams:
     """What is simulated: the environment and the numerics."""
@@ -164,10 +171,9 @@ class RunParams:
             raise ValueError(f"dofs must be one of {sorted(DOF_SETS)}, got {self.dofs!r}")
         if self.n_modes < 1:
             raise ValueError(f"n_modes must be >= 1, got {self.n_modes}")
-        if not MIN_TIME_STEP_S <= self.time_step_s <= MAX_TIME_STEP_S:
-            raise ValueError(
-                f"time_step_s must be within {MIN_TIME_STEP_S:g}-{MAX_TIME_STEP_S:g} s, got {self.time_step_s:g}"
-            )
+        problem = time_step_error(self.time_step_s)
+        if problem:
+            raise ValueError(f"time_step_s {problem}")
         if self.payload_mass_kg < 0:
             raise ValueError(f"payload_mass_kg must be >= 0, got {self.payload_mass_kg}")
 

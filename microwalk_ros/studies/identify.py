@@ -363,8 +363,9 @@ def _joint_extent(i, best, holding, parameters, tried, distance) -> tuple[float,
             x = best.copy()
             x[k] = edge
             z = (edge - best[k]) / half[k]
-            if z != 0.0 and np.isfinite(at(x)):
-                edges.append((at(x) - d0) / z**2)
+            dist = at(x)
+            if z != 0.0 and np.isfinite(dist):
+                edges.append((dist - d0) / z**2)
         curvature[k, k] = max(float(np.mean(edges)) if edges else 0.0, 0.0)
     for k in range(d):
         for m in range(k + 1, d):
@@ -373,8 +374,9 @@ def _joint_extent(i, best, holding, parameters, tried, distance) -> tuple[float,
             x[m] += half[m] / np.sqrt(2)
             x = np.clip(x, low, high)
             zk, zm = (x[k] - best[k]) / half[k], (x[m] - best[m]) / half[m]
-            if zk != 0.0 and zm != 0.0 and np.isfinite(at(x)):
-                rest = at(x) - d0 - curvature[k, k] * zk**2 - curvature[m, m] * zm**2
+            dist = at(x)
+            if zk != 0.0 and zm != 0.0 and np.isfinite(dist):
+                rest = dist - d0 - curvature[k, k] * zk**2 - curvature[m, m] * zm**2
                 curvature[k, m] = curvature[m, k] = rest / (2 * zk * zm)
     w, vectors = np.linalg.eigh(curvature)
     w = np.maximum(w, 1e-9 * max(float(w.max()), 1.0))  # a flat or saddle direction: bounded by the box

@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 from ..core.actuation import SineWave, SquareWave, Waveform, highest_frequency_hz, resolution_error
-from ..core.robot import MAX_TIME_STEP_S, MIN_TIME_STEP_S
+from ..core.robot import time_step_error
 from ..core.simulation import Simulation
 from ..io.bag import step_dividing
 from ..io.config import RobotConfig, load_robot
@@ -77,10 +77,10 @@ def check(s: SimulationSettings) -> Prepared:
     """Validate settings without assembling the model; raises ValueError or ConfigError naming the field."""
     if s.dofs not in LIVE_DOFS:
         raise ValueError(f"dofs must be one of {', '.join(repr(d) for d in LIVE_DOFS)}, got {s.dofs!r}")
-    if s.time_step and not MIN_TIME_STEP_S <= s.time_step <= MAX_TIME_STEP_S:
+    problem = time_step_error(s.time_step) if s.time_step else None
+    if problem:
         raise ValueError(
-            f"time_step must be 0 (the converged step for the drive) or within {MIN_TIME_STEP_S:g}-"
-            f"{MAX_TIME_STEP_S:g} s, got {s.time_step:g}"
+            f"time_step must be 0 (the converged step for the drive) or {problem.removeprefix('must be ')}"
         )
     cfg = load_robot(s.robot)
     problem = resolution_error(SquareWave, cfg.nominal_frequency_hz, reference_step(cfg, s))

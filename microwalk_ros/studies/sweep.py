@@ -64,27 +64,26 @@ def parse_range(spec: str) -> tuple[str, np.ndarray | list[str]]:
             for value in names:
                 surface(value)  # ConfigError naming the known ones
         return name, names
+    ranged = ":" in rng
     try:
-        if ":" in rng:
-            start, stop, step = (float(p) for p in rng.split(":"))
-            if not (step > 0 and stop >= start and np.isfinite([start, stop, step]).all()):
+        numbers = [float(p) for p in rng.split(":" if ranged else ",")]
+        if not np.isfinite(numbers).all() or (ranged and len(numbers) != 3):
+            raise ValueError
+        if ranged:
+            start, stop, step = numbers
+            if not (step > 0 and stop >= start):
                 raise ValueError
-            count = math.floor((stop - start) / step + 0.5) + 1
-            if count > MAX_VALUES:
-                raise ValueError(f"--vary {spec!r}: {count:.3g} values; a sweep takes at most {MAX_VALUES} a variable")
-            values = np.arange(start, stop + 0.5 * step, step)
-        else:
-            values = np.array([float(p) for p in rng.split(",")])
-            if not np.isfinite(values).all():
-                raise ValueError
-    except ValueError as exc:
-        if str(exc).startswith("--vary"):
-            raise
+    except ValueError:
         raise ValueError(
             f"--vary {spec!r}: range must be START:STOP:STEP with STEP > 0 and STOP >= START, or a comma list, "
             "of finite numbers"
         ) from None
-    return name, values
+    if not ranged:
+        return name, np.array(numbers)
+    count = math.floor((stop - start) / step + 0.5) + 1  # before allocating them
+    if count > MAX_VALUES:
+        raise ValueError(f"--vary {spec!r}: {count:.3g} values; a sweep takes at most {MAX_VALUES} a variable")
+    return name, np.arange(start, stop + 0.5 * step, step)
 
 
 @dataclass(frozen=True)
